@@ -1,0 +1,9 @@
+"""twolink_mj: a MuJoCo testbed for model predictive control of a two-link arm.
+
+Reproduces Guechi, Bouzoualegh, Messikh, Blažič, "Model predictive control of a two-link robot
+arm" (IC_ASET 2018) and goes past it. The pipeline, one module per stage:
+``model`` (MJCF) -> ``dynamics`` -> ``design``/``controller`` -> ``simulation`` ->
+``metrics``/``run_io``/``recording`` -> ``cli``.
+"""
+
+__version__ = "0.1.0"

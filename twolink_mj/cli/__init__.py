@@ -1,0 +1,1 @@
+"""The ``twolink`` command line: one module per subcommand, all registered in :mod:`.main`."""

@@ -1,0 +1,75 @@
+"""Entry point of ``twolink``: finds the subcommand modules in this package and dispatches.
+
+Each subcommand lives in its own module of :mod:`twolink_mj.cli` and defines ``COMMAND`` (its
+name), ``HELP``, ``ORDER``, ``add_arguments(parser)`` and ``run(args) -> int``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import pkgutil
+import sys
+from collections.abc import Sequence
+from types import ModuleType
+
+import twolink_mj
+from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError
+
+EXIT_USAGE = 2
+EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130
+
+
+def _commands() -> list[ModuleType]:
+    import twolink_mj.cli as pkg
+
+    mods = []
+    for info in pkgutil.iter_modules(pkg.__path__):
+        mod = importlib.import_module(f"{pkg.__name__}.{info.name}")
+        if hasattr(mod, "COMMAND") and hasattr(mod, "run"):
+            mods.append(mod)
+    return sorted(mods, key=lambda m: (getattr(m, "ORDER", 100), m.COMMAND))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``twolink`` parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="twolink",
+        description="MuJoCo testbed for MPC of the two-link arm of Guechi et al. (IC_ASET 2018).",
+    )
+    parser.add_argument("--version", action="version", version=twolink_mj.__version__)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for mod in _commands():
+        p = sub.add_parser(
+            mod.COMMAND, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
+        )
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``twolink``; returns the exit code (0 ok, 2 bad input, 3 diverged, 130 interrupted)."""
+    os.environ.setdefault("RERUN_ANALYTICS", "0")
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except SimulationDiverged as exc:
+        print(f"twolink {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_DIVERGED
+    except Interrupted as exc:
+        print(f"twolink {args.command}: {exc}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except TwolinkError as exc:
+        print(f"twolink {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"twolink {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,147 @@
+"""Argument groups shared by the subcommands: plant, maneuver, controller design, output."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+from pathlib import Path
+
+from twolink_mj.design import (
+    ZETA_PAPER,
+    JointDesign,
+    design_from_gains,
+    design_from_horizon,
+    design_from_spec,
+)
+from twolink_mj.dynamics import CORIOLIS_VARIANTS
+from twolink_mj.errors import ConfigError
+from twolink_mj.metrics import BAND_REFERENCES
+from twolink_mj.model import INTEGRATORS
+from twolink_mj.run_config import PAPER_DURATION, PAPER_Q0, PAPER_QD, PAPER_W0, RunConfig
+from twolink_mj.simulation import HOLDS
+
+_EXPR = re.compile(r"^[0-9eE.+\-*/() pi]+$")
+
+
+def number(text: str) -> float:
+    """A float, or an expression of numbers and ``pi`` such as ``pi/2`` or ``-3*pi/4``."""
+    s = text.strip()
+    try:
+        return float(s)
+    except ValueError:
+        pass
+    if not _EXPR.match(s) or "**" in s:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number or an expression of pi")
+    try:
+        value = eval(s.replace("pi", repr(math.pi)), {"__builtins__": {}}, {})  # noqa: S307
+    except Exception as exc:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number or an expression of pi") from exc
+    return float(value)
+
+
+def numbers(text: str) -> tuple[float, ...]:
+    """One value or two, comma-separated: ``4`` or ``4,8`` or ``pi/2,-pi/2``."""
+    parts = [p for p in text.split(",")]
+    if len(parts) not in (1, 2) or any(not p.strip() for p in parts):
+        raise argparse.ArgumentTypeError(f"{text!r}: give one value, or two separated by a comma")
+    return tuple(number(p) for p in parts)
+
+
+def _fmt(pair: tuple[float, float]) -> str:
+    return ",".join(f"{x:.6g}" for x in pair)
+
+
+def add_plant(parser: argparse.ArgumentParser) -> None:
+    """--model, --gravity, --timestep, --integrator."""
+    g = parser.add_argument_group("plant (defaults come from the MJCF)")
+    g.add_argument("--model", type=Path, default=None, help="MJCF file [default: models/twolink.xml]")
+    g.add_argument("--gravity", type=number, default=None, help="g [m/s^2], pointing down [default: MJCF, 9.81]")
+    g.add_argument("--timestep", type=number, default=None, help="physics timestep [s] [default: MJCF, 0.001]")
+    g.add_argument("--integrator", choices=sorted(INTEGRATORS), default=None, help="[default: MJCF, rk4]")
+
+
+def add_maneuver(parser: argparse.ArgumentParser) -> None:
+    """--q0, --qdot0, --qd, --duration."""
+    g = parser.add_argument_group("maneuver (pairs are comma-separated; write --q0=-1,1 if it starts with -)")
+    g.add_argument("--q0", type=numbers, default=PAPER_Q0, help=f"initial angles [rad] [default: {_fmt(PAPER_Q0)}]")
+    g.add_argument("--qdot0", type=numbers, default=(0.0, 0.0), help="initial rates [rad/s] [default: 0,0]")
+    g.add_argument("--qd", type=numbers, default=PAPER_QD, help=f"target angles θd [rad] [default: {_fmt(PAPER_QD)}]")
+    g.add_argument("--duration", type=number, default=PAPER_DURATION, help=f"simulated time [s] [default: {PAPER_DURATION:g}]")
+
+
+def add_design(parser: argparse.ArgumentParser) -> None:
+    """--w0/--zeta, or --h/--rho, or --gains, per joint."""
+    g = parser.add_argument_group(
+        "controller design: give (w0, zeta), or (h, rho), or gains; one value or two (per joint)"
+    )
+    g.add_argument("--w0", type=numbers, default=None, help=f"closed-loop natural frequency [rad/s] [default: {PAPER_W0:g}]")
+    g.add_argument("--zeta", type=numbers, default=None, help=f"closed-loop damping ratio, >= sqrt(2)/2 [default: {ZETA_PAPER:.6f}]")
+    g.add_argument("--h", type=numbers, default=None, help="prediction horizon h [s] (eq. 15)")
+    g.add_argument("--rho", type=numbers, default=None, help="velocity-error weight rho [s^2], >= 0 (eq. 15) [default with --h: 0]")
+    g.add_argument("--gains", type=numbers, nargs="+", metavar="K", default=None,
+                   help="gains directly: k1 k2 [k3], each one value or two (per joint) [1/s^2, 1/s, 1/s^2]")
+    g.add_argument("--coriolis", choices=CORIOLIS_VARIANTS, default="lagrangian",
+                   help="C vector in the controller: derived (lagrangian) or the paper's printed one [default: lagrangian]")
+    g.add_argument("--control-every", type=int, default=1, help="control period in physics steps, zero-order hold between [default: 1]")
+    g.add_argument("--hold", choices=HOLDS, default="torque",
+                   help="hold torque (digital controller) or v (linearizing torque at every integrator stage) [default: torque]")
+
+
+def add_run_extras(parser: argparse.ArgumentParser) -> None:
+    """--q-noise, --seed, --band, --band-reference."""
+    g = parser.add_argument_group("measurement and metrics")
+    g.add_argument("--q-noise", type=number, default=0.0, help="std of noise on measured angles [rad] [default: 0]")
+    g.add_argument("--seed", type=int, default=0, help="seed of all randomness in the run [default: 0]")
+    g.add_argument("--band", type=number, default=0.05, help="settling band, relative (0.05 = ±5 %%) [default: 0.05]")
+    g.add_argument("--band-reference", choices=BAND_REFERENCES, default="step",
+                   help="band relative to the step size |θd-θ0| or to the final value |θd| [default: step]")
+
+
+def _per_joint(values: tuple[float, ...] | None, default: float) -> tuple[float, float]:
+    if values is None:
+        return default, default
+    return (values[0], values[0]) if len(values) == 1 else (values[0], values[1])
+
+
+def joints_from_args(args: argparse.Namespace) -> tuple[JointDesign, JointDesign]:
+    """The two joint designs the arguments ask for.
+
+    Raises:
+        ConfigError: on a mix of design styles or a value out of range.
+    """
+    spec = args.w0 is not None or args.zeta is not None
+    horizon = args.h is not None or args.rho is not None
+    gains = args.gains is not None
+    if spec + horizon + gains > 1:
+        raise ConfigError("give the design one way: --w0/--zeta, or --h/--rho, or --gains")
+    if horizon:
+        if args.h is None:
+            raise ConfigError("--rho needs --h")
+        hs, rhos = _per_joint(args.h, 0.0), _per_joint(args.rho, 0.0)
+        return design_from_horizon(hs[0], rhos[0]), design_from_horizon(hs[1], rhos[1])
+    if gains:
+        if len(args.gains) not in (2, 3):
+            raise ConfigError(f"--gains takes k1 k2 [k3]; got {len(args.gains)} values")
+        ks = [_per_joint(k, 0.0) for k in args.gains]
+        k3 = ks[2] if len(ks) == 3 else (None, None)
+        return (
+            design_from_gains(ks[0][0], ks[1][0], k3[0]),
+            design_from_gains(ks[0][1], ks[1][1], k3[1]),
+        )
+    w0 = _per_joint(args.w0, PAPER_W0)
+    zeta = _per_joint(args.zeta, ZETA_PAPER)
+    return design_from_spec(w0[0], zeta[0]), design_from_spec(w0[1], zeta[1])
+
+
+def run_config_from_args(args: argparse.Namespace) -> RunConfig:
+    """A :class:`RunConfig` from the plant, maneuver, design and extras groups."""
+    return RunConfig(
+        joints=joints_from_args(args),
+        q0=args.q0, qdot0=args.qdot0, q_target=args.qd, duration=args.duration,
+        model_path=None if args.model is None else str(args.model),
+        gravity=args.gravity, timestep=args.timestep, integrator=args.integrator,
+        control_every=args.control_every, hold=args.hold, coriolis=args.coriolis,
+        q_noise_std=args.q_noise, seed=args.seed, band=args.band,
+        band_reference=args.band_reference,
+    )

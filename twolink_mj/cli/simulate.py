@@ -1,0 +1,117 @@
+"""``twolink simulate``: one closed-loop run of the paper's controller, written to a folder."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from twolink_mj.cli.options import (
+    add_design,
+    add_maneuver,
+    add_plant,
+    add_run_extras,
+    run_config_from_args,
+)
+from twolink_mj.errors import Interrupted, SimulationDiverged
+from twolink_mj.metrics import RunMetrics
+from twolink_mj.recording import write_recording
+from twolink_mj.run_config import RunConfig, metrics_of
+from twolink_mj.run_io import (
+    MANIFEST,
+    METRICS,
+    TRAJECTORY,
+    manifest,
+    output_lock,
+    prepare_output_dir,
+    save_trajectory,
+    write_json,
+)
+from twolink_mj.simulation import InitialState, Trajectory, simulate
+
+COMMAND = "simulate"
+ORDER = 10
+HELP = "run the closed loop and write trajectory.npz, metrics.json, manifest.json and run.rrd"
+DESCRIPTION = (
+    "Simulate the feedback-linearized one-step MPC of Guechi et al. on the MuJoCo arm. "
+    "Defaults are the paper's chosen design (w0 = 4 rad/s, zeta = sqrt(2)/2) and maneuver "
+    "(theta0 = (pi/2, -pi/2) -> thetad = (-pi/2, pi/2) over 3 s). Angles in rad, time in s."
+)
+RECORDING = "run.rrd"
+_PROGRESS_MIN_STEPS = 50_000
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The simulate command's options."""
+    parser.add_argument("--out", type=Path, default=Path("runs/simulate"), help="output folder [default: runs/simulate]")
+    add_plant(parser)
+    add_maneuver(parser)
+    add_design(parser)
+    add_run_extras(parser)
+
+
+def _progress(fraction: float) -> None:
+    print(f"\r  simulating: {100 * fraction:5.1f} %", end="", file=sys.stderr, flush=True)
+
+
+def save_outputs(
+    out: Path, config: RunConfig, traj: Trajectory, metrics: RunMetrics, status: str,
+    elapsed: float,
+) -> list[Path]:
+    """Write the run's files into ``out``; returns their paths."""
+    info = manifest(
+        config.as_dict(), status=status, rows=traj.n, wall_time_s=round(elapsed, 4),
+        files=[TRAJECTORY, METRICS, RECORDING],
+    )
+    return [
+        save_trajectory(out / TRAJECTORY, traj),
+        write_json(out / METRICS, metrics.as_dict()),
+        write_recording(out / RECORDING, traj),
+        write_json(out / MANIFEST, info),
+    ]
+
+
+def print_summary(metrics: RunMetrics) -> None:
+    """A short per-joint table on stdout."""
+    print(f"{'':8}{'settle [s]':>11}{'overshoot [rad]':>17}{'[%]':>7}"
+          f"{'tau min':>10}{'tau max':>10}{'final err':>11}")
+    for i, j in enumerate(metrics.joints, start=1):
+        print(f"joint {i}:{j.settling_time:11.3f}{j.overshoot:17.4f}{j.overshoot_pct:7.2f}"
+              f"{j.tau_min:10.2f}{j.tau_max:10.2f}{j.final_error:11.2e}")
+    print(f"(settling band ±{100 * metrics.joints[0].band:g} % of the "
+          f"{metrics.joints[0].band_reference} size)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate everything, then simulate and write the outputs."""
+    config = run_config_from_args(args)
+    model = config.load()
+    controller = config.controller(model)
+    out = prepare_output_dir(args.out)
+    n_steps = round(config.duration / model.opt.timestep)
+    progress = _progress if n_steps >= _PROGRESS_MIN_STEPS else None
+    with output_lock(out):
+        start = time.perf_counter()
+        status = "complete"
+        failure: Exception | None = None
+        try:
+            traj = simulate(
+                model, controller, InitialState(config.q0, config.qdot0),
+                duration=config.duration, control_every=config.control_every, hold=config.hold,
+                q_noise_std=config.q_noise_std, seed=config.seed, progress=progress,
+            )
+        except (SimulationDiverged, Interrupted) as exc:
+            traj, failure = exc.trajectory, exc
+            status = "diverged" if isinstance(exc, SimulationDiverged) else "interrupted"
+        if progress is not None:
+            print(file=sys.stderr)
+        elapsed = time.perf_counter() - start
+        metrics = metrics_of(config, traj)
+        paths = save_outputs(out, config, traj, metrics, status, elapsed)
+    print(f"simulated {traj.t[-1]:.3f} s ({traj.n} rows) in {elapsed:.3f} s: {status}")
+    print_summary(metrics)
+    print("wrote " + ", ".join(str(p) for p in paths))
+    if failure is not None:
+        raise failure
+    return 0

@@ -1,0 +1,42 @@
+"""The package's one exception family.
+
+Every error a user can cause derives from :class:`TwolinkError`, so the command line can turn it
+into a one-line message and a non-zero exit code without hiding programming errors.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class TwolinkError(Exception):
+    """Base class of every error raised on bad input or a failed run."""
+
+
+class ModelError(TwolinkError):
+    """The MJCF is missing, malformed, or not the planar two-hinge arm the controller assumes."""
+
+
+class ConfigError(TwolinkError, ValueError):
+    """A parameter is out of its valid range (the message names the value and the valid range)."""
+
+
+class SimulationDiverged(TwolinkError):
+    """MuJoCo flagged the state as unstable; ``trajectory`` holds every step recorded before it.
+
+    Attributes:
+        trajectory: the partial :class:`~twolink_mj.simulation.Trajectory` up to the last good
+            step.
+    """
+
+    def __init__(self, message: str, trajectory: Any) -> None:
+        super().__init__(message)
+        self.trajectory = trajectory
+
+
+class Interrupted(TwolinkError):
+    """The run was stopped by the user (SIGINT); ``trajectory`` holds what was computed."""
+
+    def __init__(self, message: str, trajectory: Any) -> None:
+        super().__init__(message)
+        self.trajectory = trajectory

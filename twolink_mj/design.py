@@ -117,8 +117,8 @@ def horizon_roots(w0: float, zeta: float) -> tuple[HorizonRoot, HorizonRoot]:
         d = 0.0
     if d < 0.0:
         raise ConfigError(
-            f"zeta = {zeta:.17g} makes the horizon h complex (4 zeta^2 - 2 = {d:.3g} < 0); "
-            f"eq. 21 has real roots only for zeta >= sqrt(2)/2 = {ZETA_PAPER:.17g}"
+            f"zeta = {zeta!r} makes the horizon h complex (4 zeta^2 - 2 = {d:.3g} < 0); "
+            f"eq. 21 has real roots only for zeta >= sqrt(2)/2 = {ZETA_PAPER!r}"
         )
     sd = math.sqrt(d)
     lo = HorizonRoot(

@@ -120,6 +120,9 @@ def joint_metrics(
     band = positive("band", band)
     if reference not in BAND_REFERENCES:
         raise ConfigError(f"band reference = {reference!r}; valid: {BAND_REFERENCES}")
+    if traj.n == 0:
+        nan = float("nan")
+        return JointMetrics(nan, band, reference, nan, nan, nan, nan, nan, nan, nan)
     y = traj.q[:, joint]
     target = float(traj.q_target[0, joint])
     start = float(y[0])
@@ -154,6 +157,6 @@ def run_metrics(
             joint_metrics(traj, 0, band=band, reference=reference),
             joint_metrics(traj, 1, band=band, reference=reference),
         ),
-        duration=float(traj.t[-1]),
+        duration=float(traj.t[-1]) if traj.n else 0.0,
         complete=traj.complete,
     )

@@ -44,20 +44,40 @@ def test_default_run_writes_every_output(tmp_path, capsys):
 
 def test_options_reach_the_run(tmp_path):
     out = tmp_path / "run"
-    args = ["simulate", "--out", str(out), "--w0", "4,8", "--q0", "0.3,0.2", "--qd=1.2,-0.8",
-            "--duration", "1.5", "--timestep", "0.002", "--hold", "synthetic"]
+    args = [
+        "simulate",
+        "--out",
+        str(out),
+        "--w0",
+        "4,8",
+        "--q0",
+        "0.3,0.2",
+        "--qd=1.2,-0.8",
+        "--duration",
+        "1.5",
+        "--timestep",
+        "0.002",
+        "--hold",
+        "synthetic",
+    ]
     assert main(args) == 0
     with np.load(out / "trajectory.npz") as z:
         q_lin, _, _ = sampled_data_response(
-            (design_from_spec(4.0), design_from_spec(8.0)), (1.2, -0.8), (0.3, 0.2), (0, 0),
-            dt=0.002, n_steps=750,
+            (design_from_spec(4.0), design_from_spec(8.0)),
+            (1.2, -0.8),
+            (0.3, 0.2),
+            (0, 0),
+            dt=0.002,
+            n_steps=750,
         )
         np.testing.assert_allclose(z["q"], q_lin, atol=1e-8)
 
 
 def test_pi_expressions_are_accepted(tmp_path):
-    assert main(["simulate", "--out", str(tmp_path / "r"), "--qd=-pi/4,pi/3", "--duration",
-                 "0.1"]) == 0
+    assert (
+        main(["simulate", "--out", str(tmp_path / "r"), "--qd=-pi/4,pi/3", "--duration", "0.1"])
+        == 0
+    )
     with np.load(tmp_path / "r" / "trajectory.npz") as z:
         np.testing.assert_allclose(z["q_target"][0], (-np.pi / 4, np.pi / 3))
 
@@ -71,7 +91,10 @@ BAD = """<mujoco><worldbody><body><joint type="hinge" axis="0 1 0"/>
     [
         (["--model", "{tmp}/missing.xml"], "MJCF file not found"),
         (["--model", "{tmp}/malformed.xml"], "could not load MJCF"),
-        (["--model", "{tmp}/onejoint.xml"], "expected a chain of 2 hinge joints (njnt=nq=nv=2); found njnt=1"),
+        (
+            ["--model", "{tmp}/onejoint.xml"],
+            "expected a chain of 2 hinge joints (njnt=nq=nv=2); found njnt=1",
+        ),
         (["--w0", "0"], "w0 = 0 must be > 0"),
         (["--w0", "4,-1"], "w0 = -1 must be > 0"),
         (["--zeta", "0.6"], "zeta = 0.6 makes the horizon h complex"),
@@ -125,8 +148,13 @@ def test_diverging_run_exits_3_and_keeps_its_rows(tmp_path, capsys):
 
 
 def test_module_entry_point_and_help(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "twolink_mj", "simulate", "--help"],
-                         capture_output=True, text=True, check=True, cwd=tmp_path)
+    res = subprocess.run(
+        [sys.executable, "-m", "twolink_mj", "simulate", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tmp_path,
+    )
     for unit in ("[rad]", "[rad/s]", "[s]", "[m/s^2]"):
         assert unit in res.stdout
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

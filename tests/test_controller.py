@@ -21,12 +21,17 @@ def test_float_path_equals_batched_inverse_dynamics(params, rng, variant):
     out = np.array([ctrl.control(*q[i], *qdot[i]) for i in range(len(q))])
     j1, j2 = ctrl.joints
     v = np.stack(
-        [j1.k3 * 0.4 - j1.k1 * q[:, 0] - j1.k2 * qdot[:, 0],
-         j2.k3 * -1.1 - j2.k1 * q[:, 1] - j2.k2 * qdot[:, 1]], -1,
+        [
+            j1.k3 * 0.4 - j1.k1 * q[:, 0] - j1.k2 * qdot[:, 0],
+            j2.k3 * -1.1 - j2.k1 * q[:, 1] - j2.k2 * qdot[:, 1],
+        ],
+        -1,
     )
     np.testing.assert_allclose(out[:, 2:], v, rtol=1e-14, atol=1e-12)
     tau = dynamics.inverse_dynamics(params, q, qdot, v, variant)
     np.testing.assert_allclose(out[:, :2], tau, rtol=1e-12, atol=1e-10)
+    torque_only = np.array([ctrl.linearizing_torque(*q[i], *qdot[i], *v[i]) for i in range(len(q))])
+    np.testing.assert_allclose(torque_only, tau, rtol=1e-12, atol=1e-10)
     # The linearized plant: M⁻¹(τ - C - G) = v.
     np.testing.assert_allclose(
         dynamics.forward_dynamics(params, q, qdot, out[:, :2], variant), v, atol=1e-9

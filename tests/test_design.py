@@ -35,8 +35,9 @@ def test_gains_minimize_the_one_step_cost(rng):
         v_law = k3 * target - k1 * theta - k2 * omega
         scale = 1 + abs(v_law)
         res = minimize_scalar(
-            lambda v: _cost(v, theta, omega, target, h, rho),
-            bracket=(v_law - scale, v_law + scale), tol=1e-14,
+            lambda v, x=(theta, omega, target, h, rho): _cost(v, *x),
+            bracket=(v_law - scale, v_law + scale),
+            tol=1e-14,
         )
         assert res.x == pytest.approx(v_law, rel=1e-6, abs=1e-6)
 
@@ -53,9 +54,7 @@ def test_designed_loop_has_the_requested_characteristic_polynomial(rng):
         assert d.rho >= 0 and d.h > 0
 
 
-@pytest.mark.parametrize(
-    ("w0", "h_printed"), [(1, 1.414), (4, 0.354), (8, 0.177), (9, 0.157)]
-)
+@pytest.mark.parametrize(("w0", "h_printed"), [(1, 1.414), (4, 0.354), (8, 0.177), (9, 0.157)])
 def test_paper_designs_have_rho_exactly_zero(w0, h_printed):
     d = design_from_spec(w0)
     assert round(d.h, 3) == h_printed

@@ -71,7 +71,8 @@ def test_printed_coriolis_agrees_when_rates_are_opposite(params, rng):
     np.testing.assert_allclose(
         dynamics.coriolis(params, q, qdot, "printed"),
         dynamics.coriolis(params, q, qdot, "lagrangian"),
-        rtol=0, atol=1e-12,
+        rtol=0,
+        atol=1e-12,
     )
 
 

@@ -20,9 +20,20 @@ def _trajectory(q0, qd, w0=4.0, duration=6.0, dt=1e-4):
     t = np.arange(round(duration / dt) + 1) * dt
     q, qdot = continuous_response(joints, qd, q0, (0, 0), t)
     z = np.zeros_like(q)
-    return Trajectory(t=t, q=q, qdot=qdot, v=z, tau=np.sin(q), tau_applied=np.sin(q),
-                      q_target=np.tile(qd, (len(t), 1)), elbow=z, tip=z, q_linear=q,
-                      qdot_linear=qdot, timestep=dt)
+    return Trajectory(
+        t=t,
+        q=q,
+        qdot=qdot,
+        v=z,
+        tau=np.sin(q),
+        tau_applied=np.sin(q),
+        q_target=np.tile(qd, (len(t), 1)),
+        elbow=z,
+        tip=z,
+        q_linear=q,
+        qdot_linear=qdot,
+        timestep=dt,
+    )
 
 
 def test_overshoot_is_the_closed_form_percentage():
@@ -42,7 +53,9 @@ def test_settling_time_against_the_envelope_crossing():
     wd = w0 * math.sqrt(1 - z * z)
 
     def err(t):
-        return math.exp(-z * w0 * t) * (math.cos(wd * t) + z / math.sqrt(1 - z * z) * math.sin(wd * t))
+        return math.exp(-z * w0 * t) * (
+            math.cos(wd * t) + z / math.sqrt(1 - z * z) * math.sin(wd * t)
+        )
 
     # The overshoot (4.3 %) stays inside the ±5 % band, so the response settles when it first
     # enters the band on its way up: the root of err(t) = 0.05.
@@ -66,7 +79,9 @@ def test_iae_final_error_and_torque_range():
     # ∫|e| for a unit step of the ζ = √2/2, w0 = 4 loop, by direct quadrature on the samples.
     assert m.iae == pytest.approx(np.trapezoid(np.abs(1 - traj.q[:, 1]), traj.t), rel=1e-12)
     assert abs(m.final_error) < 1e-6
-    assert m.tau_min == pytest.approx(0.0) and m.tau_max == pytest.approx(np.sin(traj.q[:, 1]).max())
+    assert m.tau_min == pytest.approx(0.0) and m.tau_max == pytest.approx(
+        np.sin(traj.q[:, 1]).max()
+    )
 
 
 def test_unsettled_run_reports_nan():

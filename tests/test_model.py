@@ -69,15 +69,29 @@ MOTORS = '<motor joint="j1"/><motor joint="j2"/>'
 @pytest.mark.parametrize(
     ("xml", "match"),
     [
-        (_xml(ARM.format(extra='<body pos="0 0 1"><joint type="hinge" axis="0 1 0"/>'
-                         '<geom size="0.1"/></body>'), MOTORS), r"2 hinge joints.*njnt=3"),
+        (
+            _xml(
+                ARM.format(
+                    extra='<body pos="0 0 1"><joint type="hinge" axis="0 1 0"/>'
+                    '<geom size="0.1"/></body>'
+                ),
+                MOTORS,
+            ),
+            r"2 hinge joints.*njnt=3",
+        ),
         (_xml(ARM.format(extra=""), '<motor joint="j1"/>'), r"2 actuators.*nu=1"),
-        (_xml(ARM.format(extra="").replace('axis="0 1 0"', 'axis="0 0 1"', 1), MOTORS),
-         r"hinge axes must be \+y"),
-        (_xml(ARM.format(extra="").replace('type="hinge"', 'type="slide"', 1), MOTORS),
-         r"must be hinges.*SLIDE"),
-        (_xml(ARM.format(extra="").replace('pos="0 0 1" mass', 'pos="0 0 0.5" mass', 1), MOTORS),
-         r"point mass must sit at the elbow"),
+        (
+            _xml(ARM.format(extra="").replace('axis="0 1 0"', 'axis="0 0 1"', 1), MOTORS),
+            r"hinge axes must be \+y",
+        ),
+        (
+            _xml(ARM.format(extra="").replace('type="hinge"', 'type="slide"', 1), MOTORS),
+            r"must be hinges.*SLIDE",
+        ),
+        (
+            _xml(ARM.format(extra="").replace('pos="0 0 1" mass', 'pos="0 0 0.5" mass', 1), MOTORS),
+            r"point mass must sit at the elbow",
+        ),
     ],
 )
 def test_other_models_are_refused_with_what_was_found(tmp_path, xml, match):

@@ -28,8 +28,9 @@ def _paper_controller(params, coriolis="lagrangian", w0=(4.0, 4.0), qd=PAPER_QD)
 
 
 def test_synthetic_hold_matches_exact_sampled_data_solution(model, params):
-    traj = simulate(model, _paper_controller(params), InitialState(PAPER_Q0), duration=3.0,
-                    hold="synthetic")
+    traj = simulate(
+        model, _paper_controller(params), InitialState(PAPER_Q0), duration=3.0, hold="synthetic"
+    )
     assert traj.n == 3001
     # q_linear is the exact discrete-time solution of the linearized digital loop.
     assert np.abs(traj.q - traj.q_linear).max() <= 1e-8
@@ -58,8 +59,9 @@ def test_digital_loop_is_within_the_hold_error_of_the_continuous_loop(params, ho
     errors = {}
     for dt in (0.002, 0.001):
         m = load_model(timestep=dt)
-        traj = simulate(m, _paper_controller(params), InitialState(PAPER_Q0), duration=3.0,
-                        hold=hold)
+        traj = simulate(
+            m, _paper_controller(params), InitialState(PAPER_Q0), duration=3.0, hold=hold
+        )
         joints = (design_from_spec(4.0),) * 2
         q_cont, _ = continuous_response(joints, PAPER_QD, PAPER_Q0, (0, 0), traj.t)
         errors[dt] = np.abs(traj.q - q_cont).max()
@@ -82,10 +84,16 @@ def test_continuous_reference_is_the_second_order_step_response():
 
 def test_asymmetric_maneuver_separates_the_coriolis_variants(model, params):
     start = InitialState(ASYM_Q0)
-    derived = simulate(model, _paper_controller(params, qd=ASYM_QD), start, duration=3.0,
-                       hold="synthetic")
-    printed = simulate(model, _paper_controller(params, "printed", qd=ASYM_QD), start,
-                       duration=3.0, hold="synthetic")
+    derived = simulate(
+        model, _paper_controller(params, qd=ASYM_QD), start, duration=3.0, hold="synthetic"
+    )
+    printed = simulate(
+        model,
+        _paper_controller(params, "printed", qd=ASYM_QD),
+        start,
+        duration=3.0,
+        hold="synthetic",
+    )
     assert np.abs(derived.q - derived.q_linear).max() <= 1e-8
     assert np.abs(printed.q - printed.q_linear).max() > 1e-3
 
@@ -93,8 +101,9 @@ def test_asymmetric_maneuver_separates_the_coriolis_variants(model, params):
 def test_paper_maneuver_hides_the_coriolis_error(model, params):
     start = InitialState(PAPER_Q0)
     derived = simulate(model, _paper_controller(params), start, duration=3.0, hold="synthetic")
-    printed = simulate(model, _paper_controller(params, "printed"), start, duration=3.0,
-                       hold="synthetic")
+    printed = simulate(
+        model, _paper_controller(params, "printed"), start, duration=3.0, hold="synthetic"
+    )
     np.testing.assert_allclose(derived.qdot[:, 1], -derived.qdot[:, 0], atol=1e-9)
     assert np.abs(printed.q - derived.q).max() <= 1e-8
 
@@ -106,8 +115,14 @@ def test_per_joint_designs_stay_linear(model, params):
 
 
 def test_control_period_of_several_steps_matches_its_linear_loop(model, params):
-    traj = simulate(model, _paper_controller(params), InitialState(PAPER_Q0), duration=3.0,
-                    hold="synthetic", control_every=10)
+    traj = simulate(
+        model,
+        _paper_controller(params),
+        InitialState(PAPER_Q0),
+        duration=3.0,
+        hold="synthetic",
+        control_every=10,
+    )
     assert np.abs(traj.q - traj.q_linear).max() <= 1e-8
     # Held between control instants.
     assert np.all(traj.v[1:10] == traj.v[0]) and np.any(traj.v[10] != traj.v[0])
@@ -121,8 +136,11 @@ def test_recorded_torques_are_what_mujoco_applied(model, params):
     data.qvel[:] = traj.qdot[500]
     data.ctrl[:] = traj.tau[500]
     mujoco.mj_forward(model, data)
-    np.testing.assert_allclose(data.qacc, dynamics.forward_dynamics(
-        params, traj.q[500], traj.qdot[500], traj.tau[500]), atol=1e-8)
+    np.testing.assert_allclose(
+        data.qacc,
+        dynamics.forward_dynamics(params, traj.q[500], traj.qdot[500], traj.tau[500]),
+        atol=1e-8,
+    )
 
 
 def test_tip_and_elbow_follow_forward_kinematics(model, params):
@@ -135,8 +153,9 @@ def test_tip_and_elbow_follow_forward_kinematics(model, params):
 
 def test_huge_state_stops_the_run_and_keeps_what_was_recorded(model, params):
     with pytest.raises(SimulationDiverged, match="kept the") as info:
-        simulate(model, _paper_controller(params), InitialState((0.1, 0.2), (1e11, 0.0)),
-                 duration=1.0)
+        simulate(
+            model, _paper_controller(params), InitialState((0.1, 0.2), (1e11, 0.0)), duration=1.0
+        )
     assert info.value.trajectory.n < 1001
     assert not info.value.trajectory.complete
 
@@ -158,8 +177,7 @@ class _NanAfter:
 
 def test_nan_control_stops_the_run(model, params):
     with pytest.raises(SimulationDiverged) as info:
-        simulate(model, _NanAfter(_paper_controller(params)), InitialState(PAPER_Q0),
-                 duration=1.0)
+        simulate(model, _NanAfter(_paper_controller(params)), InitialState(PAPER_Q0), duration=1.0)
     assert info.value.trajectory.n == 100
 
 
@@ -181,8 +199,17 @@ def test_bad_run_parameters(model, params, kwargs, match):
 
 
 def test_measurement_noise_is_seeded(model, params):
-    runs = [simulate(model, _paper_controller(params), InitialState(PAPER_Q0), duration=0.2,
-                     q_noise_std=1e-3, seed=s) for s in (1, 1, 2)]
+    runs = [
+        simulate(
+            model,
+            _paper_controller(params),
+            InitialState(PAPER_Q0),
+            duration=0.2,
+            q_noise_std=1e-3,
+            seed=s,
+        )
+        for s in (1, 1, 2)
+    ]
     np.testing.assert_array_equal(runs[0].q, runs[1].q)
     assert np.abs(runs[0].q - runs[2].q).max() > 0
 

@@ -3,15 +3,18 @@
     v = k3 θd - k1 θ - k2 θ̇          (per joint, eq. 15)
     τ = M(θ) v + C(θ, θ̇) + G(θ)      (eq. 8)
 
-The simulation loop calls controllers once per control period on plain floats: a numpy
-round-trip per step would cost as much as the physics step itself. The float path here is
-tested against the batched functions in :mod:`twolink_mj.dynamics`.
+The simulation loop calls a controller once per control period on plain floats: a numpy
+round-trip per step would cost as much as the physics step itself, and so would a method that
+reads a dozen attributes. ``control`` and ``linearizing_torque`` are therefore closures over
+the constants, built once in ``__post_init__``; they are tested against the batched functions
+of :mod:`twolink_mj.dynamics`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Protocol
 
 from twolink_mj.design import JointDesign
@@ -20,27 +23,106 @@ from twolink_mj.errors import ConfigError
 from twolink_mj.model import ArmParams
 from twolink_mj.validate import pair
 
+ControlFn = Callable[[float, float, float, float], tuple[float, float, float, float]]
+TorqueFn = Callable[[float, float, float, float, float, float], tuple[float, float]]
+
 
 class Controller(Protocol):
     """What the simulation loop needs from a controller.
 
-    ``control`` maps the measured state to (τ1, τ2, v1, v2): the torques to apply [N m] and the
-    synthetic (outer-loop) accelerations [rad/s^2] they were built from (NaN where a controller
-    has none). ``linearizing_torque`` turns a held v into the torque at another state; it is
-    used only when the hold is on v rather than on τ.
+    Attributes:
+        params: the controller's nominal arm model.
+        control: (q1, q2, q̇1, q̇2) -> (τ1, τ2, v1, v2): the torques to apply [N m] and the
+            synthetic accelerations [rad/s^2] they were built from (NaN where a controller has
+            none), for angles [rad] and rates [rad/s]. A method or a callable attribute.
+        linearizing_torque: (q1, q2, q̇1, q̇2, v1, v2) -> (τ1, τ2) = M v + C + G [N m]; used
+            only when the hold is on v rather than on τ.
     """
 
-    params: ArmParams
-
-    def control(self, q1: float, q2: float, w1: float, w2: float) -> tuple[float, float, float, float]:
-        """Torques and synthetic controls for the measured state (angles [rad], rates [rad/s])."""
+    @property
+    def params(self) -> ArmParams:
+        """The controller's nominal arm model."""
         ...
 
-    def linearizing_torque(
-        self, q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
+    @property
+    def control(self) -> ControlFn:
+        """The control law on floats."""
+        ...
+
+    @property
+    def linearizing_torque(self) -> TorqueFn:
+        """τ = M v + C + G on floats."""
+        ...
+
+
+def _torque_fn(p: ArmParams, printed: bool) -> TorqueFn:
+    """τ = M(q) v + C(q, q̇) + G(q) on floats, for the derived or the printed C."""
+    a = (p.m1 + p.m2) * p.l1**2 + p.m2 * p.l2**2
+    b = p.m2 * p.l1 * p.l2
+    d4 = p.m2 * p.l2**2
+    g1 = (p.m1 + p.m2) * p.g * p.l1
+    g2 = p.m2 * p.g * p.l2
+    cos, sin = math.cos, math.sin
+
+    def torque(
+        q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
     ) -> tuple[float, float]:
-        """τ = M v + C + G at the given state [N m]."""
-        ...
+        bc = b * cos(q2)
+        h = b * sin(q2)
+        if printed:
+            c_1 = -h * (2.0 * w1 * w2 + w1 * w1)
+            c_2 = -h * w1 * w2
+        else:
+            c_1 = -h * (2.0 * w1 * w2 + w2 * w2)
+            c_2 = h * w1 * w1
+        g_2 = -g2 * sin(q1 + q2)
+        m12 = d4 + bc
+        return (
+            (a + 2.0 * bc) * v1 + m12 * v2 + c_1 - g1 * sin(q1) + g_2,
+            m12 * v1 + d4 * v2 + c_2 + g_2,
+        )
+
+    return torque
+
+
+def _control_fn(
+    p: ArmParams,
+    joints: tuple[JointDesign, JointDesign],
+    target: tuple[float, float],
+    printed: bool,
+) -> ControlFn:
+    """Eq. 15 then eq. 8 in one closure; the body of ``_torque_fn`` inlined for speed."""
+    a = (p.m1 + p.m2) * p.l1**2 + p.m2 * p.l2**2
+    b = p.m2 * p.l1 * p.l2
+    d4 = p.m2 * p.l2**2
+    g1 = (p.m1 + p.m2) * p.g * p.l1
+    g2 = p.m2 * p.g * p.l2
+    j1, j2 = joints
+    k1a, k2a, r1 = j1.k1, j1.k2, j1.k3 * target[0]
+    k1b, k2b, r2 = j2.k1, j2.k2, j2.k3 * target[1]
+    cos, sin = math.cos, math.sin
+
+    def control(q1: float, q2: float, w1: float, w2: float) -> tuple[float, float, float, float]:
+        v1 = r1 - k1a * q1 - k2a * w1
+        v2 = r2 - k1b * q2 - k2b * w2
+        bc = b * cos(q2)
+        h = b * sin(q2)
+        if printed:
+            c_1 = -h * (2.0 * w1 * w2 + w1 * w1)
+            c_2 = -h * w1 * w2
+        else:
+            c_1 = -h * (2.0 * w1 * w2 + w2 * w2)
+            c_2 = h * w1 * w1
+        g_2 = -g2 * sin(q1 + q2)
+        m12 = d4 + bc
+        return (
+            (a + 2.0 * bc) * v1 + m12 * v2 + c_1 - g1 * sin(q1) + g_2,
+            m12 * v1 + d4 * v2 + c_2 + g_2,
+            v1,
+            v2,
+        )
+
+    return control
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,19 +134,16 @@ class FeedbackLinearizedMPC:
         joints: the tuned design of joint 1 and of joint 2.
         q_target: desired joint angles θd [rad], (2,).
         coriolis: which C vector the linearization uses (``"lagrangian"`` or ``"printed"``).
+        control: the control law on floats (see :class:`Controller`).
+        linearizing_torque: τ = M v + C + G on floats (see :class:`Controller`).
     """
 
     params: ArmParams
     joints: tuple[JointDesign, JointDesign]
     q_target: tuple[float, float]
     coriolis: CoriolisVariant = "lagrangian"
-    # Constants of the float path, derived from params in __post_init__.
-    _a: float = dataclasses.field(init=False, repr=False, compare=False)
-    _b: float = dataclasses.field(init=False, repr=False, compare=False)
-    _d4: float = dataclasses.field(init=False, repr=False, compare=False)
-    _g1: float = dataclasses.field(init=False, repr=False, compare=False)
-    _g2: float = dataclasses.field(init=False, repr=False, compare=False)
-    _printed: bool = dataclasses.field(init=False, repr=False, compare=False)
+    control: ControlFn = dataclasses.field(init=False, repr=False, compare=False)
+    linearizing_torque: TorqueFn = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if len(self.joints) != 2:
@@ -72,46 +151,12 @@ class FeedbackLinearizedMPC:
         object.__setattr__(self, "q_target", pair("q_target", self.q_target))
         if self.coriolis not in CORIOLIS_VARIANTS:
             raise ConfigError(f"coriolis = {self.coriolis!r}; valid: {CORIOLIS_VARIANTS}")
-        p = self.params
-        object.__setattr__(self, "_a", (p.m1 + p.m2) * p.l1**2 + p.m2 * p.l2**2)
-        object.__setattr__(self, "_b", p.m2 * p.l1 * p.l2)
-        object.__setattr__(self, "_d4", p.m2 * p.l2**2)
-        object.__setattr__(self, "_g1", (p.m1 + p.m2) * p.g * p.l1)
-        object.__setattr__(self, "_g2", p.m2 * p.g * p.l2)
-        object.__setattr__(self, "_printed", self.coriolis == "printed")
+        printed = self.coriolis == "printed"
+        object.__setattr__(
+            self, "control", _control_fn(self.params, self.joints, self.q_target, printed)
+        )
+        object.__setattr__(self, "linearizing_torque", _torque_fn(self.params, printed))
 
     def synthetic(self, q1: float, q2: float, w1: float, w2: float) -> tuple[float, float]:
         """Eq. 15 on each joint: v [rad/s^2] for angles [rad] and rates [rad/s]."""
-        j1, j2 = self.joints
-        d1, d2 = self.q_target
-        return (
-            j1.k3 * d1 - j1.k1 * q1 - j1.k2 * w1,
-            j2.k3 * d2 - j2.k1 * q2 - j2.k2 * w2,
-        )
-
-    def linearizing_torque(
-        self, q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
-    ) -> tuple[float, float]:
-        """Eq. 8: τ = M(q) v + C(q, q̇) + G(q) [N m]."""
-        c2 = math.cos(q2)
-        bc = self._b * c2
-        d4 = self._d4
-        h = self._b * math.sin(q2)
-        if self._printed:
-            c_1 = -h * (2.0 * w1 * w2 + w1 * w1)
-            c_2 = -h * w1 * w2
-        else:
-            c_1 = -h * (2.0 * w1 * w2 + w2 * w2)
-            c_2 = h * w1 * w1
-        s12 = math.sin(q1 + q2)
-        g_2 = -self._g2 * s12
-        g_1 = -self._g1 * math.sin(q1) + g_2
-        tau1 = (self._a + 2.0 * bc) * v1 + (d4 + bc) * v2 + c_1 + g_1
-        tau2 = (d4 + bc) * v1 + d4 * v2 + c_2 + g_2
-        return tau1, tau2
-
-    def control(self, q1: float, q2: float, w1: float, w2: float) -> tuple[float, float, float, float]:
-        """Torques [N m] and synthetic controls [rad/s^2] for the measured state."""
-        v1, v2 = self.synthetic(q1, q2, w1, w2)
-        tau1, tau2 = self.linearizing_torque(q1, q2, w1, w2, v1, v2)
-        return tau1, tau2, v1, v2
+        return self.control(q1, q2, w1, w2)[2:]

@@ -147,7 +147,8 @@ def design_from_gains(k1: float, k2: float, k3: float | None = None) -> JointDes
     k1 = positive("k1", k1)
     k2 = positive("k2", k2)
     k3 = k1 if k3 is None else finite("k3", k3)
-    # Invert eq. 15: h² + 4ρ = 2/k1 and k2 = (h² + 2/k1) / (h · 2/k1)  =>  h² - k2 (2/k1) h + 2/k1 = 0.
+    # Invert eq. 15: h² + 4ρ = 2/k1 and k2 = (h² + 2/k1) / (h · 2/k1),
+    # so h² - k2 (2/k1) h + 2/k1 = 0.
     s = 2.0 / k1
     disc = (k2 * s) ** 2 - 4.0 * s
     h = rho = math.nan

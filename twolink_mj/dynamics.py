@@ -137,7 +137,8 @@ def forward_dynamics(
 ) -> Array:
     """Joint accelerations q̈ = M⁻¹ (τ - C - G) [rad/s^2], (..., 2)."""
     rhs = np.asarray(tau, dtype=float) - coriolis(p, q, qdot, variant) - gravity(p, q)
-    return np.linalg.solve(mass_matrix(p, q), rhs[..., None])[..., 0]
+    acc = np.linalg.solve(mass_matrix(p, q), rhs[..., None])[..., 0]
+    return np.asarray(acc, dtype=np.float64)
 
 
 def energy(p: ArmParams, q: ArrayLike, qdot: ArrayLike) -> Array:

@@ -20,6 +20,18 @@ from twolink_mj.design import JointDesign
 Array = NDArray[np.float64]
 
 
+def _powers(a: Array, n: int) -> Array:
+    """A^0 ... A^(n-1) of a 2x2 matrix by repeated doubling, (n, 2, 2)."""
+    out = np.empty((max(n, 1), 2, 2))
+    out[0] = np.eye(2)
+    m, am = 1, a.copy()
+    while m < n:
+        k = min(m, n - m)
+        out[m : m + k] = out[:k] @ am
+        m, am = m + k, am @ am
+    return out[:n]
+
+
 def sampled_data_response(
     joints: tuple[JointDesign, JointDesign],
     q_target: tuple[float, float],
@@ -31,6 +43,11 @@ def sampled_data_response(
     control_every: int = 1,
 ) -> tuple[Array, Array, Array]:
     """The digital one-step MPC loop on exact double integrators.
+
+    Between control instants (period T = control_every x dt) v is held and the double
+    integrator is integrated exactly; at the instants the state obeys z_{j+1} - z* =
+    A (z_j - z*) with A = [[1 - k1 T²/2, T - k2 T²/2], [-k1 T, 1 - k2 T]], evaluated here by
+    matrix powers rather than a Python loop (this runs after every simulation).
 
     Args:
         joints: design of each joint.
@@ -44,21 +61,28 @@ def sampled_data_response(
     Returns:
         (q [rad], qdot [rad/s], v [rad/s^2]), each (n_steps + 1, 2).
     """
-    out = np.empty((n_steps + 1, 6))
-    for j, design in enumerate(joints):
-        k1, k2, k3 = design.k1, design.k2, design.k3
-        ref = k3 * float(q_target[j])
-        q, w = float(q0[j]), float(qdot0[j])
-        half_dt2 = 0.5 * dt * dt
-        v = 0.0
-        col = out[:, (j, j + 2, j + 4)]
-        for k in range(n_steps + 1):
-            if k % control_every == 0:
-                v = ref - k1 * q - k2 * w
-            col[k] = (q, w, v)
-            q, w = q + dt * w + half_dt2 * v, w + dt * v
-        out[:, (j, j + 2, j + 4)] = col
-    return out[:, 0:2], out[:, 2:4], out[:, 4:6]
+    n = n_steps + 1
+    period = control_every * dt
+    n_instants = (n - 1) // control_every + 1
+    k = np.arange(n)
+    instant, offset = k // control_every, (k % control_every) * dt
+    q, w, v = (np.empty((n, 2)) for _ in range(3))
+    for j, d in enumerate(joints):
+        rest = d.k3 * float(q_target[j]) / d.k1
+        a = np.array(
+            [
+                [1.0 - 0.5 * d.k1 * period**2, period - 0.5 * d.k2 * period**2],
+                [-d.k1 * period, 1.0 - d.k2 * period],
+            ]
+        )
+        e = _powers(a, n_instants) @ np.array([float(q0[j]) - rest, float(qdot0[j])])
+        qj, wj = e[:, 0] + rest, e[:, 1]
+        vj = d.k3 * float(q_target[j]) - d.k1 * qj - d.k2 * wj
+        qi, wi, vi = qj[instant], wj[instant], vj[instant]
+        q[:, j] = qi + offset * wi + 0.5 * offset**2 * vi
+        w[:, j] = wi + offset * vi
+        v[:, j] = vi
+    return q, w, v
 
 
 def second_order_response(

@@ -64,9 +64,7 @@ class ArmParams:
         l1 = float(np.linalg.norm(model.body_pos[b2]))
         l2 = float(np.linalg.norm(model.body_ipos[b2]))
         g = float(-model.opt.gravity[2])
-        return cls(
-            m1=float(model.body_mass[b1]), m2=float(model.body_mass[b2]), l1=l1, l2=l2, g=g
-        )
+        return cls(m1=float(model.body_mass[b1]), m2=float(model.body_mass[b2]), l1=l1, l2=l2, g=g)
 
 
 def _arm_bodies(model: mujoco.MjModel) -> tuple[int, int]:
@@ -100,12 +98,16 @@ def check_arm(model: mujoco.MjModel) -> None:
     if model.nbody != 3:
         raise ModelError(f"expected world + 2 link bodies; found {model.nbody} bodies")
     axes = model.jnt_axis
-    if not (np.allclose(axes[0], [0, 1, 0], atol=_TOL) and np.allclose(axes[1], [0, 1, 0], atol=_TOL)):
+    if not (
+        np.allclose(axes[0], [0, 1, 0], atol=_TOL) and np.allclose(axes[1], [0, 1, 0], atol=_TOL)
+    ):
         raise ModelError(f"both hinge axes must be +y (planar x-z arm); found {axes.tolist()}")
     for b, label in ((b1, "link 1"), (b2, "link 2")):
         if not np.allclose(model.body_quat[b], [1, 0, 0, 0], atol=_TOL):
             raise ModelError(f"{label} body must not be rotated; found quat {model.body_quat[b]}")
-        if not np.allclose(model.jnt_pos[int(np.flatnonzero(model.jnt_bodyid == b)[0])], 0, atol=_TOL):
+        if not np.allclose(
+            model.jnt_pos[int(np.flatnonzero(model.jnt_bodyid == b)[0])], 0, atol=_TOL
+        ):
             raise ModelError(f"{label} joint must sit at its body origin")
     if not np.allclose(model.body_pos[b1], 0, atol=_TOL):
         raise ModelError(f"the shoulder must be at the origin; found {model.body_pos[b1].tolist()}")
@@ -123,9 +125,7 @@ def check_arm(model: mujoco.MjModel) -> None:
     if model.nu != 2:
         raise ModelError(f"expected 2 actuators (one per joint); found nu={model.nu}")
     targets = sorted(int(j) for j in model.actuator_trnid[:, 0])
-    if targets != [0, 1] or any(
-        t != mujoco.mjtTrn.mjTRN_JOINT for t in model.actuator_trntype
-    ):
+    if targets != [0, 1] or any(t != mujoco.mjtTrn.mjTRN_JOINT for t in model.actuator_trntype):
         raise ModelError(f"each joint must have one joint actuator; found targets {targets}")
     for i in range(2):
         if int(model.actuator_trnid[i, 0]) != i:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
@@ -96,7 +97,9 @@ class RunConfig:
     def load(self) -> mujoco.MjModel:
         """The plant for this run (MJCF with this run's overrides), checked."""
         return load_model(
-            self.model_path, gravity=self.gravity, timestep=self.timestep,
+            self.model_path,
+            gravity=self.gravity,
+            timestep=self.timestep,
             integrator=self.integrator,
         )
 
@@ -135,7 +138,9 @@ class RunResult:
     metrics: RunMetrics
 
 
-def execute(config: RunConfig, *, progress=None) -> RunResult:  # type: ignore[no-untyped-def]
+def execute(
+    config: RunConfig, *, progress: Callable[[float], None] | None = None
+) -> RunResult:
     """Load the plant, build the controller from it, and run the closed loop.
 
     Raises:
@@ -144,9 +149,15 @@ def execute(config: RunConfig, *, progress=None) -> RunResult:  # type: ignore[n
     model = config.load()
     controller = config.controller(model)
     traj = simulate(
-        model, controller, InitialState(config.q0, config.qdot0), duration=config.duration,
-        control_every=config.control_every, hold=config.hold, q_noise_std=config.q_noise_std,
-        seed=config.seed, progress=progress,
+        model,
+        controller,
+        InitialState(config.q0, config.qdot0),
+        duration=config.duration,
+        control_every=config.control_every,
+        hold=config.hold,
+        q_noise_std=config.q_noise_std,
+        seed=config.seed,
+        progress=progress,
     )
     return RunResult(config, model, traj, metrics_of(config, traj))
 

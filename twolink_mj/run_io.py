@@ -45,7 +45,8 @@ def prepare_output_dir(path: str | Path) -> Path:
     except OSError as exc:
         reason = exc.strerror or str(exc)
         raise ConfigError(
-            f"output dir {str(out)!r} cannot be written ({reason}); pass --out with a writable folder"
+            f"output dir {str(out)!r} cannot be written ({reason}); "
+            "pass --out with a writable folder"
         ) from exc
     return out
 
@@ -130,7 +131,10 @@ def write_json(path: Path, obj: Any) -> Path:
         raise TypeError(f"cannot serialise {type(o).__name__}")
 
     text = json.dumps(_nan_to_none(obj), indent=2, default=default, allow_nan=False) + "\n"
-    return atomic_write(path, lambda p: p.write_text(text))
+    def write(tmp: Path) -> None:
+        tmp.write_text(text)
+
+    return atomic_write(path, write)
 
 
 def _nan_to_none(obj: Any) -> Any:
@@ -148,9 +152,13 @@ def save_trajectory(path: Path, traj: Trajectory) -> Path:
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
+            arrays: dict[str, Any] = dict(traj.arrays())
             np.savez(
-                fh, **traj.arrays(), timestep=traj.timestep,
-                control_every=traj.control_every, complete=traj.complete,
+                fh,
+                **arrays,
+                timestep=traj.timestep,
+                control_every=traj.control_every,
+                complete=traj.complete,
             )
 
     return atomic_write(path, write)

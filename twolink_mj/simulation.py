@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from twolink_mj.controller import Controller, FeedbackLinearizedMPC
+from twolink_mj.controller import ControlFn, Controller, FeedbackLinearizedMPC
 from twolink_mj.dynamics import forward_kinematics
 from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
 from twolink_mj.linear_reference import sampled_data_response
@@ -99,7 +99,11 @@ class Trajectory:
 
     @classmethod
     def from_arrays(
-        cls, arrays: dict[str, Array], *, timestep: float, control_every: int = 1,
+        cls,
+        arrays: dict[str, Array],
+        *,
+        timestep: float,
+        control_every: int = 1,
         complete: bool = True,
     ) -> Trajectory:
         """Rebuild a trajectory from :meth:`arrays` output (e.g. a loaded ``trajectory.npz``)."""
@@ -108,7 +112,9 @@ class Trajectory:
             raise ConfigError(f"trajectory is missing arrays {missing}")
         return cls(
             **{k: np.asarray(arrays[k], dtype=float) for k in cls.ARRAYS},
-            timestep=timestep, control_every=control_every, complete=complete,
+            timestep=timestep,
+            control_every=control_every,
+            complete=complete,
         )
 
 
@@ -181,29 +187,22 @@ def simulate(
         else None
     )
     rows: list[tuple[float, ...]] = []
-    failure: str | None = None
-    interrupted = False
+    control = controller.control
+    if noise is not None:
+        control = _with_noise(control, noise, control_every)
     previous_cb = mujoco.get_mjcb_control()
-    held_v = [0.0, 0.0]
     if hold == "synthetic":
-        torque_at = controller.linearizing_torque
-
-        def stage_control(_m: mujoco.MjModel, d: mujoco.MjData) -> None:
-            q1, q2 = d.qpos.tolist()
-            w1, w2 = d.qvel.tolist()
-            d.ctrl[:] = torque_at(q1, q2, w1, w2, held_v[0], held_v[1])
-
-        mujoco.set_mjcb_control(stage_control)
+        control = _holding_v(model, controller, control)
     try:
         with captured_warnings() as caught:
             failure, interrupted = _loop(
-                model, data, controller, rows, caught, noise, n_steps, control_every,
-                hold == "synthetic", held_v, progress,
+                model, data, control, rows, caught, n_steps, control_every, progress
             )
     finally:
-        if hold == "synthetic":
-            mujoco.set_mjcb_control(previous_cb)
-    traj = _assemble(rows, model, controller, initial, control_every, complete=not (failure or interrupted))
+        mujoco.set_mjcb_control(previous_cb)
+    traj = _assemble(
+        rows, model, controller, initial, control_every, complete=not (failure or interrupted)
+    )
     if failure is not None:
         raise SimulationDiverged(
             f"MuJoCo flagged the run at t = {traj.n * dt:.6g} s: {failure.strip()}; "
@@ -215,53 +214,90 @@ def simulate(
     return traj
 
 
+def _with_noise(control: ControlFn, noise: list[list[float]], every: int) -> ControlFn:
+    """Wrap ``control`` so that it sees noisy angles, noise row k at step k."""
+    rows = iter(noise[::every])
+
+    def noisy(q1: float, q2: float, w1: float, w2: float) -> tuple[float, float, float, float]:
+        n1, n2 = next(rows)
+        return control(q1 + n1, q2 + n2, w1, w2)
+
+    return noisy
+
+
+def _holding_v(model: mujoco.MjModel, controller: Controller, control: ControlFn) -> ControlFn:
+    """Install an ``mjcb_control`` that applies M v + C + G at every integrator stage.
+
+    Returns ``control`` wrapped to remember the v it computes; the callback reads it. The
+    torque the loop writes into ``ctrl`` is then overwritten at each stage.
+    """
+    held = [0.0, 0.0]
+    torque_at = controller.linearizing_torque
+
+    def remember(q1: float, q2: float, w1: float, w2: float) -> tuple[float, float, float, float]:
+        out = control(q1, q2, w1, w2)
+        held[0], held[1] = out[2], out[3]
+        return out
+
+    def stage_control(_m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        q1, q2 = d.qpos.tolist()
+        w1, w2 = d.qvel.tolist()
+        d.ctrl[:] = torque_at(q1, q2, w1, w2, held[0], held[1])
+
+    mujoco.set_mjcb_control(stage_control)
+    return remember
+
+
 def _loop(
     model: mujoco.MjModel,
     data: mujoco.MjData,
-    controller: Controller,
+    control: ControlFn,
     rows: list[tuple[float, ...]],
     caught: list[str],
-    noise: list[list[float]] | None,
     n_steps: int,
-    control_every: int,
-    hold_v: bool,
-    held_v: list[float],
+    every: int,
     progress: Callable[[float], None] | None,
 ) -> tuple[str | None, bool]:
-    """The hot loop: returns (first MuJoCo warning or None, interrupted)."""
+    """The hot loop: returns (first MuJoCo warning or None, interrupted).
+
+    Kept lean on purpose (about 1 µs of Python per 6 µs RK4 step): no branch that the common
+    case does not need, progress reported between chunks rather than tested every step.
+    """
     step = mujoco.mj_step
     qpos, qvel, ctrl, force = data.qpos, data.qvel, data.ctrl, data.actuator_force
-    control = controller.control
     append = rows.append
-    report_every = max(1, n_steps // 10) if progress is not None else n_steps + 2
+    chunk = max(1, n_steps // 10) if progress is not None else n_steps
     tau1 = tau2 = v1 = v2 = 0.0
     try:
-        for k in range(n_steps + 1):
-            q1, q2 = qpos.tolist()
-            w1, w2 = qvel.tolist()
-            if k % control_every == 0:
-                if noise is None:
+        start = 0
+        while start < n_steps:
+            stop = min(n_steps, start + chunk)
+            for k in range(start, stop):
+                q1, q2 = qpos.tolist()
+                w1, w2 = qvel.tolist()
+                if k % every == 0:
                     tau1, tau2, v1, v2 = control(q1, q2, w1, w2)
-                else:
-                    n1, n2 = noise[k]
-                    tau1, tau2, v1, v2 = control(q1 + n1, q2 + n2, w1, w2)
-                if hold_v:
-                    held_v[0] = v1
-                    held_v[1] = v2
-                else:
                     ctrl[0] = tau1
                     ctrl[1] = tau2
-            if k == n_steps:
-                # The last row's applied torque: what MuJoCo would apply from this state on.
-                mujoco.mj_forward(model, data)
-            else:
                 step(model, data)
-            if caught:
-                return caught[0], False
-            f1, f2 = force.tolist()
-            append((q1, q2, w1, w2, v1, v2, tau1, tau2, f1, f2))
-            if k % report_every == 0 and progress is not None:
-                progress(k / n_steps)
+                if caught:
+                    return caught[0], False
+                f1, f2 = force.tolist()
+                append((q1, q2, w1, w2, v1, v2, tau1, tau2, f1, f2))
+            start = stop
+            if progress is not None:
+                progress(stop / n_steps)
+        # The last row: the state reached, and what the controller would apply from it.
+        q1, q2 = qpos.tolist()
+        w1, w2 = qvel.tolist()
+        if n_steps % every == 0:
+            tau1, tau2, v1, v2 = control(q1, q2, w1, w2)
+            ctrl[:] = (tau1, tau2)
+        mujoco.mj_forward(model, data)
+        if caught:
+            return caught[0], False
+        f1, f2 = force.tolist()
+        append((q1, q2, w1, w2, v1, v2, tau1, tau2, f1, f2))
     except KeyboardInterrupt:
         return None, True
     return None, False
@@ -284,14 +320,19 @@ def _assemble(
     target = getattr(controller, "q_target", (np.nan, np.nan))
     if isinstance(controller, FeedbackLinearizedMPC):
         q_lin, qdot_lin, _ = sampled_data_response(
-            controller.joints, controller.q_target, initial.q, initial.qdot,
-            dt=dt, n_steps=max(n - 1, 0), control_every=control_every,
+            controller.joints,
+            controller.q_target,
+            initial.q,
+            initial.qdot,
+            dt=dt,
+            n_steps=max(n - 1, 0),
+            control_every=control_every,
         )
         q_lin, qdot_lin = q_lin[:n], qdot_lin[:n]
     else:
         q_lin = qdot_lin = np.full((n, 2), np.nan)
     return Trajectory(
-        t=np.arange(n) * dt,
+        t=np.arange(n, dtype=float) * dt,
         q=q,
         qdot=rec[:, 2:4],
         v=rec[:, 4:6],

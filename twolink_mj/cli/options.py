@@ -36,7 +36,9 @@ def number(text: str) -> float:
     try:
         value = eval(s.replace("pi", repr(math.pi)), {"__builtins__": {}}, {})  # noqa: S307
     except Exception as exc:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number or an expression of pi") from exc
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a number or an expression of pi"
+        ) from exc
     return float(value)
 
 
@@ -55,19 +57,49 @@ def _fmt(pair: tuple[float, float]) -> str:
 def add_plant(parser: argparse.ArgumentParser) -> None:
     """--model, --gravity, --timestep, --integrator."""
     g = parser.add_argument_group("plant (defaults come from the MJCF)")
-    g.add_argument("--model", type=Path, default=None, help="MJCF file [default: models/twolink.xml]")
-    g.add_argument("--gravity", type=number, default=None, help="g [m/s^2], pointing down [default: MJCF, 9.81]")
-    g.add_argument("--timestep", type=number, default=None, help="physics timestep [s] [default: MJCF, 0.001]")
-    g.add_argument("--integrator", choices=sorted(INTEGRATORS), default=None, help="[default: MJCF, rk4]")
+    g.add_argument(
+        "--model", type=Path, default=None, help="MJCF file [default: models/twolink.xml]"
+    )
+    g.add_argument(
+        "--gravity",
+        type=number,
+        default=None,
+        help="g [m/s^2], pointing down [default: MJCF, 9.81]",
+    )
+    g.add_argument(
+        "--timestep", type=number, default=None, help="physics timestep [s] [default: MJCF, 0.001]"
+    )
+    g.add_argument(
+        "--integrator", choices=sorted(INTEGRATORS), default=None, help="[default: MJCF, rk4]"
+    )
 
 
 def add_maneuver(parser: argparse.ArgumentParser) -> None:
     """--q0, --qdot0, --qd, --duration."""
-    g = parser.add_argument_group("maneuver (pairs are comma-separated; write --q0=-1,1 if it starts with -)")
-    g.add_argument("--q0", type=numbers, default=PAPER_Q0, help=f"initial angles [rad] [default: {_fmt(PAPER_Q0)}]")
-    g.add_argument("--qdot0", type=numbers, default=(0.0, 0.0), help="initial rates [rad/s] [default: 0,0]")
-    g.add_argument("--qd", type=numbers, default=PAPER_QD, help=f"target angles θd [rad] [default: {_fmt(PAPER_QD)}]")
-    g.add_argument("--duration", type=number, default=PAPER_DURATION, help=f"simulated time [s] [default: {PAPER_DURATION:g}]")
+    g = parser.add_argument_group(
+        "maneuver (pairs are comma-separated; write --q0=-1,1 if it starts with -)"
+    )
+    g.add_argument(
+        "--q0",
+        type=numbers,
+        default=PAPER_Q0,
+        help=f"initial angles [rad] [default: {_fmt(PAPER_Q0)}]",
+    )
+    g.add_argument(
+        "--qdot0", type=numbers, default=(0.0, 0.0), help="initial rates [rad/s] [default: 0,0]"
+    )
+    g.add_argument(
+        "--qd",
+        type=numbers,
+        default=PAPER_QD,
+        help=f"target angles θd [rad] [default: {_fmt(PAPER_QD)}]",
+    )
+    g.add_argument(
+        "--duration",
+        type=number,
+        default=PAPER_DURATION,
+        help=f"simulated time [s] [default: {PAPER_DURATION:g}]",
+    )
 
 
 def add_design(parser: argparse.ArgumentParser) -> None:
@@ -75,27 +107,79 @@ def add_design(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group(
         "controller design: give (w0, zeta), or (h, rho), or gains; one value or two (per joint)"
     )
-    g.add_argument("--w0", type=numbers, default=None, help=f"closed-loop natural frequency [rad/s] [default: {PAPER_W0:g}]")
-    g.add_argument("--zeta", type=numbers, default=None, help=f"closed-loop damping ratio, >= sqrt(2)/2 [default: {ZETA_PAPER:.6f}]")
+    g.add_argument(
+        "--w0",
+        type=numbers,
+        default=None,
+        help=f"closed-loop natural frequency [rad/s] [default: {PAPER_W0:g}]",
+    )
+    g.add_argument(
+        "--zeta",
+        type=numbers,
+        default=None,
+        help=f"closed-loop damping ratio, >= sqrt(2)/2 [default: {ZETA_PAPER:.6f}]",
+    )
     g.add_argument("--h", type=numbers, default=None, help="prediction horizon h [s] (eq. 15)")
-    g.add_argument("--rho", type=numbers, default=None, help="velocity-error weight rho [s^2], >= 0 (eq. 15) [default with --h: 0]")
-    g.add_argument("--gains", type=numbers, nargs="+", metavar="K", default=None,
-                   help="gains directly: k1 k2 [k3], each one value or two (per joint) [1/s^2, 1/s, 1/s^2]")
-    g.add_argument("--coriolis", choices=CORIOLIS_VARIANTS, default="lagrangian",
-                   help="C vector in the controller: derived (lagrangian) or the paper's printed one [default: lagrangian]")
-    g.add_argument("--control-every", type=int, default=1, help="control period in physics steps, zero-order hold between [default: 1]")
-    g.add_argument("--hold", choices=HOLDS, default="torque",
-                   help="hold torque (digital controller) or v (linearizing torque at every integrator stage) [default: torque]")
+    g.add_argument(
+        "--rho",
+        type=numbers,
+        default=None,
+        help="velocity-error weight rho [s^2], >= 0 (eq. 15) [default with --h: 0]",
+    )
+    g.add_argument(
+        "--gains",
+        type=numbers,
+        nargs="+",
+        metavar="K",
+        default=None,
+        help="gains directly: k1 k2 [k3], each one value or two (per joint) [1/s^2, 1/s, 1/s^2]",
+    )
+    g.add_argument(
+        "--coriolis",
+        choices=CORIOLIS_VARIANTS,
+        default="lagrangian",
+        help="C vector in the controller: derived (lagrangian) or the paper's printed one "
+        "[default: lagrangian]",
+    )
+    g.add_argument(
+        "--control-every",
+        type=int,
+        default=1,
+        help="control period in physics steps, zero-order hold between [default: 1]",
+    )
+    g.add_argument(
+        "--hold",
+        choices=HOLDS,
+        default="torque",
+        help="hold torque (digital controller) or v (linearizing torque at every integrator "
+        "stage) [default: torque]",
+    )
 
 
 def add_run_extras(parser: argparse.ArgumentParser) -> None:
     """--q-noise, --seed, --band, --band-reference."""
     g = parser.add_argument_group("measurement and metrics")
-    g.add_argument("--q-noise", type=number, default=0.0, help="std of noise on measured angles [rad] [default: 0]")
-    g.add_argument("--seed", type=int, default=0, help="seed of all randomness in the run [default: 0]")
-    g.add_argument("--band", type=number, default=0.05, help="settling band, relative (0.05 = ±5 %%) [default: 0.05]")
-    g.add_argument("--band-reference", choices=BAND_REFERENCES, default="step",
-                   help="band relative to the step size |θd-θ0| or to the final value |θd| [default: step]")
+    g.add_argument(
+        "--q-noise",
+        type=number,
+        default=0.0,
+        help="std of noise on measured angles [rad] [default: 0]",
+    )
+    g.add_argument(
+        "--seed", type=int, default=0, help="seed of all randomness in the run [default: 0]"
+    )
+    g.add_argument(
+        "--band",
+        type=number,
+        default=0.05,
+        help="settling band, relative (0.05 = ±5 %%) [default: 0.05]",
+    )
+    g.add_argument(
+        "--band-reference",
+        choices=BAND_REFERENCES,
+        default="step",
+        help="band relative to the step size |θd-θ0| or to the final value |θd| [default: step]",
+    )
 
 
 def _per_joint(values: tuple[float, ...] | None, default: float) -> tuple[float, float]:
@@ -138,10 +222,19 @@ def run_config_from_args(args: argparse.Namespace) -> RunConfig:
     """A :class:`RunConfig` from the plant, maneuver, design and extras groups."""
     return RunConfig(
         joints=joints_from_args(args),
-        q0=args.q0, qdot0=args.qdot0, q_target=args.qd, duration=args.duration,
+        q0=args.q0,
+        qdot0=args.qdot0,
+        q_target=args.qd,
+        duration=args.duration,
         model_path=None if args.model is None else str(args.model),
-        gravity=args.gravity, timestep=args.timestep, integrator=args.integrator,
-        control_every=args.control_every, hold=args.hold, coriolis=args.coriolis,
-        q_noise_std=args.q_noise, seed=args.seed, band=args.band,
+        gravity=args.gravity,
+        timestep=args.timestep,
+        integrator=args.integrator,
+        control_every=args.control_every,
+        hold=args.hold,
+        coriolis=args.coriolis,
+        q_noise_std=args.q_noise,
+        seed=args.seed,
+        band=args.band,
         band_reference=args.band_reference,
     )

@@ -1,0 +1,72 @@
+"""Time the closed loop (controller + physics + recording) against a bare mj_step loop.
+
+Both run in the same process on the same model, interleaved, and the best of several repeats
+is kept, so the printed ratio is robust to a noisy shared machine.
+
+    python scripts/bench_sim.py [--duration 3] [--repeats 7]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+
+from twolink_mj.run_config import RunConfig
+from twolink_mj.simulation import InitialState, simulate
+
+
+def bare_loop(model: mujoco.MjModel, n_steps: int) -> float:
+    start = time.perf_counter()
+    data = mujoco.MjData(model)
+    step = mujoco.mj_step
+    for _ in range(n_steps):
+        step(model, data)
+    return time.perf_counter() - start
+
+
+def closed_loop(model: mujoco.MjModel, config: RunConfig, hold: str) -> float:
+    controller = config.controller(model)
+    start = time.perf_counter()
+    simulate(model, controller, InitialState(config.q0), duration=config.duration, hold=hold)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=3.0, help="simulated time [s]")
+    parser.add_argument("--repeats", type=int, default=7)
+    args = parser.parse_args()
+    config = RunConfig(duration=args.duration)
+    model = config.load()
+    n = round(args.duration / model.opt.timestep)
+    best = {
+        "bare mj_step": float("inf"),
+        "closed loop, torque hold": float("inf"),
+        "closed loop, synthetic hold": float("inf"),
+    }
+    for _ in range(args.repeats):
+        best["bare mj_step"] = min(best["bare mj_step"], bare_loop(model, n))
+        best["closed loop, torque hold"] = min(
+            best["closed loop, torque hold"], closed_loop(model, config, "torque")
+        )
+        best["closed loop, synthetic hold"] = min(
+            best["closed loop, synthetic hold"], closed_loop(model, config, "synthetic")
+        )
+    base = best["bare mj_step"]
+    integrator = mujoco.mjtIntegrator(model.opt.integrator).name
+    print(f"{n} steps, {integrator}, dt = {model.opt.timestep * 1e3:g} ms, best of {args.repeats}")
+    for name, sec in best.items():
+        print(
+            f"  {name:30s} {sec * 1e3:8.2f} ms  {sec / n * 1e6:6.2f} us/step  "
+            f"ratio {sec / base:5.2f}"
+        )
+    print(
+        f"closed loop (torque hold) / bare mj_step = {best['closed loop, torque hold'] / base:.3f}"
+        " (goal <= 1.3)"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,286 @@
+"""``twolink compare``: every controller on several maneuvers under several torque limits."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+from twolink_mj.cli.options import add_plant, number
+from twolink_mj.compare import (
+    CONTROLLERS,
+    DEFAULT_DURATION,
+    DEFAULT_LIMITS,
+    DEFAULT_MPC,
+    MANEUVERS,
+    CompareRun,
+    CompareSettings,
+    parse_limits,
+    run_comparison,
+    select,
+    table_csv,
+    table_markdown,
+    write_compare_recording,
+)
+from twolink_mj.compare_plots import write_figures
+from twolink_mj.errors import ConfigError, Interrupted
+from twolink_mj.metrics import BAND_REFERENCES
+from twolink_mj.model import load_model
+from twolink_mj.nmpc import NMPCSpec
+from twolink_mj.run_io import (
+    MANIFEST,
+    atomic_write,
+    manifest,
+    output_lock,
+    prepare_output_dir,
+    write_json,
+)
+from twolink_mj.torque_limits import limit_label
+
+COMMAND = "compare"
+ORDER = 40
+HELP = (
+    "compare MPC, LQ, computed-torque PD and nonlinear MPC under torque limits (table, plots, .rrd)"
+)
+DESCRIPTION = (
+    "Run every controller on each maneuver under each torque limit (plant limits through the "
+    "MJCF actuators), then write table.md, table.csv, four PNG figures and compare.rrd. "
+    "Defaults: 7 controllers x 4 maneuvers x limits 50,100,200,none N m, 4 s each "
+    "(112 runs, about 1-2 minutes on 2 cores). --quick: the paper's maneuver, limits 50 and "
+    "none, 2 s (a few seconds)."
+)
+TABLE_MD = "table.md"
+TABLE_CSV = "table.csv"
+RECORDING = "compare.rrd"
+QUICK_LIMITS = ("50", "none")
+QUICK_DURATION = 2.0
+_DEFAULT_LIMITS_TEXT = ",".join("none" if x is None else f"{x:g}" for x in DEFAULT_LIMITS)
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Write a text file atomically."""
+
+    def write(tmp: Path) -> None:
+        tmp.write_text(text, encoding="utf-8")
+
+    return atomic_write(path, write)
+
+
+def _names(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The compare command's options."""
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/compare"),
+        help="output folder [default: runs/compare]",
+    )
+    parser.add_argument(
+        "--controllers",
+        type=_names,
+        default=list(CONTROLLERS),
+        help=f"comma-separated, from {','.join(CONTROLLERS)} [default: all]",
+    )
+    parser.add_argument(
+        "--maneuvers",
+        type=_names,
+        default=None,
+        help="comma-separated, from "
+        + "; ".join(f"{m.name}: {m.description}" for m in MANEUVERS.values())
+        + " [default: all; --quick: paper]",
+    )
+    parser.add_argument(
+        "--limits",
+        type=_names,
+        default=None,
+        help="torque limits [N m] for both joints, comma-separated, 'none' for no limit "
+        f"[default: {_DEFAULT_LIMITS_TEXT}; --quick: {','.join(QUICK_LIMITS)}]",
+    )
+    parser.add_argument(
+        "--duration",
+        type=number,
+        default=None,
+        help=f"simulated time per run [s] [default: {DEFAULT_DURATION:g}; "
+        f"--quick: {QUICK_DURATION:g}]",
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="a small comparison for smoke tests (see above)"
+    )
+    parser.add_argument("--no-recording", action="store_true", help="skip compare.rrd")
+    g = parser.add_argument_group("multi-step MPC (mpc, mpc_pred)")
+    g.add_argument(
+        "--mpc-horizon",
+        type=int,
+        default=DEFAULT_MPC.horizon,
+        help=f"prediction horizon N [steps] [default: {DEFAULT_MPC.horizon}]",
+    )
+    g.add_argument(
+        "--mpc-control-horizon",
+        type=int,
+        default=DEFAULT_MPC.control_horizon,
+        help=f"control horizon Nu <= N [steps] [default: {DEFAULT_MPC.control_horizon}]",
+    )
+    g.add_argument(
+        "--mpc-step",
+        type=number,
+        default=DEFAULT_MPC.step,
+        help=f"prediction step [s] [default: {DEFAULT_MPC.step:g}]",
+    )
+    g.add_argument(
+        "--mpc-r",
+        type=number,
+        default=DEFAULT_MPC.r,
+        help=f"weight of v^2 [s^4/rad^2] [default: {DEFAULT_MPC.r:g}]",
+    )
+    nm = NMPCSpec()
+    g = parser.add_argument_group("nonlinear MPC (nmpc)")
+    g.add_argument(
+        "--nmpc-period",
+        type=number,
+        default=nm.period,
+        help=f"control period [s], a multiple of the timestep [default: {nm.period:g}]",
+    )
+    g.add_argument(
+        "--nmpc-horizon",
+        type=int,
+        default=nm.horizon,
+        help=f"shooting intervals N [default: {nm.horizon}]",
+    )
+    g.add_argument(
+        "--nmpc-step",
+        type=number,
+        default=nm.step,
+        help=f"interval length [s] [default: {nm.step:g}]",
+    )
+    g = parser.add_argument_group("metrics")
+    g.add_argument(
+        "--band",
+        type=number,
+        default=0.05,
+        help="settling band, relative (0.05 = ±5 %%) [default: 0.05]",
+    )
+    g.add_argument(
+        "--band-reference",
+        choices=BAND_REFERENCES,
+        default="step",
+        help="band relative to the step size or to the final value [default: step]",
+    )
+    add_plant(parser)
+
+
+def settings_from_args(args: argparse.Namespace) -> CompareSettings:
+    """The comparison's tuning from the arguments (validated by the spec classes)."""
+    duration = (
+        args.duration
+        if args.duration is not None
+        else (QUICK_DURATION if args.quick else DEFAULT_DURATION)
+    )
+    mpc = dataclasses.replace(
+        DEFAULT_MPC,
+        horizon=args.mpc_horizon,
+        control_horizon=args.mpc_control_horizon,
+        step=args.mpc_step,
+        r=args.mpc_r,
+    )
+    nmpc = NMPCSpec(period=args.nmpc_period, horizon=args.nmpc_horizon, step=args.nmpc_step)
+    return CompareSettings(
+        mpc=mpc,
+        nmpc=nmpc,
+        duration=duration,
+        band=args.band,
+        band_reference=args.band_reference,
+    )
+
+
+def _progress(k: int, total: int, run: CompareRun) -> None:
+    s = run.summary()
+    settle = f"{s.settle:6.3f} s" if s.settle == s.settle else "  not settled"
+    print(
+        f"[{k:3d}/{total}] {run.name:<36} settle {settle}  peak {max(s.peak_tau):7.1f} N·m  "
+        f"median {s.compute_median_us:8.1f} µs  ({run.wall_s:.2f} s)",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate everything, run the comparison, write the outputs."""
+    settings = settings_from_args(args)
+    maneuvers = (
+        args.maneuvers
+        if args.maneuvers is not None
+        else (["paper"] if args.quick else list(MANEUVERS))
+    )
+    limit_args = (
+        args.limits
+        if args.limits is not None
+        else (
+            list(QUICK_LIMITS)
+            if args.quick
+            else ["none" if x is None else str(x) for x in DEFAULT_LIMITS]
+        )
+    )
+    limits = parse_limits(limit_args)
+    maneuvers = list(select(maneuvers, MANEUVERS, "maneuver"))
+    controllers = list(select(args.controllers, CONTROLLERS, "controller"))
+    base = load_model(
+        args.model, gravity=args.gravity, timestep=args.timestep, integrator=args.integrator
+    )
+    if "nmpc" in controllers:
+        settings.nmpc.control_every(base.opt.timestep)  # refuse a bad period before any run
+    out = prepare_output_dir(args.out)
+    with output_lock(out):
+        start = time.perf_counter()
+        status = "complete"
+        failure: Exception | None = None
+        try:
+            runs = run_comparison(
+                base,
+                maneuvers=maneuvers,
+                limits=limits,
+                controllers=controllers,
+                settings=settings,
+                model_path=args.model,
+                progress=_progress,
+            )
+        except Interrupted as exc:
+            runs, failure, status = list(exc.trajectory), exc, "interrupted"
+        elapsed = time.perf_counter() - start
+        if not runs:
+            raise ConfigError("no run finished; nothing written") if failure is None else failure
+        summaries = [r.summary() for r in runs]
+        md = table_markdown(summaries)
+        files = [
+            write_text(out / TABLE_MD, md),
+            write_text(out / TABLE_CSV, table_csv(summaries)),
+            *write_figures(out, summaries),
+        ]
+        if not args.no_recording:
+            files.append(write_compare_recording(out / RECORDING, runs))
+        info = manifest(
+            settings.as_dict(),
+            status=status,
+            runs=len(runs),
+            wall_time_s=round(elapsed, 3),
+            maneuvers={
+                m: MANEUVERS[m].description for m in dict.fromkeys(r.maneuver.name for r in runs)
+            },
+            limits=[limit_label(lim) for lim in limits],
+            controllers=controllers,
+            files=[p.name for p in files],
+        )
+        files.append(write_json(out / MANIFEST, info))
+    print(md)
+    diverged = sum(1 for r in runs if r.status != "complete")
+    print(
+        f"{len(runs)} runs in {elapsed:.1f} s ({diverged} diverged); wrote "
+        + ", ".join(str(p) for p in files)
+    )
+    if failure is not None:
+        raise failure
+    return 0

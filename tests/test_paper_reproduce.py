@@ -20,7 +20,10 @@ FILES = ["table1.md", "table1.csv", "errata.md", *(f"fig{i}.png" for i in range(
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
     folder = tmp_path_factory.mktemp("paper")
-    assert main(["reproduce-paper", "--out", str(folder)]) == 0
+    # A tiny video keeps the rendering cheap; the video module's own tests cover its content.
+    argv = ["reproduce-paper", "--out", str(folder), "--video", "--video-fps", "4",
+            "--video-resolution", "64x48"]
+    assert main(argv) == 0
     return folder
 
 
@@ -81,6 +84,19 @@ def test_errata_settles_each_claim_with_this_runs_numbers(out):
     traj = load_trajectory(out / "chosen-design" / "trajectory.npz")
     assert traj.t[-1] == pytest.approx(3.0)
     np.testing.assert_allclose(traj.q[0], [np.pi / 2, -np.pi / 2])
+
+
+def test_video_of_the_chosen_design(out):
+    with open(out / "chosen-design.mp4", "rb") as fh:
+        head = fh.read(12)
+    assert head[4:8] == b"ftyp"  # an MP4 container
+
+
+def test_bad_video_options_are_refused_before_any_work(tmp_path, capsys):
+    out = tmp_path / "never"
+    assert main(["reproduce-paper", "--out", str(out), "--video", "--video-fps", "0"]) == 2
+    assert "fps" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_an_unwritable_out_is_refused_before_any_work(tmp_path, capsys):

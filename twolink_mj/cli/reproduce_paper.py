@@ -7,7 +7,8 @@ import sys
 import time
 from pathlib import Path
 
-from twolink_mj.paper.reproduce import reproduce
+from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
+from twolink_mj.paper.reproduce import CHOSEN_DIR, reproduce
 from twolink_mj.run_io import output_lock, prepare_output_dir
 
 COMMAND = "reproduce-paper"
@@ -18,14 +19,17 @@ DESCRIPTION = (
     "maneuver under g = 9.81 and 10 m/s^2, and write table1.md and table1.csv (ours beside the "
     "printed values), fig4.png ... fig9.png for the chosen design (w0 = 4 rad/s, 0-3 s), its "
     "recording chosen-design.rrd and run folder chosen-design/, and errata.md, which settles "
-    "each claim to check with this run's numbers. Takes a few seconds."
+    "each claim to check with this run's numbers. Takes a few seconds; --video adds "
+    "chosen-design.mp4."
 )
+VIDEO_NAME = "chosen-design.mp4"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The reproduce-paper command's options."""
     parser.add_argument("--out", type=Path, default=Path("runs/paper"),
                         help="output folder [default: runs/paper]")
+    add_video_arguments(parser)
 
 
 def _log(line: str) -> None:
@@ -34,6 +38,8 @@ def _log(line: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Reproduce everything into ``--out`` and print where it went and how long it took."""
+    args.video_output = Path(args.out) / VIDEO_NAME
+    video_options_from_args(args)  # refuse bad video options or MUJOCO_GL before any work
     out = prepare_output_dir(args.out)
     start = time.perf_counter()
     with output_lock(out):
@@ -42,5 +48,6 @@ def run(args: argparse.Namespace) -> int:
     fit = result.findings.fit
     print(f"reproduced Table I and Figs. 4-9 in {elapsed:.2f} s "
           f"(g = {fit.gravity:g} m/s² fits {fit.n_within} of {len(fit.cells)} torque cells)")
-    print("wrote " + ", ".join(str(p.relative_to(out)) for p in result.files) + f" in {out}")
+    print(f"wrote into {out}: " + ", ".join(str(p.relative_to(out)) for p in result.files))
+    render_from_args(out / CHOSEN_DIR, args)
     return 0

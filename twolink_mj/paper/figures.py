@@ -128,8 +128,10 @@ def figure_data(traj: Trajectory) -> tuple[FigureData, ...]:
 
 def draw(data: FigureData) -> Figure:
     """A matplotlib figure (on an Agg canvas) that plots exactly ``data``'s arrays."""
-    fig = Figure(figsize=SIZE_IN, dpi=DPI, layout="constrained")
+    fig = Figure(figsize=SIZE_IN, dpi=DPI)
     FigureCanvasAgg(fig)
+    # Fixed margins rather than a layout engine, which would draw every figure twice.
+    fig.subplots_adjust(left=0.13, right=0.96, bottom=0.11, top=0.92)
     ax = fig.add_subplot()
     for s in data.series:
         ax.plot(s.x, s.y, s.style, label=s.label)

@@ -82,7 +82,10 @@ class Reproduction:
 
 
 def _write_text(path: Path, text: str) -> Path:
-    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    def write(tmp: Path) -> None:
+        tmp.write_text(text, encoding="utf-8")
+
+    return atomic_write(path, write)
 
 
 def study(log: Callable[[str], None] = lambda _: None) -> tuple[

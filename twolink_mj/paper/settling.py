@@ -91,7 +91,7 @@ def _times(traj: Trajectory, band: Band) -> tuple[float, float]:
 
 def _closed_form(run: DesignRun, band: Band) -> tuple[float, float]:
     cfg = run.result.config
-    t = np.arange(round(cfg.duration / _CLOSED_FORM_DT) + 1) * _CLOSED_FORM_DT
+    t = np.arange(round(cfg.duration / _CLOSED_FORM_DT) + 1, dtype=np.float64) * _CLOSED_FORM_DT
     q, _ = continuous_response(cfg.joints, cfg.q_target, cfg.q0, cfg.qdot0, t)
     out = []
     for j in range(2):

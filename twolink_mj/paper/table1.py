@@ -20,7 +20,7 @@ import dataclasses
 import io
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from importlib import resources
 
 from twolink_mj.design import JointDesign
@@ -276,7 +276,7 @@ def _joint_pair(a: float, b: float, fmt: str) -> str:
 
 def markdown(
     published: PublishedTable,
-    rows: dict[float, Sequence[Table1Row]],
+    rows: Mapping[float, Sequence[Table1Row]],
     textbook: Sequence[tuple[tuple[float, float], tuple[float, float]]],
     *,
     chosen_gravity: float,
@@ -347,7 +347,7 @@ def markdown(
     return "\n".join(out)
 
 
-def csv_text(published: PublishedTable, rows: dict[float, Sequence[Table1Row]]) -> str:
+def csv_text(published: PublishedTable, rows: Mapping[float, Sequence[Table1Row]]) -> str:
     """``table1.csv``: one line per (quantity, w0, g) with ours, printed, difference, verdict."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

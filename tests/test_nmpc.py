@@ -43,10 +43,11 @@ def test_rk4_map_converges_to_a_tight_ode_solve(params):
     assert errors[0] / errors[1] > 10 and errors[1] / errors[2] > 10
 
 
-def test_nmpc_converges_on_the_papers_maneuver_within_the_box(model, params):
+@pytest.mark.parametrize("solver", ["ipopt", "sqp"])
+def test_nmpc_converges_on_the_papers_maneuver_within_the_box(model, params, solver):
     limit = 50.0
     plant = limited_model(TorqueLimits((limit, limit)), base=model)
-    nmpc = NonlinearMPC(params, PAPER_QD, tau_max=limit)
+    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver=solver), tau_max=limit)
     every = nmpc.spec.control_every(plant.opt.timestep)
     assert every == 20
     traj = simulate(plant, nmpc, InitialState(PAPER_Q0), duration=2.5, control_every=every)
@@ -62,8 +63,9 @@ def test_nmpc_converges_on_the_papers_maneuver_within_the_box(model, params):
     np.testing.assert_allclose(traj.qdot[-1], 0.0, atol=1e-3)
 
 
-def test_a_solve_cut_short_reports_max_iter_and_falls_back_inside_the_box(params):
-    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(max_iter=1), tau_max=20.0)
+@pytest.mark.parametrize("solver", ["ipopt", "sqp"])
+def test_a_solve_cut_short_reports_max_iter_and_falls_back_inside_the_box(params, solver):
+    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(max_iter=1, solver=solver), tau_max=20.0)
     tau1, tau2, v1, v2 = nmpc.control(*PAPER_Q0, 0.0, 0.0)
     assert nmpc.log.status == ["max_iter"] and nmpc.log.fallback == [True]
     assert abs(tau1) <= 20.0 and abs(tau2) <= 20.0
@@ -77,3 +79,5 @@ def test_bad_specs_are_refused():
         NMPCSpec(horizon=0)
     with pytest.raises(ConfigError, match="weight r"):
         NMPCSpec(r=-1.0)
+    with pytest.raises(ConfigError, match="solver"):
+        NMPCSpec(solver="acados")  # type: ignore[arg-type]

@@ -14,7 +14,8 @@ Controllers (``CONTROLLERS``):
 * ``mpc_pred``: the same, box predicted along the previous plan;
 * ``lq``: LQ on the linearized arm, clipped;
 * ``ct_pd``: computed-torque PD (critically damped), clipped;
-* ``nmpc``: nonlinear MPC on the full dynamics (CasADi + IPOPT), at its own period.
+* ``nmpc``: nonlinear MPC on the full dynamics (CasADi + IPOPT), at its own period;
+* ``nmpc_sqp``: the same problem solved by CasADi's SQP method with qrqp.
 """
 
 from __future__ import annotations
@@ -205,6 +206,14 @@ CONTROLLERS: dict[str, ControllerEntry] = {
             "nmpc",
             "nonlinear MPC, CasADi + IPOPT multiple shooting",
             lambda p, m, lim, s: NonlinearMPC(p, m.q_target, spec=s.nmpc, tau_max=lim),
+            period=_nmpc_period,
+        ),
+        ControllerEntry(
+            "nmpc_sqp",
+            "nonlinear MPC, CasADi SQP (qrqp) multiple shooting",
+            lambda p, m, lim, s: NonlinearMPC(
+                p, m.q_target, spec=dataclasses.replace(s.nmpc, solver="sqp"), tau_max=lim
+            ),
             period=_nmpc_period,
         ),
     )
@@ -457,8 +466,8 @@ COLUMNS = (
     ("settle2", "settle 2 [s]", ".3f"),
     ("overshoot1", "OS 1 [%]", ".2f"),
     ("overshoot2", "OS 2 [%]", ".2f"),
-    ("peak_tau1", "peak |τ1| [N·m]", ".1f"),
-    ("peak_tau2", "peak |τ2| [N·m]", ".1f"),
+    ("peak_tau1", "peak τ1 (abs) [N·m]", ".1f"),
+    ("peak_tau2", "peak τ2 (abs) [N·m]", ".1f"),
     ("violation_cmd", "viol. cmd [N·m]", ".1e"),
     ("violation_applied", "viol. applied [N·m]", ".1e"),
     ("at_limit_pct", "at limit [% calls]", ".1f"),
@@ -466,7 +475,7 @@ COLUMNS = (
     ("compute_median_us", "compute median [µs]", ".1f"),
     ("compute_p99_us", "compute p99 [µs]", ".1f"),
     ("period_ms", "period [ms]", "g"),
-    ("final_error", "final |e| [rad]", ".1e"),
+    ("final_error", "final error (abs) [rad]", ".1e"),
 )
 
 
@@ -530,25 +539,46 @@ def table_csv(summaries: Sequence[RunSummary]) -> str:
 # -- the recording -----------------------------------------------------------------------------
 
 
-def log_run(rec: rr.RecordingStream, run: CompareRun) -> None:
+# The recording keeps one row in this many of each trajectory (10 ms at the MJCF's 1 ms step):
+# 128 runs at full rate make a 130 MB file, and 10 ms still resolves every transient here.
+RECORDING_STRIDE = 10
+
+
+def decimated(traj: Trajectory, stride: int) -> Trajectory:
+    """Every ``stride``-th row of a trajectory, and its last row, for lighter recordings."""
+    if stride <= 1:
+        return traj
+    take = np.arange(0, traj.n, stride)
+    if take[-1] != traj.n - 1:
+        take = np.append(take, traj.n - 1)
+    return Trajectory.from_arrays(
+        {k: v[take] for k, v in traj.arrays().items()},
+        timestep=traj.timestep * stride,
+        control_every=max(1, traj.control_every // stride),
+        complete=traj.complete,
+    )
+
+
+def log_run(rec: rr.RecordingStream, run: CompareRun, *, stride: int = RECORDING_STRIDE) -> None:
     """Log one run under ``runs/<maneuver>/tau_<limit>/<controller>/``.
 
-    The trajectory's series, the applied torques, and the controller's compute time [µs],
-    at-limit and fallback flags at its call times.
+    The trajectory's series and the applied torques, one row in ``stride``; the controller's
+    compute time [µs] and its at-limit and fallback flags at every call, since a 1 ms
+    controller's compute-time spikes are what its p99 is made of.
     """
     prefix = f"runs/{run.name}/"
-    log_trajectory(rec, run.trajectory, prefix=prefix)
     traj, record = run.trajectory, run.record
+    light = decimated(traj, stride)
+    log_trajectory(rec, light, prefix=prefix)
     n_calls = min(record.n, (traj.n - 1) // traj.control_every + 1)
-    call_t = traj.t[:: traj.control_every][:n_calls]
-    times = [rr.TimeColumn(TIMELINE, duration=traj.t)]
-    call_times = [rr.TimeColumn(TIMELINE, duration=call_t)]
+    rows = [rr.TimeColumn(TIMELINE, duration=light.t)]
+    calls = [rr.TimeColumn(TIMELINE, duration=traj.t[:: traj.control_every][:n_calls])]
     series = [
-        ("plots/tau_applied/joint1", times, traj.tau_applied[:, 0]),
-        ("plots/tau_applied/joint2", times, traj.tau_applied[:, 1]),
-        ("plots/compute_us", call_times, 1e6 * record.compute_s[:n_calls]),
-        ("plots/at_limit", call_times, np.any(record.at_limit[:n_calls], axis=1).astype(float)),
-        ("plots/fallback", call_times, record.fallback[:n_calls].astype(float)),
+        ("plots/tau_applied/joint1", rows, light.tau_applied[:, 0]),
+        ("plots/tau_applied/joint2", rows, light.tau_applied[:, 1]),
+        ("plots/compute_us", calls, 1e6 * record.compute_s[:n_calls]),
+        ("plots/at_limit", calls, np.any(record.at_limit[:n_calls], axis=1).astype(float)),
+        ("plots/fallback", calls, record.fallback[:n_calls].astype(float)),
     ]
     for path, index, values in series:
         rr.send_columns(
@@ -559,14 +589,22 @@ def log_run(rec: rr.RecordingStream, run: CompareRun) -> None:
         )
 
 
-def write_compare_recording(path: str | Path, runs: Sequence[CompareRun]) -> Path:
-    """All runs in one ``.rrd`` on one timeline, written atomically."""
+def write_compare_recording(
+    path: str | Path, runs: Sequence[CompareRun], *, stride: int = RECORDING_STRIDE
+) -> Path:
+    """All runs in one ``.rrd`` on one timeline, written atomically.
+
+    Args:
+        path: the file.
+        runs: the comparison's runs.
+        stride: trajectory rows kept per logged row (the controller series keep every call).
+    """
 
     def write(tmp: Path) -> None:
         rec = rr.RecordingStream(APPLICATION_ID)
         rec.save(tmp)
         for run in runs:
-            log_run(rec, run)
+            log_run(rec, run, stride=stride)
         rec.flush()
         rec.disconnect()
 

@@ -102,8 +102,14 @@ def write_figures(out: Path, summaries: Sequence[RunSummary]) -> list[Path]:
     A run that did not settle has no bar in the settling panel.
     """
     floor = 1e-12  # violations are drawn on a log axis; 0 (no violation) sits at the floor
-    periods = ", ".join(
-        f"{c} {p:g} ms" for c, p in dict((s.controller, s.period_ms) for s in summaries).items()
+    by_period: dict[float, list[str]] = {}
+    for c, p in dict((s.controller, s.period_ms) for s in summaries).items():
+        by_period.setdefault(p, []).append(c)
+    # The most common period is "the rest"; others are named.
+    common = max(by_period, key=lambda p: len(by_period[p]))
+    periods = "; ".join(
+        [f"{', '.join(cs)}: {p:g} ms" for p, cs in by_period.items() if p != common]
+        + [f"{'others' if len(by_period) > 1 else 'all'}: {common:g} ms"]
     )
     return [
         _figure(

@@ -1,4 +1,4 @@
-"""Nonlinear MPC on the full arm dynamics with the torque box, by CasADi and IPOPT.
+"""Nonlinear MPC on the full arm dynamics with the torque box, by CasADi and IPOPT (or SQP).
 
 Multiple shooting over N intervals of δ seconds: the states x_k = (θ, θ̇) and torques τ_k are
 all decision variables, tied by x_{k+1} = F(x_k, τ_k), where F integrates the arm's forward
@@ -16,7 +16,10 @@ Why CasADi + IPOPT: both ship in the ``casadi`` wheel (no compiler, no downloads
 exact sparse derivatives, and IPOPT is the reference interior-point NLP solver; warm-started
 from the previous solution it needs a few iterations per control instant. acados would be
 faster, but it needs its C library built from source and a template renderer binary fetched at
-run time, which this environment cannot do.
+run time, which this environment cannot do. CasADi's own SQP method (``solver="sqp"``: exact
+Hessian, its active-set QP solver qrqp) is offered too: from a warm start it needs one or two
+QPs per instant and is about 3x faster than IPOPT here, but has no globalization as robust as
+IPOPT's filter line search, so IPOPT stays the default.
 
 The NMPC is slower than the control period of the linear laws, so it runs at its own period
 (``NMPCSpec.period``, 20 ms by default: the simulation's ``control_every`` = period / timestep),
@@ -30,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Any
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
@@ -40,6 +43,9 @@ from twolink_mj.errors import ConfigError
 from twolink_mj.model import ArmParams
 from twolink_mj.torque_limits import AT_LIMIT_TOL, ArmTerms, TorqueLimits, clip
 from twolink_mj.validate import non_negative, pair, positive
+
+NMPCSolver = Literal["ipopt", "sqp"]
+NMPC_SOLVERS: tuple[str, ...] = ("ipopt", "sqp")
 
 _STATUS = {
     "Solve_Succeeded": "solved",
@@ -64,8 +70,9 @@ class NMPCSpec:
         p_e: weight of ‖θ_N - θd‖² [1/rad^2].
         p_d: weight of ‖θ̇_N‖² [s^2/rad^2].
         r: weight of ‖τ - G(θd)‖² for each interval [1/(N m)^2].
-        max_iter: IPOPT iteration limit per solve.
-        tol: IPOPT convergence tolerance.
+        max_iter: iteration limit per solve.
+        tol: convergence tolerance (IPOPT's tol; SQP's primal and dual tolerances).
+        solver: ``"ipopt"`` (interior point) or ``"sqp"`` (CasADi sqpmethod with qrqp).
     """
 
     horizon: int = 20
@@ -79,8 +86,11 @@ class NMPCSpec:
     r: float = 1e-5
     max_iter: int = 100
     tol: float = 1e-6
+    solver: NMPCSolver = "ipopt"
 
     def __post_init__(self) -> None:
+        if self.solver not in NMPC_SOLVERS:
+            raise ConfigError(f"NMPC solver = {self.solver!r}; valid: {NMPC_SOLVERS}")
         for name in ("horizon", "substeps", "max_iter"):
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < 1:
@@ -212,17 +222,33 @@ class NonlinearMPC:
         blocks.append(xs[:, n])
         z = ca.vertcat(*blocks)
         nlp: dict[str, Any] = {"x": z, "p": par, "f": cost, "g": ca.vertcat(*gaps)}
-        opts: dict[str, Any] = {
-            "expand": True,
-            "print_time": False,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "ipopt.max_iter": s.max_iter,
-            "ipopt.tol": s.tol,
-            "ipopt.warm_start_init_point": "yes",
-            "ipopt.mu_init": 1e-3,
-        }
-        self._solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
+        opts: dict[str, Any] = {"expand": True, "print_time": False}
+        if s.solver == "ipopt":
+            opts |= {
+                "ipopt.print_level": 0,
+                "ipopt.sb": "yes",
+                "ipopt.max_iter": s.max_iter,
+                "ipopt.tol": s.tol,
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-3,
+            }
+            self._solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
+        else:
+            opts |= {
+                "qpsol": "qrqp",
+                "qpsol_options": {
+                    "print_iter": False,
+                    "print_header": False,
+                    "error_on_fail": False,
+                },
+                "max_iter": s.max_iter,
+                "tol_pr": s.tol,
+                "tol_du": s.tol,
+                "print_header": False,
+                "print_iteration": False,
+                "print_status": False,
+            }
+            self._solver = ca.nlpsol("nmpc", "sqpmethod", nlp, opts)
         self._n_z = int(z.shape[0])
         self._n_g = 4 * (n + 1)
         tmax = (np.inf, np.inf) if self.limits is None else self.limits.tau_max
@@ -279,6 +305,8 @@ class NonlinearMPC:
         sol = self._solver(**args)
         stats = self._solver.stats()
         status = _STATUS.get(str(stats.get("return_status")), "failed")
+        if status == "failed" and stats.get("success"):
+            status = "solved"
         iterations = int(stats.get("iter_count", 0))
         z = np.asarray(sol["x"]).reshape(-1)
         fallback = status != "solved" or not np.all(np.isfinite(z))

@@ -24,7 +24,7 @@ from twolink_mj.control_log import ControlLog
 from twolink_mj.design import JointDesign
 from twolink_mj.errors import ConfigError
 from twolink_mj.model import ArmParams
-from twolink_mj.torque_limits import AT_LIMIT_TOL, ArmTerms, TorqueLimits, clip, realized_v
+from twolink_mj.torque_limits import ArmTerms, TorqueLimits, saturate
 from twolink_mj.validate import finite, non_negative, pair, positive
 
 # Defaults of the baselines (their rationale is in the module docstring and the README).
@@ -67,17 +67,11 @@ class LinearLawController:
         self.limits = TorqueLimits.of(tau_max)
         self.log = ControlLog()
         self._terms = ArmTerms(params)
+        self.linearizing_torque = self._terms.torque
 
     def reset(self) -> None:
         """Forget the log (before a new run)."""
         self.log.clear()
-
-    def linearizing_torque(
-        self, q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
-    ) -> tuple[float, float]:
-        """τ = M(q) v + C(q, q̇) + G(q) [N m]."""
-        m11, m12, m22, b1, b2 = self._terms(q1, q2, w1, w2)
-        return m11 * v1 + m12 * v2 + b1, m12 * v1 + m22 * v2 + b2
 
     def control(
         self, q1: float, q2: float, w1: float, w2: float
@@ -88,15 +82,11 @@ class LinearLawController:
         d1, d2 = self.q_target
         v1 = a3 * d1 - a1 * q1 - a2 * w1
         v2 = c3 * d2 - c1 * q2 - c2 * w2
-        m11, m12, m22, b1, b2 = self._terms(q1, q2, w1, w2)
+        terms = self._terms(q1, q2, w1, w2)
+        m11, m12, m22, b1, b2 = terms
         tau1 = m11 * v1 + m12 * v2 + b1
         tau2 = m12 * v1 + m22 * v2 + b2
-        at_limit = (False, False)
-        if self.limits is not None:
-            t1, t2 = self.limits.tau_max
-            tau1, tau2 = clip(tau1, t1), clip(tau2, t2)
-            v1, v2 = realized_v(m11, m12, m22, b1, b2, tau1, tau2)
-            at_limit = (abs(tau1) >= t1 - AT_LIMIT_TOL, abs(tau2) >= t2 - AT_LIMIT_TOL)
+        tau1, tau2, v1, v2, at_limit = saturate(terms, self.limits, tau1, tau2, v1, v2)
         self.log.append(time.perf_counter() - start, "law", at_limit)
         return tau1, tau2, v1, v2
 

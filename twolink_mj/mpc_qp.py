@@ -46,7 +46,7 @@ from twolink_mj.dynamics import coriolis, gravity, mass_matrix
 from twolink_mj.errors import ConfigError
 from twolink_mj.model import ArmParams
 from twolink_mj.mpc_problem import CondensedProblem, MPCSpec
-from twolink_mj.torque_limits import AT_LIMIT_TOL, ArmTerms, TorqueLimits, clip, realized_v
+from twolink_mj.torque_limits import ArmTerms, TorqueLimits, saturate
 from twolink_mj.validate import pair, positive
 
 Array = NDArray[np.float64]
@@ -167,6 +167,7 @@ class ConstrainedMPC:
         self.eps = positive("eps", eps)
         self.log = ControlLog()
         self._terms = ArmTerms(params)
+        self.linearizing_torque = self._terms.torque
         n, nu = spec.horizon, spec.control_horizon
         self._n_moves = 2 * nu
         self._n_tau = 0 if self.limits is None else 2 * (nu if constraints == "frozen" else n)
@@ -284,13 +285,6 @@ class ConstrainedMPC:
         if self._solver is not None:
             self._solver.warm_start(x=np.zeros(self._n_moves), y=np.zeros(self._n_rows))
 
-    def linearizing_torque(
-        self, q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
-    ) -> tuple[float, float]:
-        """τ = M(q) v + C(q, q̇) + G(q) [N m]."""
-        m11, m12, m22, b1, b2 = self._terms(q1, q2, w1, w2)
-        return m11 * v1 + m12 * v2 + b1, m12 * v1 + m22 * v2 + b2
-
     def control(
         self, q1: float, q2: float, w1: float, w2: float
     ) -> tuple[float, float, float, float]:
@@ -318,14 +312,10 @@ class ConstrainedMPC:
         tau1 = m11 * v1 + m12 * v2 + b1
         tau2 = m12 * v1 + m22 * v2 + b2
         excess = 0.0
-        at_limit = (False, False)
-        if self.limits is not None:
+        if self.limits is not None and not fallback:
             t1, t2 = self.limits.tau_max
-            if not fallback:
-                excess = max(abs(tau1) - t1, abs(tau2) - t2, 0.0)
-            tau1, tau2 = clip(tau1, t1), clip(tau2, t2)
-            v1, v2 = realized_v(m11, m12, m22, b1, b2, tau1, tau2)
-            at_limit = (abs(tau1) >= t1 - AT_LIMIT_TOL, abs(tau2) >= t2 - AT_LIMIT_TOL)
+            excess = max(abs(tau1) - t1, abs(tau2) - t2, 0.0)
+        tau1, tau2, v1, v2, at_limit = saturate(terms, self.limits, tau1, tau2, v1, v2)
         self.log.append(
             time.perf_counter() - start,
             status,

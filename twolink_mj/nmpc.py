@@ -41,7 +41,7 @@ import numpy as np
 from twolink_mj.control_log import ControlLog
 from twolink_mj.errors import ConfigError
 from twolink_mj.model import ArmParams
-from twolink_mj.torque_limits import AT_LIMIT_TOL, ArmTerms, TorqueLimits, clip
+from twolink_mj.torque_limits import AT_LIMIT_TOL, ArmTerms, TorqueLimits, saturate
 from twolink_mj.validate import non_negative, pair, positive
 
 NMPCSolver = Literal["ipopt", "sqp"]
@@ -191,6 +191,7 @@ class NonlinearMPC:
         self.limits = TorqueLimits.of(tau_max)
         self.log = ControlLog()
         self._terms = ArmTerms(params)
+        self.linearizing_torque = self._terms.torque
         self._build()
         self.reset()
 
@@ -268,13 +269,6 @@ class NonlinearMPC:
         self._lam_g: np.ndarray | None = None
         self.last_plan: np.ndarray | None = None
 
-    def linearizing_torque(
-        self, q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
-    ) -> tuple[float, float]:
-        """τ = M(q) v + C(q, q̇) + G(q) [N m]."""
-        m11, m12, m22, b1, b2 = self._terms(q1, q2, w1, w2)
-        return m11 * v1 + m12 * v2 + b1, m12 * v1 + m22 * v2 + b2
-
     def _initial_guess(self, x0: np.ndarray) -> np.ndarray:
         """Hold the current state, gravity-compensating torques (clipped to the box)."""
         n = self.spec.horizon
@@ -320,14 +314,16 @@ class NonlinearMPC:
         self.last_plan = z
         tau1, tau2 = float(z[4]), float(z[5])
         excess = 0.0
-        at_limit = (False, False)
+        tol = AT_LIMIT_TOL
         if self.limits is not None:
             t1, t2 = self.limits.tau_max
             excess = 0.0 if fallback else max(abs(tau1) - t1, abs(tau2) - t2, 0.0)
-            tau1, tau2 = clip(tau1, t1), clip(tau2, t2)
             # IPOPT stays strictly inside bounds; "at the limit" allows its barrier's margin.
             tol = max(AT_LIMIT_TOL, 1e-4 * max(t1, t2))
-            at_limit = (abs(tau1) >= t1 - tol, abs(tau2) >= t2 - tol)
+        nan = float("nan")
+        tau1, tau2, _, _, at_limit = saturate(
+            self._terms(q1, q2, w1, w2), self.limits, tau1, tau2, nan, nan, at_limit_tol=tol
+        )
         self.log.append(
             time.perf_counter() - start,
             status,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import matplotlib.image
 import numpy as np
@@ -13,6 +14,7 @@ from twolink_mj.cli.main import main
 from twolink_mj.paper.table1 import LABELS, TORQUE_KEYS, load_published
 from twolink_mj.run_io import load_trajectory
 
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "reproducing-the-paper.md"
 FILES = ["table1.md", "table1.csv", "errata.md", *(f"fig{i}.png" for i in range(4, 10)),
          "chosen-design.rrd", "chosen-design/trajectory.npz", "manifest.json"]
 
@@ -84,6 +86,18 @@ def test_errata_settles_each_claim_with_this_runs_numbers(out):
     traj = load_trajectory(out / "chosen-design" / "trajectory.npz")
     assert traj.t[-1] == pytest.approx(3.0)
     np.testing.assert_allclose(traj.q[0], [np.pi / 2, -np.pi / 2])
+
+
+def test_docs_page_shows_this_commands_table(out):
+    # The docs embed the generated table; it must be what the command writes today.
+    md = (out / "table1.md").read_text()
+    ours = md[md.index("## Ours, in the paper's layout"):md.index("## Beside the printed table")]
+    docs = DOCS.read_text()
+    for line in ours.splitlines():
+        if line.startswith("|"):
+            assert line in docs, line
+    for i in range(4, 10):
+        assert f"](../runs/paper/fig{i}.png)" in docs
 
 
 def test_video_of_the_chosen_design(out):

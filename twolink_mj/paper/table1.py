@@ -96,6 +96,15 @@ LABELS: dict[str, tuple[str, str, str]] = {
 }
 
 
+# The paper's own row names where ours differ (its units as printed).
+PRINTED_LABELS: dict[str, tuple[str, str]] = {
+    "settle1": ("tr θ1 ±5 %", "s"),
+    "settle2": ("tr θ2 ±5 %", "s"),
+    "overshoot1": ("D θ1", "%"),
+    "overshoot2": ("D θ2", "%"),
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class PublishedTable:
     """Table I as printed.
@@ -307,6 +316,11 @@ def markdown(
         label, unit, _ = LABELS[key]
         out.append(f"| {label} [{unit}] | " + " | ".join(_fmt(key, r.value(key)) for r in ours)
                    + " |")
+    out += ["", "## As printed", "", header, rule]
+    for key in FIELDS[1:]:
+        label, unit = PRINTED_LABELS.get(key, LABELS[key][:2])
+        out.append(f"| {label} [{unit}] | "
+                   + " | ".join(_published_fmt(key, r.value(key)) for r in published.rows) + " |")
     out += [
         "",
         "## Beside the printed table",

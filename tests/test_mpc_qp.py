@@ -163,6 +163,15 @@ def test_a_solver_that_stops_early_reports_max_iter(params):
     assert mpc.log.status == ["max_iter"] and mpc.log.fallback == [True]
 
 
+@pytest.mark.parametrize("constraints", ["frozen", "predicted"])
+def test_a_nan_measurement_is_reported_and_does_not_poison_the_next_solve(params, constraints):
+    mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints=constraints)
+    mpc.control(float("nan"), PAPER_Q0[1], 0.0, 0.0)
+    assert mpc.log.status[0] not in ("solved", "inactive") and mpc.log.fallback == [True]
+    tau1, tau2, _, _ = mpc.control(*PAPER_Q0, 0.0, 0.0)
+    assert mpc.log.status[1] == "solved" and abs(tau1) == TIGHT and abs(tau2) <= TIGHT
+
+
 def test_bad_settings_are_refused(params):
     with pytest.raises(ConfigError, match="constraints"):
         ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints="future")  # type: ignore[arg-type]

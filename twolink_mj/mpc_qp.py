@@ -306,7 +306,8 @@ class ConstrainedMPC:
                 self._last = None
             else:
                 z, status, iterations, fallback = self._solve(a, lo, hi, xi1, xi2, z_free)
-        self._plan = z
+        if np.all(np.isfinite(z)):
+            self._plan = z
         m11, m12, m22, b1, b2 = terms
         v1, v2 = float(z[0]), float(z[1])
         tau1 = m11 * v1 + m12 * v2 + b1
@@ -333,13 +334,14 @@ class ConstrainedMPC:
         solver = self._solver
         assert solver is not None
         q = self.problem.gradient(xi1, xi2)
-        solver.update(q=q, l=lo, u=hi, Ax=a.T[self._pattern_t])
         try:
+            # OSQP refuses non-finite data (a NaN measurement, say) by raising.
+            solver.update(q=q, l=lo, u=hi, Ax=a.T[self._pattern_t])
             result = solver.solve(raise_error=False)
             status = _STATUS.get(result.info.status_val, "failed")
             iterations = int(result.info.iter)
             x = result.x
-        except (ValueError, osqp.OSQPException):  # pragma: no cover - defensive
+        except (ValueError, osqp.OSQPException):
             status, iterations, x = "failed", 0, None
         if status == "solved" and x is not None and np.all(np.isfinite(x)):
             self._last = (
@@ -357,7 +359,8 @@ class ConstrainedMPC:
             status = "failed"
         self._last = None
         # The next solve must not start from a diverged iterate.
-        solver.warm_start(x=z_free, y=np.zeros(self._n_rows))
+        start = z_free if np.all(np.isfinite(z_free)) else np.zeros(self._n_moves)
+        solver.warm_start(x=start, y=np.zeros(self._n_rows))
         return z_free, status, iterations, True
 
     def last_solution(self) -> QPSolution | None:

@@ -138,7 +138,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"weight of v^2 [s^4/rad^2] [default: {DEFAULT_MPC.r:g}]",
     )
     nm = NMPCSpec()
-    g = parser.add_argument_group("nonlinear MPC (nmpc)")
+    g = parser.add_argument_group("nonlinear MPC (nmpc, nmpc_sqp)")
     g.add_argument(
         "--nmpc-period",
         type=number,

@@ -14,6 +14,7 @@ from twolink_mj.cli.options import (
     add_run_extras,
     run_config_from_args,
 )
+from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.errors import Interrupted, SimulationDiverged
 from twolink_mj.metrics import RunMetrics
 from twolink_mj.recording import write_recording
@@ -49,6 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_maneuver(parser)
     add_design(parser)
     add_run_extras(parser)
+    add_video_arguments(parser)
 
 
 def _progress(fraction: float) -> None:
@@ -86,6 +88,7 @@ def print_summary(metrics: RunMetrics) -> None:
 def run(args: argparse.Namespace) -> int:
     """Validate everything, then simulate and write the outputs."""
     config = run_config_from_args(args)
+    video_options_from_args(args)  # refuse bad video options or MUJOCO_GL before simulating
     model = config.load()
     controller = config.controller(model)
     out = prepare_output_dir(args.out)
@@ -112,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"simulated {traj.t[-1]:.3f} s ({traj.n} rows) in {elapsed:.3f} s: {status}")
     print_summary(metrics)
     print("wrote " + ", ".join(str(p) for p in paths))
+    if not isinstance(failure, Interrupted):
+        render_from_args(out, args)
     if failure is not None:
         raise failure
     return 0

@@ -1,0 +1,106 @@
+"""Frames per second of each rendering preset, against MuJoCo's bare scene in the same run.
+
+For each preset: the bare scene (``mjv_updateScene`` + ``mjr_render`` + ``mjr_readPixels`` of
+the arm alone), the decorated frames of ``twolink render`` (backdrop, ghost, trail, text), and
+the whole command's work (load the run, render, encode the mp4). The best of several repeats is
+kept, so the ratios hold on a noisy shared machine. The default preset must make the paper's
+3 s run at 30 fps and 640x480 in at most 1.5 s.
+
+    python scripts/bench_render.py [--resolution 640x480] [--fps 30] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+
+from twolink_mj.cli.main import main as twolink
+from twolink_mj.cli.render import resolution
+from twolink_mj.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, OffscreenRenderer
+from twolink_mj.video import VideoOptions, frame_rows, iter_frames, read_run, render_run
+
+GOAL_S = 1.5
+
+
+def bare_scene(model, traj, options: VideoOptions) -> float:
+    """Seconds to render the frames of ``options`` as MuJoCo draws the arm, nothing added."""
+    _, rows = frame_rows(traj, options)
+    data = mujoco.MjData(model)
+    start = time.perf_counter()
+    with OffscreenRenderer(
+        model, *options.size, quality=QUALITY_PRESETS[options.quality], camera=options.camera
+    ) as renderer:
+        for row in rows:
+            data.qpos[:] = traj.q[row]
+            mujoco.mj_forward(model, data)
+            renderer.render(data)
+    return time.perf_counter() - start
+
+
+def decorated(model, traj, metrics, options: VideoOptions) -> float:
+    """Seconds to render the frames ``twolink render`` encodes."""
+    start = time.perf_counter()
+    for _ in iter_frames(model, traj, options, metrics=metrics):
+        pass
+    return time.perf_counter() - start
+
+
+def cpu_seconds() -> float:
+    """CPU time of this process (renderer threads included) and of its finished children."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def whole_video(run_dir: Path, options: VideoOptions) -> tuple[float, float]:
+    """Wall and CPU seconds for ``render_run``: read the run, render, encode (ffmpeg), rename."""
+    start, cpu = time.perf_counter(), cpu_seconds()
+    render_run(run_dir, options)
+    return time.perf_counter() - start, cpu_seconds() - cpu
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--resolution", type=resolution, default=(640, 480), metavar="WxH")
+    parser.add_argument("--fps", type=float, default=30.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    width, height = args.resolution
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir = Path(tmp) / "run"
+        with contextlib.redirect_stdout(io.StringIO()):
+            twolink(["simulate", "--out", str(run_dir)])
+        model, traj, metrics = read_run(run_dir)
+        print(f"{width}x{height}, {args.fps:g} fps, the paper's {traj.t[-1]:g} s run, ", end="")
+        print(f"best of {args.repeats}; fps = frames per wall-clock second")
+        print(f"  {'preset':9}{'bare scene':>11}{'frames':>8}{'ratio':>7}", end="")
+        print(f"{'video':>8}{'video wall [s]':>16}{'video CPU [s]':>15}")
+        videos = {}
+        for name in QUALITY_PRESETS:
+            options = VideoOptions(fps=args.fps, width=width, height=height, quality=name)
+            n = len(frame_rows(traj, options)[0])
+            bare = frames = wall = cpu = float("inf")
+            for _ in range(args.repeats):
+                bare = min(bare, bare_scene(model, traj, options))
+                frames = min(frames, decorated(model, traj, metrics, options))
+                w, c = whole_video(run_dir, options)
+                wall, cpu = min(wall, w), min(cpu, c)
+            videos[name] = (n, wall)
+            print(f"  {name:9}{n / bare:11.1f}{n / frames:8.1f}{frames / bare:7.2f}", end="")
+            print(f"{n / wall:8.1f}{wall:16.3f}{cpu:15.3f}")
+    n, wall = videos[DEFAULT_QUALITY]
+    print("ratio = decorated frames / bare scene; video = read run + render + encode mp4")
+    print(
+        f"default preset ({DEFAULT_QUALITY}): {n} frames rendered and encoded in {wall:.3f} s "
+        f"(goal <= {GOAL_S:g} s for 3 s at 30 fps, 640x480)"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -18,7 +18,7 @@ import pytest
 
 from twolink_mj.cli.main import main
 from twolink_mj.errors import ConfigError
-from twolink_mj.gl_backend import RenderError
+from twolink_mj.gl_backend import RenderError, prefer_headless
 from twolink_mj.render_scene import CameraSpec
 from twolink_mj.run_io import load_trajectory
 from twolink_mj.video import VideoOptions, encode, iter_frames, read_run, trail_rows
@@ -217,6 +217,23 @@ def test_bad_backend_is_refused_with_the_fix_and_no_file(default_run, tmp_path, 
     assert says in proc.stderr and "MUJOCO_GL=egl" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_headless_default_is_egl_and_renders(default_run, tmp_path):
+    env: dict[str, str] = {}
+    prefer_headless(env)
+    assert env == {"MUJOCO_GL": "egl"}
+    for kept in ({"DISPLAY": ":0"}, {"MUJOCO_GL": "osmesa"}):
+        env = dict(kept)
+        prefer_headless(env)
+        assert env == kept
+    # Nothing set and no display: a fresh process picks EGL by itself and renders.
+    out = tmp_path / "clip.mp4"
+    proc = _cli(
+        ["render", str(default_run), "-o", str(out), "--end", "0.5", "--fps", "10"], {}, tmp_path
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert decode(out).shape == (5, 480, 640, 3)
 
 
 def test_simulate_video_with_invalid_backend_refuses_before_simulating(tmp_path):

@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+import mujoco
+
 from twolink_mj.cli.options import (
     add_design,
     add_maneuver,
@@ -15,9 +17,10 @@ from twolink_mj.cli.options import (
     run_config_from_args,
 )
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
+from twolink_mj.cli.rerun_options import add_rerun_args, publish_live, recording_targets
 from twolink_mj.errors import Interrupted, SimulationDiverged
 from twolink_mj.metrics import RunMetrics
-from twolink_mj.recording import write_recording
+from twolink_mj.recording import RunContent, write_recording
 from twolink_mj.run_config import RunConfig, metrics_of
 from twolink_mj.run_io import (
     MANIFEST,
@@ -51,6 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_design(parser)
     add_run_extras(parser)
     add_video_arguments(parser)
+    add_rerun_args(parser)
 
 
 def _progress(fraction: float) -> None:
@@ -59,17 +63,21 @@ def _progress(fraction: float) -> None:
 
 def save_outputs(
     out: Path, config: RunConfig, traj: Trajectory, metrics: RunMetrics, status: str,
-    elapsed: float,
+    elapsed: float, *, model: mujoco.MjModel | None = None, recording: Path | None = None,
 ) -> list[Path]:
-    """Write the run's files into ``out``; returns their paths."""
+    """Write the run's files into ``out`` (the recording to ``recording``, default
+    ``out/run.rrd``); returns their paths."""
+    recording = out / RECORDING if recording is None else recording
     info = manifest(
         config.as_dict(), status=status, rows=traj.n, wall_time_s=round(elapsed, 4),
-        files=[TRAJECTORY, METRICS, RECORDING],
+        files=[TRAJECTORY, METRICS, RECORDING if recording == out / RECORDING else str(recording)],
     )
     return [
         save_trajectory(out / TRAJECTORY, traj),
         write_json(out / METRICS, metrics.as_dict()),
-        write_recording(out / RECORDING, traj),
+        write_recording(
+            recording, traj, model=model, parameters=config.as_dict(), metrics=metrics
+        ),
         write_json(out / MANIFEST, info),
     ]
 
@@ -92,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     model = config.load()
     controller = config.controller(model)
     out = prepare_output_dir(args.out)
+    targets = recording_targets(args, out / RECORDING)
     n_steps = round(config.duration / model.opt.timestep)
     progress = _progress if n_steps >= _PROGRESS_MIN_STEPS else None
     with output_lock(out):
@@ -111,12 +120,19 @@ def run(args: argparse.Namespace) -> int:
             print(file=sys.stderr)
         elapsed = time.perf_counter() - start
         metrics = metrics_of(config, traj)
-        paths = save_outputs(out, config, traj, metrics, status, elapsed)
+        paths = save_outputs(
+            out, config, traj, metrics, status, elapsed, model=model, recording=targets.path
+        )
     print(f"simulated {traj.t[-1]:.3f} s ({traj.n} rows) in {elapsed:.3f} s: {status}")
     print_summary(metrics)
     print("wrote " + ", ".join(str(p) for p in paths))
     if not isinstance(failure, Interrupted):
         render_from_args(out, args)
+        # Last, since --serve keeps serving until Ctrl-C.
+        publish_live(
+            targets,
+            RunContent.of(traj, model=model, parameters=config.as_dict(), metrics=metrics),
+        )
     if failure is not None:
         raise failure
     return 0

@@ -1,0 +1,145 @@
+"""The standard rerun flags of the commands that record: --save, --connect, --serve, --headless.
+
+They keep the names of ``rr.script_add_args`` but not its default: with no flag the recording is
+written to the output folder and no viewer is ever spawned (a headless machine has none).
+``--connect`` and ``--serve`` stream the finished (or interrupted) run in addition to the file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import socket
+import sys
+import time
+from pathlib import Path
+from urllib.parse import urlparse
+
+from twolink_mj.errors import ConfigError
+from twolink_mj.recording import RunContent, serve_recording, stream_recording
+from twolink_mj.run_io import prepare_output_dir
+
+DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
+DEFAULT_GRPC_PORT = 9876
+DEFAULT_WEB_PORT = 9090
+
+
+def add_rerun_args(parser: argparse.ArgumentParser) -> None:
+    """--save, --connect, --url, --serve, --grpc-port, --web-port, --headless."""
+    g = parser.add_argument_group(
+        "recording (rerun); without these flags the .rrd goes into --out and no viewer is started"
+    )
+    g.add_argument("--save", type=Path, metavar="FILE.rrd", default=None,
+                   help="write the recording here instead of OUT/run.rrd")
+    g.add_argument("--connect", action="store_true",
+                   help="also stream the run to a running viewer (start one with `rerun`) at --url")
+    g.add_argument("--url", default=DEFAULT_URL,
+                   help=f"viewer for --connect [default: {DEFAULT_URL}]")
+    g.add_argument("--serve", action="store_true",
+                   help="also host the run for viewers (gRPC and a web viewer) until Ctrl-C")
+    g.add_argument("--grpc-port", type=int, default=DEFAULT_GRPC_PORT,
+                   help=f"gRPC port for --serve [default: {DEFAULT_GRPC_PORT}]")
+    g.add_argument("--web-port", type=int, default=DEFAULT_WEB_PORT,
+                   help=f"web viewer port for --serve [default: {DEFAULT_WEB_PORT}]")
+    g.add_argument("--headless", action="store_true",
+                   help="never open a window or a browser (with --serve: only print the address)")
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordingTargets:
+    """Where a run's recording goes.
+
+    Attributes:
+        path: the ``.rrd`` file.
+        connect: viewer URL to stream to, or None.
+        serve: (gRPC port, web port) to host the run on, or None.
+        open_browser: open the web viewer in a browser when serving.
+    """
+
+    path: Path
+    connect: str | None = None
+    serve: tuple[int, int] | None = None
+    open_browser: bool = False
+
+
+def _listening(host: str, port: int) -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=1.0):
+            return True
+    except OSError:
+        return False
+
+
+def _free(port: int) -> bool:
+    with socket.socket() as s:
+        try:
+            s.bind(("0.0.0.0", port))  # noqa: S104 - the server binds all interfaces too
+        except OSError:
+            return False
+    return True
+
+
+def recording_targets(args: argparse.Namespace, default: Path) -> RecordingTargets:
+    """The targets the flags ask for, checked before any work is done.
+
+    Raises:
+        ConfigError: a --save folder that cannot be written, a --url that is not a rerun URL or
+            has no viewer listening, or a --serve port that is taken.
+    """
+    path = default
+    if args.save is not None:
+        if args.save.suffix != ".rrd":
+            raise ConfigError(f"--save {str(args.save)!r} must name a .rrd file")
+        prepare_output_dir(args.save.parent)
+        path = args.save
+    connect = None
+    if args.connect:
+        url = urlparse(args.url)
+        if url.scheme not in ("rerun", "rerun+http", "rerun+https") or url.path != "/proxy":
+            raise ConfigError(
+                f"--url {args.url!r} is not a rerun viewer URL; expected e.g. {DEFAULT_URL}"
+            )
+        port = url.port or DEFAULT_GRPC_PORT
+        if not _listening(url.hostname or "127.0.0.1", port):
+            raise ConfigError(
+                f"no rerun viewer is listening at {args.url}; start one with `rerun` "
+                "(or give --url), or drop --connect"
+            )
+        connect = args.url
+    serve = None
+    if args.serve:
+        for flag in ("grpc_port", "web_port"):
+            port = getattr(args, flag)
+            if not 0 < port < 65536 or not _free(port):
+                raise ConfigError(
+                    f"--{flag.replace('_', '-')} {port} is not a free port; choose another"
+                )
+        serve = (args.grpc_port, args.web_port)
+    return RecordingTargets(path, connect, serve, open_browser=args.serve and not args.headless)
+
+
+def publish_live(targets: RecordingTargets, content: RunContent) -> None:
+    """Stream the run to --connect's viewer and host it for --serve (until Ctrl-C).
+
+    Args:
+        targets: from :func:`recording_targets`.
+        content: what the recording shows.
+    """
+    if targets.connect is not None:
+        stream_recording(targets.connect, content)
+        print(f"streamed the recording to {targets.connect}")
+    if targets.serve is None:
+        return
+    grpc_port, web_port = targets.serve
+    rec, url = serve_recording(
+        content, grpc_port=grpc_port, web_port=web_port, open_browser=targets.open_browser
+    )
+    print(f"serving the recording: web viewer http://127.0.0.1:{web_port}/?url={url} , "
+          f"native viewer `rerun --connect {url}`; Ctrl-C to stop", flush=True)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        print("stopped serving", file=sys.stderr)
+    finally:
+        rec.disconnect()

@@ -59,7 +59,7 @@ def coriolis_ablation(
     """Run ``q0 -> qd`` with the derived and the printed C; measure how far they part.
 
     Both runs use the reproduction's continuous linearization, so that any departure comes
-    from C alone (a τ held over 1 ms would itself break the symmetry by about 1e-3 rad/s).
+    from C alone (a τ held over 1 ms would itself break the symmetry by about 1e-2 rad/s).
     """
     trajs = {
         c: execute(

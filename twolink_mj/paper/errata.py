@@ -232,6 +232,12 @@ def _section_gravity(f: Findings) -> list[str]:
     return out
 
 
+def _h4_k1_shift(f: Findings) -> float:
+    """Largest relative change of k1 = 2/h² when h is rounded to four decimals."""
+    return max(abs(2 / round(h, 4) ** 2 - k1) / k1 for h, k1 in zip(f.horizon.h, f.horizon.k1,
+                                                                    strict=True))
+
+
 def _gravity_misses(f: Findings) -> list[str]:
     fit, ie = f.fit, f.interior
     digital = {(c.key, c.w0): c for c in f.digital_fit.cells}
@@ -253,7 +259,8 @@ def _gravity_misses(f: Findings) -> list[str]:
         "- a digital controller holding τ for 1 ms: "
         + "; ".join(f"{_cell_name(c)} {digital[(c.key, c.w0)].ours:.2f}" for c in fit.misses)
         + " N·m.",
-        "- h to four decimals: it moves k1 by under 0.03 %, and τ2 with it.",
+        f"- h to four decimals: it moves k1 by at most {100 * _h4_k1_shift(f):.3f} %, and τ2 "
+        "with it.",
         "- the printed Coriolis vector: identical to the derived one on this maneuver (§5).",
         f"- a coarse output grid: of the {len(ie.cells)} torque extrema reached after t = 0, the "
         f"paper prints {ie.smaller_printed} smaller in magnitude than ours"

@@ -142,7 +142,11 @@ def reproduce(out: Path, *, log: Callable[[str], None] = lambda _: None) -> Repr
     ]
     fig_data = figures.figure_data(chosen.result.trajectory)
     files += [figures.save(d, out) for d in fig_data]
-    files.append(write_recording(out / RECORDING, chosen.result.trajectory))
+    res = chosen.result
+    files.append(write_recording(
+        out / RECORDING, res.trajectory, model=res.model, parameters=res.config.as_dict(),
+        metrics=res.metrics,
+    ))
     files += _write_chosen_run(out / CHOSEN_DIR, chosen)
     elapsed = time.perf_counter() - start
     info = manifest(

@@ -79,6 +79,17 @@ def verify(path: Path) -> subprocess.CompletedProcess:
     )
 
 
+def repair(broken: Path, repaired: Path) -> Path:
+    """The README's repair: ``rerun rrd merge --continue-on-error``; the result must verify."""
+    merge = subprocess.run(
+        [RERUN, "rrd", "merge", "--continue-on-error", str(broken), "-o", str(repaired)],
+        capture_output=True, text=True, env=ENV, timeout=60,
+    )
+    assert merge.returncode == 0, merge.stderr
+    assert verify(repaired).returncode == 0
+    return repaired
+
+
 def mujoco_poses(model: mujoco.MjModel, q: np.ndarray, *, bodies=(1, 2), site="tip"):
     """World positions, rotation matrices of ``bodies`` and the site position, per row of q."""
     data = mujoco.MjData(model)
@@ -448,13 +459,7 @@ def test_a_killed_writers_file_is_repaired_by_rrd_merge(tmp_path, paper_run):
     assert not target.exists()  # the final name never holds a partial file
     (partial,) = tmp_path.glob(".run.tmp-*.rrd")
     assert verify(partial).returncode != 0
-    repaired = tmp_path / "repaired.rrd"
-    merge = subprocess.run(
-        [RERUN, "rrd", "merge", "--continue-on-error", str(partial), "-o", str(repaired)],
-        capture_output=True, text=True, env=ENV, timeout=60,
-    )
-    assert merge.returncode == 0, merge.stderr
-    assert verify(repaired).returncode == 0
+    repaired = repair(partial, tmp_path / "repaired.rrd")
     traj = paper_run.trajectory
     for name, column in (("angle/joint1", traj.q[:, 0]), ("angle/joint2", traj.q[:, 1])):
         _, values = scalars(repaired, f"/plots/{name}")
@@ -466,11 +471,6 @@ def test_a_truncated_file_is_repaired_by_rrd_merge(tmp_path, rrd, paper_run):
     broken = tmp_path / "broken.rrd"
     broken.write_bytes(data[: int(0.6 * len(data))])
     assert verify(broken).returncode != 0
-    repaired = tmp_path / "repaired.rrd"
-    merge = subprocess.run(
-        [RERUN, "rrd", "merge", "--continue-on-error", str(broken), "-o", str(repaired)],
-        capture_output=True, text=True, env=ENV, timeout=60,
-    )
-    assert merge.returncode == 0 and verify(repaired).returncode == 0
+    repaired = repair(broken, tmp_path / "repaired.rrd")
     _, values = scalars(repaired, "/plots/angle/joint1")
     np.testing.assert_array_equal(values[:, 0], paper_run.trajectory.q[:, 0])

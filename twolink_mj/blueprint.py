@@ -6,7 +6,8 @@ the same plot entity of each run (``runs/<name>/plots/...``), so their series ov
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import rerun.blueprint as rrb
@@ -40,7 +41,7 @@ def _eye(scene: ArmScene | None) -> rrb.EyeControls3D | None:
     )
 
 
-def _trail_ranges(prefixes: Sequence[str]) -> dict[str, rrb.VisibleTimeRanges]:
+def _trail_ranges(prefixes: Sequence[str]) -> Mapping[Any, Any]:
     """Show each trail from the start up to the cursor, so it grows as the run plays."""
     since_start = rrb.VisibleTimeRanges(
         timeline=TIMELINE,
@@ -73,8 +74,6 @@ def recording_blueprint(
         rrb.TimeSeriesView(
             origin="/", contents=[entity(p, path) for p in prefixes], name=title,
             plot_legend=rrb.Corner2D.RightTop,
-            # One shared time range, so the cursor lines up across the stacked plots.
-            axis_x=rrb.TimeAxis(link="LinkToGlobal"),
         )
         for path, title in PLOT_VIEWS.items()
     ]

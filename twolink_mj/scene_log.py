@@ -28,9 +28,8 @@ GHOST_RGBA = (225, 225, 225, 90)  # a pale translucent arm, told apart from the 
 TRAIL_COLOR = (235, 235, 235, 255)
 TRAIL_RADIUS = 0.006  # [m]; thin enough not to hide the tip sphere
 TIMELINE = "sim_time"
-# Vertical field of view of rerun's 3D eye [deg] (measured on its screenshots: a 1 m link at
-# 7 m spans 0.143 of the view's height).
-RERUN_FOVY = 53.0
+# Vertical field of view of rerun's default 3D eye [deg]; the screenshot test checks the framing.
+RERUN_FOVY = 55.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -329,11 +328,11 @@ def _archetype(shape: GeomShape, rgba: tuple[int, int, int, int]) -> rr.AsCompon
         )
     if shape.kind in ("box", "plane"):
         # A plane of size 0 is infinite in MuJoCo; draw 5 m of it.
-        half = shape.size.copy()
+        extent = shape.size.copy()
         if shape.kind == "plane":
-            half = np.array([half[0] or 5.0, half[1] or 5.0, 1e-3])
+            extent = np.array([extent[0] or 5.0, extent[1] or 5.0, 1e-3])
         return rr.Boxes3D(
-            centers=[shape.pos], half_sizes=[half], quaternions=[_xyzw(shape.quat)],
+            centers=[shape.pos], half_sizes=[extent], quaternions=[_xyzw(shape.quat)],
             colors=[rgba], fill_mode=solid,
         )
     assert shape.mesh is not None

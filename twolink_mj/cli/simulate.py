@@ -65,8 +65,10 @@ def save_outputs(
     out: Path, config: RunConfig, traj: Trajectory, metrics: RunMetrics, status: str,
     elapsed: float, *, model: mujoco.MjModel | None = None, recording: Path | None = None,
 ) -> list[Path]:
-    """Write the run's files into ``out`` (the recording to ``recording``, default
-    ``out/run.rrd``); returns their paths."""
+    """Write the run's files into ``out``; returns their paths.
+
+    The recording goes to ``recording`` (default ``out/run.rrd``).
+    """
     recording = out / RECORDING if recording is None else recording
     info = manifest(
         config.as_dict(), status=status, rows=traj.n, wall_time_s=round(elapsed, 4),

@@ -1,0 +1,85 @@
+"""Time writing a run's .rrd against simulating the run, in the same process.
+
+Each repeat simulates the paper's run, then writes its recording (the full default recording,
+and for reference: plots only, an empty .rrd with and without the blueprint, and the
+trajectory.npz). Repeats are interleaved and the median is kept; the first, cold recording of the
+process (what one `twolink simulate` pays) is printed apart.
+
+    python scripts/bench_recording.py [--duration 3] [--repeats 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import rerun as rr
+
+from twolink_mj.recording import APPLICATION_ID, RunContent, log_trajectory, write_recording
+from twolink_mj.run_config import RunConfig
+from twolink_mj.run_io import save_trajectory
+from twolink_mj.simulation import InitialState, simulate
+
+
+def timed(fn: Callable[[], object]) -> float:
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
+def bare_rrd(path: Path, log: Callable[[rr.RecordingStream], None], blueprint=None) -> None:  # type: ignore[no-untyped-def]
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=path.name)
+    rec.save(path, default_blueprint=blueprint)
+    log(rec)
+    rec.flush()
+    rec.disconnect()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=3.0, help="simulated time [s]")
+    parser.add_argument("--repeats", type=int, default=15)
+    args = parser.parse_args()
+    config = RunConfig(duration=args.duration)
+    model = config.load()
+    controller = config.controller(model)
+    start = InitialState(config.q0)
+    out = Path(tempfile.mkdtemp(prefix="bench_recording_"))
+    traj = simulate(model, controller, start, duration=config.duration)
+    content = RunContent.of(traj, model=model, parameters=config.as_dict())
+
+    def full() -> None:
+        write_recording(out / "run.rrd", traj, model=model, parameters=config.as_dict())
+
+    cold = timed(full)
+    cases: dict[str, Callable[[], object]] = {
+        "simulation": lambda: simulate(model, controller, start, duration=config.duration),
+        "recording (full default)": full,
+        "  plots only": lambda: bare_rrd(out / "plots.rrd", lambda r: log_trajectory(r, traj)),
+        "  empty .rrd + blueprint": lambda: bare_rrd(
+            out / "bp.rrd", lambda r: None, content.blueprint()
+        ),
+        "  empty .rrd": lambda: bare_rrd(out / "empty.rrd", lambda r: None),
+        "trajectory.npz (same data)": lambda: save_trajectory(out / "t.npz", traj),
+    }
+    times: dict[str, list[float]] = {name: [] for name in cases}
+    for _ in range(args.repeats):
+        for name, fn in cases.items():
+            times[name].append(timed(fn))
+    median = {name: statistics.median(v) for name, v in times.items()}
+    sim = median["simulation"]
+    size = (out / "run.rrd").stat().st_size
+    print(f"{traj.n} rows ({args.duration:g} s simulated), median of {args.repeats}; "
+          f"run.rrd = {size / 1e6:.2f} MB")
+    for name, sec in median.items():
+        print(f"  {name:28s} {sec * 1e3:8.2f} ms   / simulation {sec / sim:6.3f}")
+    print(f"  {'first recording (cold)':28s} {cold * 1e3:8.2f} ms   / simulation {cold / sim:6.3f}")
+    print(f"recording / simulation = {median['recording (full default)'] / sim:.3f} (goal <= 0.10)")
+
+
+if __name__ == "__main__":
+    main()

@@ -228,6 +228,16 @@ def test_geoms_follow_an_edited_mjcf(tmp_path, paper_run):
     box.name, box.type = "marker", mujoco.mjtGeom.mjGEOM_BOX
     box.size, box.pos = [0.1, 0.05, 0.02], [0, 0, 0.5]
     box.rgba = [0.0, 1.0, 0.0, 1.0]
+    cylinder = spec.body("link1").add_geom()
+    cylinder.name, cylinder.type = "cyl", mujoco.mjtGeom.mjGEOM_CYLINDER
+    cylinder.size, cylinder.pos = [0.05, 0.1, 0], [0, 0, 0.3]
+    tetra = [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]]
+    mesh = spec.add_mesh()
+    mesh.name, mesh.uservert = "tetra", np.ravel(tetra)
+    mesh.userface = [0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3]
+    geom = spec.body("link2").add_geom()
+    geom.name, geom.type, geom.meshname = "tetra", mujoco.mjtGeom.mjGEOM_MESH, "tetra"
+    geom.pos = [0, 0, 0.5]
     model = spec.compile()
     path = write_recording(tmp_path / "edited.rrd", paper_run.trajectory, model=model)
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "link2")
@@ -245,6 +255,12 @@ def test_geoms_follow_an_edited_mjcf(tmp_path, paper_run):
     assert marker["Boxes3D:half_sizes"][0] == pytest.approx(model.geom_size[b], abs=1e-7)
     assert marker["Boxes3D:centers"][0] == pytest.approx(model.geom_pos[b], abs=1e-7)
     assert marker["Boxes3D:colors"] == [0x00FF00FF]  # rgba from the MJCF, packed 0xRRGGBBAA
+    cyl = static(path, "/world/link1/geoms/cyl")
+    assert cyl["Cylinders3D:lengths"] == pytest.approx([0.2])
+    assert cyl["Cylinders3D:radii"] == pytest.approx([0.05])
+    # MuJoCo re-centres a mesh on its geom; drawn in the body frame it is where the MJCF put it.
+    drawn = np.array(static(path, "/world/link1/link2/geoms/tetra")["Mesh3D:vertex_positions"])
+    np.testing.assert_allclose(drawn, np.array(tetra) + [0, 0, 0.5], atol=1e-6)
 
 
 def test_text_lists_parameters_and_metrics(rrd, paper_run):

@@ -116,9 +116,9 @@ class ArmScene:
             parent = int(model.body_parentid[b])
             paths[b] = f"{paths[parent]}/{names[b]}" if parent else names[b]
             bodies.append(_body_frame(model, b, paths[b]))
-        index = {b: i for i, b in enumerate(range(1, model.nbody))}
+        # bodies[i] is body i + 1 (the world body, 0, has no entry).
         geoms = tuple(
-            _geom_shape(model, g, index.get(int(model.geom_bodyid[g]), -1))
+            _geom_shape(model, g, int(model.geom_bodyid[g]) - 1)
             for g in range(model.ngeom)
             if _visible(model, g)
         )

@@ -13,7 +13,7 @@ import socket
 import sys
 import time
 from pathlib import Path
-from urllib.parse import urlparse
+from urllib.parse import quote, urlparse
 
 from twolink_mj.errors import ConfigError
 from twolink_mj.recording import RunContent, serve_recording, stream_recording
@@ -134,8 +134,9 @@ def publish_live(targets: RecordingTargets, content: RunContent) -> None:
     rec, url = serve_recording(
         content, grpc_port=grpc_port, web_port=web_port, open_browser=targets.open_browser
     )
-    print(f"serving the recording: web viewer http://127.0.0.1:{web_port}/?url={url} , "
-          f"native viewer `rerun --connect {url}`; Ctrl-C to stop", flush=True)
+    web = f"http://127.0.0.1:{web_port}/?url={quote(url, safe='')}"
+    print(f"serving the recording: web viewer {web} , native viewer `rerun --connect {url}`; "
+          "Ctrl-C to stop", flush=True)
     try:
         while True:
             time.sleep(0.5)

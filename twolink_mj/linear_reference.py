@@ -20,14 +20,14 @@ from twolink_mj.design import JointDesign
 Array = NDArray[np.float64]
 
 
-def _powers(a: Array, n: int) -> Array:
-    """A^0 ... A^(n-1) of a 2x2 matrix by repeated doubling, (n, 2, 2)."""
-    out = np.empty((max(n, 1), 2, 2))
-    out[0] = np.eye(2)
+def _orbit(a: Array, x0: Array, n: int) -> Array:
+    """x0, A x0, ..., A^(n-1) x0 for a 2x2 matrix, by repeated doubling: (n, 2)."""
+    out = np.empty((max(n, 1), 2))
+    out[0] = x0
     m, am = 1, a.copy()
     while m < n:
         k = min(m, n - m)
-        out[m : m + k] = out[:k] @ am
+        out[m : m + k] = out[:k] @ am.T
         m, am = m + k, am @ am
     return out[:n]
 
@@ -67,6 +67,7 @@ def sampled_data_response(
     k = np.arange(n)
     instant, offset = k // control_every, (k % control_every) * dt
     q, w, v = (np.empty((n, 2)) for _ in range(3))
+    between = control_every > 1
     for j, d in enumerate(joints):
         rest = d.k3 * float(q_target[j]) / d.k1
         a = np.array(
@@ -75,13 +76,13 @@ def sampled_data_response(
                 [-d.k1 * period, 1.0 - d.k2 * period],
             ]
         )
-        e = _powers(a, n_instants) @ np.array([float(q0[j]) - rest, float(qdot0[j])])
+        e = _orbit(a, np.array([float(q0[j]) - rest, float(qdot0[j])]), n_instants)
         qj, wj = e[:, 0] + rest, e[:, 1]
         vj = d.k3 * float(q_target[j]) - d.k1 * qj - d.k2 * wj
-        qi, wi, vi = qj[instant], wj[instant], vj[instant]
-        q[:, j] = qi + offset * wi + 0.5 * offset**2 * vi
-        w[:, j] = wi + offset * vi
-        v[:, j] = vi
+        if between:  # exact double-integrator motion between control instants
+            qj, wj, vj = qj[instant], wj[instant], vj[instant]
+            qj, wj = qj + offset * wj + 0.5 * offset**2 * vj, wj + offset * vj
+        q[:, j], w[:, j], v[:, j] = qj, wj, vj
     return q, w, v
 
 

@@ -1,7 +1,9 @@
 """Time the closed loop (controller + physics + recording) against a bare mj_step loop.
 
 Both run in the same process on the same model, interleaved, and the best of several repeats
-is kept, so the printed ratio is robust to a noisy shared machine.
+is kept, so the printed ratio is robust to a noisy shared machine. The bare loop starts from
+the run's own initial state: a moving arm costs about 7 % more per step than one resting
+exactly at q = 0, whose arithmetic is all on zeros.
 
     python scripts/bench_sim.py [--duration 3] [--repeats 7]
 """
@@ -14,19 +16,22 @@ import time
 import mujoco
 
 from twolink_mj.run_config import RunConfig
-from twolink_mj.simulation import InitialState, simulate
+from twolink_mj.simulation import Hold, InitialState, simulate
 
 
-def bare_loop(model: mujoco.MjModel, n_steps: int) -> float:
+def bare_loop(model: mujoco.MjModel, config: RunConfig, n_steps: int) -> float:
+    """The baseline: the same model from the same initial state, no controller, no recording."""
     start = time.perf_counter()
     data = mujoco.MjData(model)
+    data.qpos[:] = config.q0
     step = mujoco.mj_step
     for _ in range(n_steps):
         step(model, data)
     return time.perf_counter() - start
 
 
-def closed_loop(model: mujoco.MjModel, config: RunConfig, hold: str) -> float:
+def closed_loop(model: mujoco.MjModel, config: RunConfig, hold: Hold) -> float:
+    """simulate(): controller, physics, per-step recording and the assembled Trajectory."""
     controller = config.controller(model)
     start = time.perf_counter()
     simulate(model, controller, InitialState(config.q0), duration=config.duration, hold=hold)
@@ -47,7 +52,7 @@ def main() -> None:
         "closed loop, synthetic hold": float("inf"),
     }
     for _ in range(args.repeats):
-        best["bare mj_step"] = min(best["bare mj_step"], bare_loop(model, n))
+        best["bare mj_step"] = min(best["bare mj_step"], bare_loop(model, config, n))
         best["closed loop, torque hold"] = min(
             best["closed loop, torque hold"], closed_loop(model, config, "torque")
         )

@@ -7,6 +7,7 @@ repeats M1, M2, L1, L2 or g as constants.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from pathlib import Path
 
 import mujoco
@@ -15,7 +16,15 @@ import numpy as np
 from twolink_mj.errors import ConfigError, ModelError
 from twolink_mj.validate import positive
 
-DEFAULT_MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "twolink.xml"
+
+def _default_model_path() -> Path:
+    """``models/twolink.xml`` of the checkout, or the copy a wheel installs under share/."""
+    checkout = Path(__file__).resolve().parent.parent / "models" / "twolink.xml"
+    installed = Path(sys.prefix) / "share" / "twolink_mj" / "models" / "twolink.xml"
+    return checkout if checkout.is_file() or not installed.is_file() else installed
+
+
+DEFAULT_MODEL_PATH = _default_model_path()
 
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,

@@ -79,6 +79,27 @@ def main() -> None:
         print(f"  {name:28s} {sec * 1e3:8.2f} ms   / simulation {sec / sim:6.3f}")
     print(f"  {'first recording (cold)':28s} {cold * 1e3:8.2f} ms   / simulation {cold / sim:6.3f}")
     print(f"recording / simulation = {median['recording (full default)'] / sim:.3f} (goal <= 0.10)")
+    marginal(config, model, controller, start, out, args.repeats, median)
+
+
+def marginal(config, model, controller, start, out, repeats, short):  # type: ignore[no-untyped-def]
+    """The per-step part of the cost: the same run 10x longer, differences of the medians.
+
+    A recording has a fixed part (file, blueprint, the arm's geometry, flush) that does not
+    grow with the run, and a part per row (the bulk columns); this separates the two.
+    """
+    long_duration = 10 * config.duration
+    traj = simulate(model, controller, start, duration=long_duration)
+    sims, recs = [], []
+    for _ in range(max(3, repeats // 3)):
+        sims.append(timed(lambda: simulate(model, controller, start, duration=long_duration)))
+        recs.append(timed(lambda: write_recording(out / "long.rrd", traj, model=model)))
+    d_sim = statistics.median(sims) - short["simulation"]
+    d_rec = statistics.median(recs) - short["recording (full default)"]
+    fixed = short["recording (full default)"] - d_rec / 9
+    print(f"per-row part: {long_duration:g} s run adds {d_rec * 1e3:.1f} ms of recording to "
+          f"{d_sim * 1e3:.1f} ms of simulation: marginal ratio {d_rec / d_sim:.3f}; "
+          f"fixed part about {fixed * 1e3:.1f} ms per file")
 
 
 if __name__ == "__main__":

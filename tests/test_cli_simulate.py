@@ -158,3 +158,11 @@ def test_module_entry_point_and_help(tmp_path):
     for unit in ("[rad]", "[rad/s]", "[s]", "[m/s^2]"):
         assert unit in res.stdout
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_video_is_listed_in_the_manifest(tmp_path):
+    out = tmp_path / "run"
+    assert main(["simulate", "--out", str(out), "--duration", "0.5", "--video"]) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["files"] == ["trajectory.npz", "metrics.json", "run.rrd", "video.mp4"]
+    assert (out / "video.mp4").stat().st_size > 0

@@ -18,7 +18,7 @@ from twolink_mj.cli.options import (
 )
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.cli.rerun_options import add_rerun_args, publish_live, recording_targets
-from twolink_mj.errors import Interrupted, SimulationDiverged
+from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError
 from twolink_mj.metrics import RunMetrics
 from twolink_mj.recording import RunContent, write_recording
 from twolink_mj.run_config import RunConfig, metrics_of
@@ -48,7 +48,10 @@ _PROGRESS_MIN_STEPS = 50_000
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The simulate command's options."""
-    parser.add_argument("--out", type=Path, default=Path("runs/simulate"), help="output folder [default: runs/simulate]")
+    parser.add_argument(
+        "--out", type=Path, default=Path("runs/simulate"),
+        help="output folder [default: runs/simulate]",
+    )
     add_plant(parser)
     add_maneuver(parser)
     add_design(parser)
@@ -65,23 +68,43 @@ def save_outputs(
     out: Path, config: RunConfig, traj: Trajectory, metrics: RunMetrics, status: str,
     elapsed: float, *, model: mujoco.MjModel | None = None, recording: Path | None = None,
 ) -> list[Path]:
-    """Write the run's files into ``out``; returns their paths.
+    """Write the run's files into ``out``, the manifest last; returns their paths.
 
     The recording goes to ``recording`` (default ``out/run.rrd``).
     """
     recording = out / RECORDING if recording is None else recording
-    info = manifest(
-        config.as_dict(), status=status, rows=traj.n, wall_time_s=round(elapsed, 4),
-        files=[TRAJECTORY, METRICS, RECORDING if recording == out / RECORDING else str(recording)],
-    )
-    return [
+    paths = [
         save_trajectory(out / TRAJECTORY, traj),
         write_json(out / METRICS, metrics.as_dict()),
         write_recording(
             recording, traj, model=model, parameters=config.as_dict(), metrics=metrics
         ),
-        write_json(out / MANIFEST, info),
     ]
+    write_manifest(out, config, traj, status, elapsed, paths)
+    return [*paths, out / MANIFEST]
+
+
+def write_manifest(
+    out: Path, config: RunConfig, traj: Trajectory, status: str, elapsed: float,
+    files: list[Path],
+) -> Path:
+    """The run's manifest.json, listing ``files`` (relative to ``out`` where inside it)."""
+    names = [str(p.relative_to(out)) if p.is_relative_to(out) else str(p) for p in files]
+    info = manifest(
+        config.as_dict(), status=status, rows=traj.n, wall_time_s=round(elapsed, 4), files=names
+    )
+    return write_json(out / MANIFEST, info)
+
+
+def _render(out: Path, args: argparse.Namespace, *, diverged: bool) -> list[Path]:
+    """The --video files; a diverged run that is too short to render only gets a warning."""
+    try:
+        return render_from_args(out, args)
+    except TwolinkError as exc:
+        if not diverged:
+            raise
+        print(f"twolink simulate: no video of the diverged run: {exc}", file=sys.stderr)
+        return []
 
 
 def print_summary(metrics: RunMetrics) -> None:
@@ -89,8 +112,8 @@ def print_summary(metrics: RunMetrics) -> None:
     print(f"{'':8}{'settle [s]':>11}{'overshoot [rad]':>17}{'[%]':>7}"
           f"{'tau min':>10}{'tau max':>10}{'final err':>11}")
     for i, j in enumerate(metrics.joints, start=1):
-        print(f"joint {i}:{j.settling_time:11.3f}{j.overshoot:17.4f}{j.overshoot_pct:7.2f}"
-              f"{j.tau_min:10.2f}{j.tau_max:10.2f}{j.final_error:11.2e}")
+        print(f"joint {i}:{j.settling_time:11.3f} {j.overshoot:16.4g} {j.overshoot_pct:6.3g}"
+              f" {j.tau_min:9.5g} {j.tau_max:9.5g} {j.final_error:10.2e}")
     print(f"(settling band ±{100 * metrics.joints[0].band:g} % of the "
           f"{metrics.joints[0].band_reference} size)")
 
@@ -125,11 +148,14 @@ def run(args: argparse.Namespace) -> int:
         paths = save_outputs(
             out, config, traj, metrics, status, elapsed, model=model, recording=targets.path
         )
-    print(f"simulated {traj.t[-1]:.3f} s ({traj.n} rows) in {elapsed:.3f} s: {status}")
-    print_summary(metrics)
-    print("wrote " + ", ".join(str(p) for p in paths))
+        print(f"simulated {traj.t[-1]:.3f} s ({traj.n} rows) in {elapsed:.3f} s: {status}")
+        print_summary(metrics)
+        print("wrote " + ", ".join(str(p) for p in paths))
+        if not isinstance(failure, Interrupted):
+            videos = _render(out, args, diverged=failure is not None)
+            if videos:
+                write_manifest(out, config, traj, status, elapsed, [*paths[:-1], *videos])
     if not isinstance(failure, Interrupted):
-        render_from_args(out, args)
         # Last, since --serve keeps serving until Ctrl-C.
         publish_live(
             targets,

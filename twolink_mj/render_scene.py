@@ -195,7 +195,8 @@ def ghost_geoms(
             size[0] *= 1.0 - inset  # the radius; the length stays joint to joint
         else:
             size *= 1.0 - inset
-        out.append(ExtraGeom(kind, size, data.geom_xpos[g].copy(), data.geom_xmat[g].copy(), colour))
+        pos, mat = data.geom_xpos[g].copy(), data.geom_xmat[g].copy()
+        out.append(ExtraGeom(kind, size, pos, mat, colour))
     return out
 
 

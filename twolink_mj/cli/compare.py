@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from twolink_mj.cli.options import add_plant, number
+from twolink_mj.cli.options import add_metrics, add_plant, number
 from twolink_mj.compare import (
     CONTROLLERS,
     DEFAULT_DURATION,
@@ -26,7 +26,6 @@ from twolink_mj.compare import (
 )
 from twolink_mj.compare_plots import write_figures
 from twolink_mj.errors import ConfigError, Interrupted
-from twolink_mj.metrics import BAND_REFERENCES
 from twolink_mj.model import load_model
 from twolink_mj.nmpc import NMPCSpec
 from twolink_mj.run_io import (
@@ -157,19 +156,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=nm.step,
         help=f"interval length [s] [default: {nm.step:g}]",
     )
-    g = parser.add_argument_group("metrics")
-    g.add_argument(
-        "--band",
-        type=number,
-        default=0.05,
-        help="settling band, relative (0.05 = ±5 %%) [default: 0.05]",
-    )
-    g.add_argument(
-        "--band-reference",
-        choices=BAND_REFERENCES,
-        default="step",
-        help="band relative to the step size or to the final value [default: step]",
-    )
+    add_metrics(parser)
     add_plant(parser)
 
 

@@ -168,6 +168,14 @@ def add_run_extras(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--seed", type=int, default=0, help="seed of all randomness in the run [default: 0]"
     )
+    add_metrics(parser, g)
+
+
+def add_metrics(
+    parser: argparse.ArgumentParser, group: argparse._ArgumentGroup | None = None
+) -> None:
+    """--band, --band-reference (into ``group``, or a new "metrics" group)."""
+    g = group if group is not None else parser.add_argument_group("metrics")
     g.add_argument(
         "--band",
         type=number,

@@ -288,7 +288,7 @@ def _loop(
         start = 0
         while start < n_steps:
             stop = min(n_steps, start + chunk)
-            for k in range(start, stop):
+            for _ in range(start, stop):
                 q1, q2 = qpos.tolist()
                 w1, w2 = qvel.tolist()
                 tau1, tau2, v1, v2 = control(q1, q2, w1, w2)

@@ -378,7 +378,9 @@ def _twolink(*args: str, **kw) -> subprocess.Popen:
 
 def test_sigint_leaves_a_valid_partial_recording_and_a_second_run_is_refused(tmp_path):
     out = tmp_path / "long"
-    first = _twolink("simulate", "--duration", "200", "--out", str(out))
+    # Long enough (about 5 s of wall time) that the second run below, which pays about 1 s of
+    # imports, always meets the first one still running.
+    first = _twolink("simulate", "--duration", "600", "--out", str(out))
     # Progress lines end in \r; wait for 10 % so that rows have been computed.
     seen = ""
     deadline = time.monotonic() + 60
@@ -394,7 +396,7 @@ def test_sigint_leaves_a_valid_partial_recording_and_a_second_run_is_refused(tmp
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "interrupted"
     traj = load_trajectory(out / "trajectory.npz")
-    assert 20_000 <= traj.n < 200_001
+    assert 60_000 <= traj.n < 600_001
     assert verify(out / "run.rrd").returncode == 0
     t_ns, values = scalars(out / "run.rrd", "/plots/angle/joint1")
     np.testing.assert_array_equal(values[:, 0], traj.q[:, 0])

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import datetime
-import errno
 import json
 import os
 import platform
@@ -206,8 +205,3 @@ def manifest(parameters: dict[str, Any], **extra: Any) -> dict[str, Any]:
         "parameters": parameters,
         **extra,
     }
-
-
-def is_write_error(exc: OSError) -> bool:
-    """True for errors that mean 'this place cannot be written'."""
-    return exc.errno in (errno.EACCES, errno.EROFS, errno.ENOSPC, errno.EPERM, errno.ENOENT)

@@ -58,3 +58,10 @@ def test_bad_limits_are_refused():
         TorqueLimits.of(float("nan"))
     assert TorqueLimits.of(20.0) == TorqueLimits((20.0, 20.0))
     assert TorqueLimits((20.0, 5.0)).label() == "20/5"
+
+
+def test_excess_is_the_worse_joints_distance_outside_the_box():
+    box = TorqueLimits((50.0, 20.0))
+    assert box.excess(49.0, -19.0) == 0.0
+    assert box.excess(-53.0, 21.0) == 3.0
+    assert box.excess(10.0, -26.5) == 6.5

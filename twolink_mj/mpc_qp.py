@@ -312,10 +312,7 @@ class ConstrainedMPC:
         v1, v2 = float(z[0]), float(z[1])
         tau1 = m11 * v1 + m12 * v2 + b1
         tau2 = m12 * v1 + m22 * v2 + b2
-        excess = 0.0
-        if self.limits is not None and not fallback:
-            t1, t2 = self.limits.tau_max
-            excess = max(abs(tau1) - t1, abs(tau2) - t2, 0.0)
+        excess = 0.0 if self.limits is None or fallback else self.limits.excess(tau1, tau2)
         tau1, tau2, v1, v2, at_limit = saturate(terms, self.limits, tau1, tau2, v1, v2)
         self.log.append(
             time.perf_counter() - start,

@@ -313,13 +313,11 @@ class NonlinearMPC:
             self._lam_g = np.asarray(sol["lam_g"]).reshape(-1)
         self.last_plan = z
         tau1, tau2 = float(z[4]), float(z[5])
-        excess = 0.0
+        excess = 0.0 if self.limits is None or fallback else self.limits.excess(tau1, tau2)
+        # IPOPT stays strictly inside bounds; "at the limit" allows its barrier's margin.
         tol = AT_LIMIT_TOL
         if self.limits is not None:
-            t1, t2 = self.limits.tau_max
-            excess = 0.0 if fallback else max(abs(tau1) - t1, abs(tau2) - t2, 0.0)
-            # IPOPT stays strictly inside bounds; "at the limit" allows its barrier's margin.
-            tol = max(AT_LIMIT_TOL, 1e-4 * max(t1, t2))
+            tol = max(AT_LIMIT_TOL, 1e-4 * max(self.limits.tau_max))
         nan = float("nan")
         tau1, tau2, _, _, at_limit = saturate(
             self._terms(q1, q2, w1, w2), self.limits, tau1, tau2, nan, nan, at_limit_tol=tol

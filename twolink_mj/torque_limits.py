@@ -48,6 +48,11 @@ class TorqueLimits:
             return tau_max
         return cls(pair("tau_max", tau_max))
 
+    def excess(self, tau1: float, tau2: float) -> float:
+        """How far (τ1, τ2) [N m] lies outside the box, in the worse joint [N m]; 0 inside."""
+        t1, t2 = self.tau_max
+        return max(abs(tau1) - t1, abs(tau2) - t2, 0.0)
+
     def label(self) -> str:
         """Short text for tables: ``"100"`` or ``"100/50"`` [N m]."""
         t1, t2 = self.tau_max

@@ -143,3 +143,14 @@ def test_energy_drift_shrinks_at_fourth_order():
     coarse = _energy_drift((np.pi / 2, -np.pi / 2), dt=0.002, duration=5.0)
     fine = _energy_drift((np.pi / 2, -np.pi / 2), dt=0.001, duration=5.0)
     assert 8.0 < coarse / fine < 32.0
+
+
+@pytest.mark.parametrize("variant", ["lagrangian", "printed"])
+def test_float_terms_equal_the_batched_functions(params, rng, variant):
+    q, qdot = _states(rng)
+    terms = dynamics.float_terms(params, variant)
+    got = np.array([terms(*q[i], *qdot[i]) for i in range(len(q))])
+    m = dynamics.mass_matrix(params, q)
+    bias = dynamics.coriolis(params, q, qdot, variant) + dynamics.gravity(params, q)
+    np.testing.assert_allclose(got[:, 0:3], m[:, [0, 0, 1], [0, 1, 1]], rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(got[:, 3:5], bias, rtol=1e-13, atol=1e-12)

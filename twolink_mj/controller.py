@@ -13,12 +13,11 @@ step); they are tested against the batched functions of :mod:`twolink_mj.dynamic
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable
 from typing import Protocol
 
 from twolink_mj.design import JointDesign
-from twolink_mj.dynamics import CORIOLIS_VARIANTS, CoriolisVariant
+from twolink_mj.dynamics import CORIOLIS_VARIANTS, CoriolisVariant, float_terms
 from twolink_mj.errors import ConfigError
 from twolink_mj.model import ArmParams
 from twolink_mj.validate import pair
@@ -55,32 +54,15 @@ class Controller(Protocol):
         ...
 
 
-def _torque_fn(p: ArmParams, printed: bool) -> TorqueFn:
-    """τ = M(q) v + C(q, q̇) + G(q) on floats, for the derived or the printed C."""
-    a = (p.m1 + p.m2) * p.l1**2 + p.m2 * p.l2**2
-    b = p.m2 * p.l1 * p.l2
-    d4 = p.m2 * p.l2**2
-    g1 = (p.m1 + p.m2) * p.g * p.l1
-    g2 = p.m2 * p.g * p.l2
-    cos, sin = math.cos, math.sin
+def linearizing_torque_fn(p: ArmParams, variant: CoriolisVariant = "lagrangian") -> TorqueFn:
+    """τ = M(q) v + C(q, q̇) + G(q) on floats (eq. 8), over :func:`dynamics.float_terms`."""
+    terms = float_terms(p, variant)
 
     def torque(
         q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
     ) -> tuple[float, float]:
-        bc = b * cos(q2)
-        h = b * sin(q2)
-        if printed:
-            c_1 = -h * (2.0 * w1 * w2 + w1 * w1)
-            c_2 = -h * w1 * w2
-        else:
-            c_1 = -h * (2.0 * w1 * w2 + w2 * w2)
-            c_2 = h * w1 * w1
-        g_2 = -g2 * sin(q1 + q2)
-        m12 = d4 + bc
-        return (
-            (a + 2.0 * bc) * v1 + m12 * v2 + c_1 - g1 * sin(q1) + g_2,
-            m12 * v1 + d4 * v2 + c_2 + g_2,
-        )
+        m11, m12, m22, b1, b2 = terms(q1, q2, w1, w2)
+        return m11 * v1 + m12 * v2 + b1, m12 * v1 + m22 * v2 + b2
 
     return torque
 
@@ -128,7 +110,7 @@ class FeedbackLinearizedMPC:
         object.__setattr__(self, "q_target", pair("q_target", self.q_target))
         if self.coriolis not in CORIOLIS_VARIANTS:
             raise ConfigError(f"coriolis = {self.coriolis!r}; valid: {CORIOLIS_VARIANTS}")
-        torque = _torque_fn(self.params, printed=self.coriolis == "printed")
+        torque = linearizing_torque_fn(self.params, self.coriolis)
         object.__setattr__(self, "linearizing_torque", torque)
         object.__setattr__(self, "control", _control_fn(self.joints, self.q_target, torque))
 

@@ -12,11 +12,12 @@ period on plain floats; it is tested against :mod:`twolink_mj.dynamics` and MuJo
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 
 import mujoco
 
+from twolink_mj.controller import linearizing_torque_fn
+from twolink_mj.dynamics import float_terms
 from twolink_mj.errors import ConfigError
 from twolink_mj.model import DEFAULT_MODEL_PATH, ArmParams, check_arm
 from twolink_mj.validate import pair, positive
@@ -109,33 +110,19 @@ class ArmTerms:
 
     Attributes:
         params: the arm's nominal parameters.
+        torque: τ = M(q) v + C(q, q̇) + G(q) [N m], the simulation's ``linearizing_torque``.
     """
 
     def __init__(self, params: ArmParams) -> None:
         self.params = params
-        self._a = (params.m1 + params.m2) * params.l1**2 + params.m2 * params.l2**2
-        self._b = params.m2 * params.l1 * params.l2
-        self._d4 = params.m2 * params.l2**2
-        self._g1 = (params.m1 + params.m2) * params.g * params.l1
-        self._g2 = params.m2 * params.g * params.l2
+        self._terms = float_terms(params)
+        self.torque = linearizing_torque_fn(params)
 
     def __call__(
         self, q1: float, q2: float, w1: float, w2: float
     ) -> tuple[float, float, float, float, float]:
         """(M11, M12, M22 [kg m^2], bias1, bias2 [N m]) at angles [rad] and rates [rad/s]."""
-        bc = self._b * math.cos(q2)
-        h = self._b * math.sin(q2)
-        g2 = -self._g2 * math.sin(q1 + q2)
-        bias1 = -h * (2.0 * w1 * w2 + w2 * w2) - self._g1 * math.sin(q1) + g2
-        bias2 = h * w1 * w1 + g2
-        return self._a + 2.0 * bc, self._d4 + bc, self._d4, bias1, bias2
-
-    def torque(
-        self, q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
-    ) -> tuple[float, float]:
-        """τ = M(q) v + C(q, q̇) + G(q) [N m]: the simulation's ``linearizing_torque``."""
-        m11, m12, m22, b1, b2 = self(q1, q2, w1, w2)
-        return m11 * v1 + m12 * v2 + b1, m12 * v1 + m22 * v2 + b2
+        return self._terms(q1, q2, w1, w2)
 
 
 def clip(tau: float, limit: float) -> float:

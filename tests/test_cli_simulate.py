@@ -166,3 +166,17 @@ def test_video_is_listed_in_the_manifest(tmp_path):
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["files"] == ["trajectory.npz", "metrics.json", "run.rrd", "video.mp4"]
     assert (out / "video.mp4").stat().st_size > 0
+
+
+def test_a_named_command_imports_only_its_own_module():
+    code = (
+        "import sys\n"
+        "from twolink_mj.cli.main import build_parser\n"
+        "p = build_parser('simulate')\n"
+        "assert 'matplotlib' not in sys.modules and 'casadi' not in sys.modules, 'heavy import'\n"
+        "assert p.parse_args(['simulate']).command == 'simulate'\n"
+        "full = build_parser()\n"
+        "choices = full._subparsers._group_actions[0].choices\n"
+        "assert {'compare', 'reproduce-paper', 'render'} <= set(choices)\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

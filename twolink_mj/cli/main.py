@@ -1,7 +1,9 @@
 """Entry point of ``twolink``: finds the subcommand modules in this package and dispatches.
 
-Each subcommand lives in its own module of :mod:`twolink_mj.cli` and defines ``COMMAND`` (its
-name), ``HELP``, ``ORDER``, ``add_arguments(parser)`` and ``run(args) -> int``.
+Each subcommand lives in its own module of :mod:`twolink_mj.cli`, named after it (``-`` as
+``_``), and defines ``COMMAND`` (its name), ``HELP``, ``ORDER``, ``add_arguments(parser)`` and
+``run(args) -> int``. A call naming a subcommand imports only that module: the others bring
+in matplotlib, CasADi and OSQP, about half a second that ``twolink simulate`` need not pay.
 """
 
 from __future__ import annotations
@@ -22,26 +24,32 @@ EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
 
 
-def _commands() -> list[ModuleType]:
+def _commands(only: str | None = None) -> list[ModuleType]:
+    """The subcommand modules; with ``only``, just the one of that command if there is one."""
     import twolink_mj.cli as pkg
 
+    names = [info.name for info in pkgutil.iter_modules(pkg.__path__)]
+    if only is not None and only.replace("-", "_") in names:
+        names = [only.replace("-", "_")]
     mods = []
-    for info in pkgutil.iter_modules(pkg.__path__):
-        mod = importlib.import_module(f"{pkg.__name__}.{info.name}")
+    for name in names:
+        mod = importlib.import_module(f"{pkg.__name__}.{name}")
         if hasattr(mod, "COMMAND") and hasattr(mod, "run"):
             mods.append(mod)
+    if only is not None and [m.COMMAND for m in mods] != [only]:
+        return _commands()
     return sorted(mods, key=lambda m: (getattr(m, "ORDER", 100), m.COMMAND))
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full ``twolink`` parser with every subcommand."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``twolink`` parser: every subcommand, or only ``command``'s when it names one."""
     parser = argparse.ArgumentParser(
         prog="twolink",
         description="MuJoCo testbed for MPC of the two-link arm of Guechi et al. (IC_ASET 2018).",
     )
     parser.add_argument("--version", action="version", version=twolink_mj.__version__)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for mod in _commands():
+    for mod in _commands(command):
         p = sub.add_parser(
             mod.COMMAND,
             help=mod.HELP,
@@ -55,8 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``twolink``; returns the exit code (0 ok, 2 bad input, 3 diverged, 130 interrupted)."""
     os.environ.setdefault("RERUN_ANALYTICS", "0")
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    command = next((w for w in words if not w.startswith("-")), None)
+    parser = build_parser(command)
+    args = parser.parse_args(words)
     try:
         return int(args._run(args) or 0)
     except SimulationDiverged as exc:

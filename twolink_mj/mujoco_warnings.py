@@ -30,12 +30,3 @@ def captured_warnings() -> Iterator[list[str]]:
         yield caught
     finally:
         mujoco.set_mju_user_warning(previous)
-
-
-def silence_warnings() -> None:
-    """Route MuJoCo's warnings to nowhere for the rest of the process (command-line use).
-
-    Scoped handlers from :func:`captured_warnings` still see them while they are active.
-    """
-    if mujoco.get_mju_user_warning() is None:
-        mujoco.set_mju_user_warning(lambda _msg: None)

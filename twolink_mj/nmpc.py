@@ -267,7 +267,6 @@ class NonlinearMPC:
         self._z0: np.ndarray | None = None
         self._lam_x: np.ndarray | None = None
         self._lam_g: np.ndarray | None = None
-        self.last_plan: np.ndarray | None = None
 
     def _initial_guess(self, x0: np.ndarray) -> np.ndarray:
         """Hold the current state, gravity-compensating torques (clipped to the box)."""
@@ -311,7 +310,6 @@ class NonlinearMPC:
             self._z0 = z.copy()
             self._lam_x = np.asarray(sol["lam_x"]).reshape(-1)
             self._lam_g = np.asarray(sol["lam_g"]).reshape(-1)
-        self.last_plan = z
         tau1, tau2 = float(z[4]), float(z[5])
         excess = 0.0 if self.limits is None or fallback else self.limits.excess(tau1, tau2)
         # IPOPT stays strictly inside bounds; "at the limit" allows its barrier's margin.
@@ -331,11 +329,3 @@ class NonlinearMPC:
             excess=excess,
         )
         return tau1, tau2, float("nan"), float("nan")
-
-    def predicted_states(self) -> np.ndarray | None:
-        """The last plan's states (θ1, θ2, θ̇1, θ̇2) at intervals 0..N, (N+1, 4), or None."""
-        if self.last_plan is None:
-            return None
-        n = self.spec.horizon
-        stages = self.last_plan[: 6 * n].reshape(n, 6)[:, 0:4]
-        return np.vstack((stages, self.last_plan[6 * n :]))

@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from pathlib import Path
 
 import mujoco
 
@@ -115,11 +114,6 @@ class RunConfig:
         d["joints"] = [j.as_dict() for j in self.joints]
         d["model_path"] = self.model_path
         return d
-
-    def with_model_path(self, path: str | Path | None) -> RunConfig:
-        """A copy with another MJCF."""
-        return dataclasses.replace(self, model_path=None if path is None else str(path))
-
 
 @dataclasses.dataclass(frozen=True)
 class RunResult:

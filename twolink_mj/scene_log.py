@@ -155,29 +155,6 @@ class ArmScene:
                 pos[:, i] += quat_rotate(body.quat, offset)
         return pos, quat
 
-    def world_poses(self, q: Array) -> tuple[Array, Array]:
-        """Every body's pose in the world frame: the local poses composed down the tree.
-
-        Args:
-            q: joint angles [rad], (n, nq).
-
-        Returns:
-            (positions [m] (n, nbody-1, 3), quaternions (w, x, y, z) (n, nbody-1, 4)).
-        """
-        local_pos, local_quat = self.local_poses(q)
-        pos = np.empty_like(local_pos)
-        quat = np.empty_like(local_quat)
-        index = {body.path: i for i, body in enumerate(self.bodies)}
-        for i, body in enumerate(self.bodies):
-            parent = index.get(body.path.rpartition("/")[0])
-            if parent is None:
-                pos[:, i], quat[:, i] = local_pos[:, i], local_quat[:, i]
-            else:
-                pos[:, i] = pos[:, parent] + quat_rotate(quat[:, parent], local_pos[:, i])
-                quat[:, i] = quat_mul(quat[:, parent], local_quat[:, i])
-        return pos, quat
-
-
 def _name(model: mujoco.MjModel, kind: mujoco.mjtObj, i: int, fallback: str) -> str:
     name = mujoco.mj_id2name(model, kind, i) or f"{fallback}{i}"
     return rr.escape_entity_path_part(name)

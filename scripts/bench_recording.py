@@ -19,10 +19,10 @@ from pathlib import Path
 
 import rerun as rr
 
-from twolink_mj.recording import APPLICATION_ID, RunContent, log_trajectory, write_recording
-from twolink_mj.run_config import RunConfig
-from twolink_mj.run_io import save_trajectory
-from twolink_mj.simulation import InitialState, simulate
+from twolink_mj.viz.recording import APPLICATION_ID, RunContent, log_trajectory, write_recording
+from twolink_mj.runs.config import RunConfig
+from twolink_mj.runs.folder import save_trajectory
+from twolink_mj.sim.closed_loop import InitialState, simulate
 
 
 def timed(fn: Callable[[], object]) -> float:

@@ -23,8 +23,8 @@ import mujoco
 
 from twolink_mj.cli.main import main as twolink
 from twolink_mj.cli.render import resolution
-from twolink_mj.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, OffscreenRenderer
-from twolink_mj.video import VideoOptions, frame_rows, iter_frames, read_run, render_run
+from twolink_mj.viz.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, OffscreenRenderer
+from twolink_mj.viz.video import VideoOptions, frame_rows, iter_frames, read_run, render_run
 
 GOAL_S = 1.5
 

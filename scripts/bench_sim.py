@@ -15,8 +15,8 @@ import time
 
 import mujoco
 
-from twolink_mj.run_config import RunConfig
-from twolink_mj.simulation import Hold, InitialState, simulate
+from twolink_mj.runs.config import RunConfig
+from twolink_mj.sim.closed_loop import Hold, InitialState, simulate
 
 
 def bare_loop(model: mujoco.MjModel, config: RunConfig, n_steps: int) -> float:

@@ -10,7 +10,7 @@ import pytest
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
-from twolink_mj.model import ArmParams, load_model  # noqa: E402
+from twolink_mj.plant.mjcf import ArmParams, load_model  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -8,7 +8,7 @@ arm" (IC_ASET 2018) and goes past it. The pipeline, one module per stage:
 
 __version__ = "0.1.0"
 
-from twolink_mj.gl_backend import prepare_environment as _prepare_gl
+from twolink_mj.viz.gl_backend import prepare_environment as _prepare_gl
 
 # MuJoCo reads MUJOCO_GL once, when mujoco is first imported: choose EGL when headless first.
 _prepare_gl()

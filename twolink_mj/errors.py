@@ -25,7 +25,7 @@ class SimulationDiverged(TwolinkError):
     """MuJoCo flagged the state as unstable; ``trajectory`` holds every step recorded before it.
 
     Attributes:
-        trajectory: the partial :class:`~twolink_mj.simulation.Trajectory` up to the last good
+        trajectory: the partial :class:`~twolink_mj.sim.closed_loop.Trajectory` up to the last good
             step.
     """
 

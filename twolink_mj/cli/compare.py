@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from twolink_mj.cli.options import add_metrics, add_plant, number
-from twolink_mj.compare import (
+from twolink_mj.experiments.compare.runner import (
     CONTROLLERS,
     DEFAULT_DURATION,
     DEFAULT_LIMITS,
@@ -24,11 +24,11 @@ from twolink_mj.compare import (
     table_markdown,
     write_compare_recording,
 )
-from twolink_mj.compare_plots import write_figures
+from twolink_mj.experiments.compare.plots import write_figures
 from twolink_mj.errors import ConfigError, Interrupted
-from twolink_mj.model import load_model
-from twolink_mj.nmpc import NMPCSpec
-from twolink_mj.run_io import (
+from twolink_mj.plant.mjcf import load_model
+from twolink_mj.control.nmpc import NMPCSpec
+from twolink_mj.runs.folder import (
     MANIFEST,
     atomic_write,
     manifest,
@@ -36,7 +36,7 @@ from twolink_mj.run_io import (
     prepare_output_dir,
     write_json,
 )
-from twolink_mj.torque_limits import limit_label
+from twolink_mj.control.saturation import limit_label
 
 COMMAND = "compare"
 ORDER = 40

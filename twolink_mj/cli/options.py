@@ -7,19 +7,19 @@ import math
 import re
 from pathlib import Path
 
-from twolink_mj.design import (
+from twolink_mj.control.design import (
     ZETA_PAPER,
     JointDesign,
     design_from_gains,
     design_from_horizon,
     design_from_spec,
 )
-from twolink_mj.dynamics import CORIOLIS_VARIANTS
+from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS
 from twolink_mj.errors import ConfigError
-from twolink_mj.metrics import BAND_REFERENCES
-from twolink_mj.model import INTEGRATORS
-from twolink_mj.run_config import PAPER_DURATION, PAPER_Q0, PAPER_QD, PAPER_W0, RunConfig
-from twolink_mj.simulation import HOLDS
+from twolink_mj.sim.metrics import BAND_REFERENCES
+from twolink_mj.plant.mjcf import INTEGRATORS
+from twolink_mj.runs.config import PAPER_DURATION, PAPER_Q0, PAPER_QD, PAPER_W0, RunConfig
+from twolink_mj.sim.closed_loop import HOLDS
 
 _EXPR = re.compile(r"^[0-9eE.+\-*/() pi]+$")
 

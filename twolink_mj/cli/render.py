@@ -13,9 +13,9 @@ import sys
 from pathlib import Path
 
 from twolink_mj.cli.options import number
-from twolink_mj.gl_backend import resolve_backend
-from twolink_mj.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, CameraSpec
-from twolink_mj.video import MAX_FPS, VIDEO, VideoOptions, render_run
+from twolink_mj.viz.gl_backend import resolve_backend
+from twolink_mj.viz.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, CameraSpec
+from twolink_mj.viz.video import MAX_FPS, VIDEO, VideoOptions, render_run
 
 COMMAND = "render"
 ORDER = 20
@@ -233,7 +233,7 @@ def render_from_args(run_dir: str | Path, args: argparse.Namespace) -> list[Path
         The files written (none when ``--video`` was not given).
 
     Raises:
-        ConfigError, ModelError, RenderError: see :func:`twolink_mj.video.render_run`.
+        ConfigError, ModelError, RenderError: see :func:`twolink_mj.viz.video.render_run`.
     """
     options = video_options_from_args(args)
     if options is None:

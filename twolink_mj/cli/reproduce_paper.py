@@ -8,8 +8,8 @@ import time
 from pathlib import Path
 
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
-from twolink_mj.paper.reproduce import CHOSEN_DIR, reproduce
-from twolink_mj.run_io import output_lock, prepare_output_dir
+from twolink_mj.experiments.paper.reproduce import CHOSEN_DIR, reproduce
+from twolink_mj.runs.folder import output_lock, prepare_output_dir
 
 COMMAND = "reproduce-paper"
 ORDER = 30

@@ -19,10 +19,10 @@ from twolink_mj.cli.options import (
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.cli.rerun_options import add_rerun_args, publish_live, recording_targets
 from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError
-from twolink_mj.metrics import RunMetrics
-from twolink_mj.recording import RunContent, write_recording
-from twolink_mj.run_config import RunConfig, metrics_of
-from twolink_mj.run_io import (
+from twolink_mj.sim.metrics import RunMetrics
+from twolink_mj.viz.recording import RunContent, write_recording
+from twolink_mj.runs.config import RunConfig, metrics_of
+from twolink_mj.runs.folder import (
     MANIFEST,
     METRICS,
     TRAJECTORY,
@@ -32,7 +32,7 @@ from twolink_mj.run_io import (
     save_trajectory,
     write_json,
 )
-from twolink_mj.simulation import InitialState, Trajectory, simulate
+from twolink_mj.sim.closed_loop import InitialState, Trajectory, simulate
 
 COMMAND = "simulate"
 ORDER = 10

@@ -1,0 +1,181 @@
+"""The constrained MPC: the torque box at every step, KKT optimality, failures with a status."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from twolink_mj.control.baselines import one_step_clipped
+from twolink_mj.experiments.compare.runner import DEFAULT_MPC
+from twolink_mj.errors import ConfigError
+from twolink_mj.sim.metrics import run_metrics
+from twolink_mj.control.mpc_problem import MPCSpec
+from twolink_mj.control.mpc_qp import ConstrainedMPC
+from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
+from twolink_mj.sim.closed_loop import InitialState, simulate
+from twolink_mj.control.saturation import TorqueLimits, limited_model
+
+TIGHT = 50.0  # [N m]: the paper's design asks for 120 N m at t = 0
+
+
+class Recorder:
+    """Wraps a ConstrainedMPC and keeps every QP it solved."""
+
+    def __init__(self, mpc: ConstrainedMPC) -> None:
+        self.mpc = mpc
+        self.params = mpc.params
+        self.q_target = mpc.q_target
+        self.linearizing_torque = mpc.linearizing_torque
+        self.solutions = []
+
+    def control(self, q1, q2, w1, w2):
+        out = self.mpc.control(q1, q2, w1, w2)
+        sol = self.mpc.last_solution()
+        if sol is not None:
+            self.solutions.append(sol)
+        return out
+
+
+def _run(model, controller, duration=1.5):
+    plant = limited_model(TorqueLimits((TIGHT, TIGHT)), base=model)
+    return simulate(plant, controller, InitialState(PAPER_Q0), duration=duration)
+
+
+@pytest.mark.parametrize(
+    "spec, constraints",
+    [
+        (MPCSpec.paper(paper_joints()[0]), "frozen"),
+        (DEFAULT_MPC, "frozen"),
+        (DEFAULT_MPC, "predicted"),
+    ],
+    ids=["N=1", "N=20 frozen", "N=20 predicted"],
+)
+def test_torque_box_holds_commanded_and_applied_at_every_step(model, params, spec, constraints):
+    mpc = ConstrainedMPC(params, spec, PAPER_QD, tau_max=TIGHT, constraints=constraints)
+    traj = _run(model, mpc)
+    rec = mpc.log.freeze()
+    assert rec.n == traj.n
+    assert np.abs(traj.tau).max() <= TIGHT + 1e-6
+    assert np.abs(traj.tau_applied).max() <= TIGHT + 1e-6
+    # The QP's own torque, before the final clip, met the box to the solver's tolerance.
+    assert rec.excess.max() <= 1e-6
+    # The limit was really in play, and every solve succeeded.
+    assert rec.at_limit.any(axis=1).sum() > 100
+    assert rec.status_counts().get("solved", 0) > 100
+    assert rec.failures() == 0 and not rec.fallback.any()
+
+
+def _brute_force_qp(p, q, a, lo, hi):
+    """Optimal value of min ½xᵀPx + qᵀx, lo <= Ax <= hi, by enumerating active sets."""
+    m, n = a.shape
+    best = np.inf
+    for active in itertools.product((None, "lo", "hi"), repeat=m):
+        rows = [i for i, s in enumerate(active) if s is not None]
+        if len(rows) > n:
+            continue
+        b = np.array([lo[i] if active[i] == "lo" else hi[i] for i in rows])
+        ar = a[rows]
+        kkt = np.block([[p, ar.T], [ar, np.zeros((len(rows), len(rows)))]])
+        try:
+            sol = np.linalg.solve(kkt, np.r_[-q, b])
+        except np.linalg.LinAlgError:
+            continue
+        x = sol[:n]
+        ax = a @ x
+        if np.all(ax >= lo - 1e-9) and np.all(ax <= hi + 1e-9):
+            best = min(best, 0.5 * x @ p @ x + q @ x)
+    return best
+
+
+def test_qp_solutions_satisfy_kkt_to_solver_tolerance(model, params):
+    spec = MPCSpec(
+        horizon=10, control_horizon=3, step=0.05, q_e=1.0, q_d=0.02, p_e=1.0, p_d=0.02, r=3e-3
+    )
+    mpc = ConstrainedMPC(params, spec, PAPER_QD, tau_max=TIGHT, eps=1e-7)
+    rec = Recorder(mpc)
+    _run(model, rec, duration=1.0)
+    assert len(rec.solutions) > 50
+    eps = mpc.eps
+    for sol in rec.solutions:
+        p, q, a, x, y = sol.P, sol.q, sol.A, sol.x, sol.y
+        ax = a @ x
+        grad = p @ x + q + a.T @ y
+        scale = max(np.abs(p @ x).max(), np.abs(a.T @ y).max(), np.abs(q).max())
+        assert np.abs(grad).max() <= eps + eps * scale
+        assert (
+            np.maximum(0, np.maximum(ax - sol.u, sol.l - ax)).max() <= eps + eps * np.abs(ax).max()
+        )
+        # Multipliers only on active rows, with the sign of the bound they hold.
+        gap = np.where(y > 0, sol.u - ax, ax - sol.l)
+        assert np.max(np.abs(y) * gap) <= eps * (1 + np.abs(y).max())
+        kkt = sol.kkt()
+        assert kkt.stationarity == pytest.approx(np.abs(grad).max(), abs=1e-12)
+    # The optimum itself, against an independent active-set enumeration on a few of them.
+    for sol in rec.solutions[:: max(1, len(rec.solutions) // 5)]:
+        best = _brute_force_qp(sol.P, sol.q, sol.A, sol.l, sol.u)
+        value = 0.5 * sol.x @ sol.P @ sol.x + sol.q @ sol.x
+        assert value == pytest.approx(best, rel=1e-6, abs=1e-6)
+
+
+def test_constrained_mpc_settles_no_slower_than_the_clipped_one_step_law(model, params):
+    def settle(controller):
+        traj = _run(model, controller, duration=3.0)
+        return [j.settling_time for j in run_metrics(traj).joints]
+
+    clipped = settle(one_step_clipped(params, paper_joints(), PAPER_QD, tau_max=TIGHT))
+    multi = settle(ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT))
+    one_step_qp = settle(
+        ConstrainedMPC(params, MPCSpec.paper(paper_joints()[0]), PAPER_QD, tau_max=TIGHT)
+    )
+    assert all(np.isfinite(clipped + multi + one_step_qp))
+    # The N-step MPC plans the saturated phase and settles both joints no later.
+    assert max(multi) <= max(clipped)
+    # What is true of the one-step problem under the box: the QP's optimal v sacrifices
+    # joint 2 (equal weights; joint 1 alone saturates, so clipping τ1 leaves τ2 free and joint
+    # 2 keeps its unconstrained acceleration), so joint 2 settles later than with clipping.
+    assert one_step_qp[0] <= clipped[0]
+    assert one_step_qp[1] > clipped[1]
+
+
+def test_an_infeasible_qp_reports_its_status_and_uses_the_fallback(params):
+    # A rate limit of 1 rad/s while joint 1 already turns at 5 rad/s: no torque in the box can
+    # bring the rate back within 1 rad/s at the first prediction step.
+    mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, qdot_max=1.0)
+    tau1, tau2, v1, v2 = mpc.control(PAPER_Q0[0], PAPER_Q0[1], 5.0, 0.0)
+    rec = mpc.log.freeze()
+    assert rec.status == ("infeasible",)
+    assert rec.fallback.tolist() == [True]
+    assert rec.failures() == 1
+    assert mpc.last_solution() is None
+    assert abs(tau1) <= TIGHT and abs(tau2) <= TIGHT
+    # The fallback is the unconstrained optimum with its torque clipped: τ1 saturates.
+    assert abs(tau1) == TIGHT
+    # Within the rate limit the same controller solves normally.
+    mpc.control(PAPER_Q0[0], PAPER_Q0[1], 0.5, 0.0)
+    assert mpc.log.status[-1] in ("solved", "inactive")
+
+
+def test_a_solver_that_stops_early_reports_max_iter(params):
+    mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, max_iter=1)
+    mpc.control(*PAPER_Q0, 0.0, 0.0)
+    assert mpc.log.status == ["max_iter"] and mpc.log.fallback == [True]
+
+
+@pytest.mark.parametrize("constraints", ["frozen", "predicted"])
+def test_a_nan_measurement_is_reported_and_does_not_poison_the_next_solve(params, constraints):
+    mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints=constraints)
+    mpc.control(float("nan"), PAPER_Q0[1], 0.0, 0.0)
+    assert mpc.log.status[0] not in ("solved", "inactive") and mpc.log.fallback == [True]
+    tau1, tau2, _, _ = mpc.control(*PAPER_Q0, 0.0, 0.0)
+    assert mpc.log.status[1] == "solved" and abs(tau1) == TIGHT and abs(tau2) <= TIGHT
+
+
+def test_bad_settings_are_refused(params):
+    with pytest.raises(ConfigError, match="constraints"):
+        ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints="future")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="tau_max"):
+        ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=-5.0)
+    with pytest.raises(ConfigError, match="qdot_max"):
+        ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, qdot_max=0.0)

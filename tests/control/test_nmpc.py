@@ -1,0 +1,83 @@
+"""The nonlinear MPC: its model against the analytic dynamics and an ODE solve, and its loop."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from twolink_mj.plant import dynamics
+from twolink_mj.errors import ConfigError
+from twolink_mj.sim.metrics import run_metrics
+from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC, forward_dynamics_expr, rk4_map
+from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
+from twolink_mj.sim.closed_loop import InitialState, simulate
+from twolink_mj.control.saturation import TorqueLimits, limited_model
+
+
+def test_casadi_model_matches_the_analytic_forward_dynamics(params, rng):
+    x = ca.SX.sym("x", 4)
+    u = ca.SX.sym("u", 2)
+    f = ca.Function("f", [x, u], [forward_dynamics_expr(params, x, u)])
+    for state, tau in zip(rng.uniform(-4, 4, (30, 4)), rng.uniform(-50, 50, (30, 2)), strict=True):
+        xdot = np.asarray(f(state, tau)).ravel()
+        acc = dynamics.forward_dynamics(params, state[:2], state[2:], tau)
+        np.testing.assert_allclose(xdot, np.r_[state[2:], acc], rtol=1e-12, atol=1e-12)
+
+
+def test_rk4_map_converges_to_a_tight_ode_solve(params):
+    x0 = np.array([0.4, -1.0, 2.0, -1.5])
+    tau = np.array([30.0, -8.0])
+
+    def rhs(_t, x):
+        return np.r_[x[2:], dynamics.forward_dynamics(params, x[:2], x[2:], tau)]
+
+    exact = solve_ivp(rhs, (0.0, 0.05), x0, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+    errors = [
+        np.abs(np.asarray(rk4_map(params, 0.05, n)(x0, tau)).ravel() - exact).max()
+        for n in (1, 2, 4)
+    ]
+    assert errors[1] < 1e-4  # [rad, rad/s] over one 50 ms interval
+    # Fourth order: halving the substep cuts the error by about 16.
+    assert errors[0] / errors[1] > 10 and errors[1] / errors[2] > 10
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "sqp"])
+def test_nmpc_converges_on_the_papers_maneuver_within_the_box(model, params, solver):
+    limit = 50.0
+    plant = limited_model(TorqueLimits((limit, limit)), base=model)
+    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver=solver), tau_max=limit)
+    every = nmpc.spec.control_every(plant.opt.timestep)
+    assert every == 20
+    traj = simulate(plant, nmpc, InitialState(PAPER_Q0), duration=2.5, control_every=every)
+    rec = nmpc.log.freeze()
+    assert rec.n == (traj.n - 1) // every + 1
+    assert rec.failures() == 0
+    assert np.abs(traj.tau).max() <= limit + 1e-6
+    assert np.abs(traj.tau_applied).max() <= limit + 1e-6
+    assert rec.at_limit.any(axis=1).sum() >= 5
+    metrics = run_metrics(traj)
+    assert all(j.settling_time < 1.5 for j in metrics.joints)
+    np.testing.assert_allclose(traj.q[-1], PAPER_QD, atol=1e-4)
+    np.testing.assert_allclose(traj.qdot[-1], 0.0, atol=1e-3)
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "sqp"])
+def test_a_solve_cut_short_reports_max_iter_and_falls_back_inside_the_box(params, solver):
+    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(max_iter=1, solver=solver), tau_max=20.0)
+    tau1, tau2, v1, v2 = nmpc.control(*PAPER_Q0, 0.0, 0.0)
+    assert nmpc.log.status == ["max_iter"] and nmpc.log.fallback == [True]
+    assert abs(tau1) <= 20.0 and abs(tau2) <= 20.0
+    assert np.isnan(v1) and np.isnan(v2)
+
+
+def test_bad_specs_are_refused():
+    with pytest.raises(ConfigError, match="whole multiple of the timestep"):
+        NMPCSpec(period=0.0215).control_every(0.001)
+    with pytest.raises(ConfigError, match="horizon"):
+        NMPCSpec(horizon=0)
+    with pytest.raises(ConfigError, match="weight r"):
+        NMPCSpec(r=-1.0)
+    with pytest.raises(ConfigError, match="solver"):
+        NMPCSpec(solver="acados")  # type: ignore[arg-type]

@@ -1,0 +1,224 @@
+"""The MuJoCo closed loop against references that do not use MuJoCo."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from twolink_mj.plant import dynamics
+from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
+from twolink_mj.control.design import design_from_spec
+from twolink_mj.errors import ConfigError, SimulationDiverged
+from twolink_mj.sim.linear_reference import continuous_response
+from twolink_mj.plant.mjcf import ArmParams, load_model
+from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
+from twolink_mj.sim.closed_loop import InitialState, simulate
+
+ASYM_Q0 = (0.3, 0.2)
+ASYM_QD = (1.2, -0.8)
+
+
+def _paper_controller(params, coriolis="lagrangian", w0=(4.0, 4.0), qd=PAPER_QD):
+    joints = (design_from_spec(w0[0]), design_from_spec(w0[1]))
+    return FeedbackLinearizedMPC(params, joints, qd, coriolis)
+
+
+def test_synthetic_hold_matches_exact_sampled_data_solution(model, params):
+    traj = simulate(
+        model, _paper_controller(params), InitialState(PAPER_Q0), duration=3.0, hold="synthetic"
+    )
+    assert traj.n == 3001
+    # q_linear is the exact discrete-time solution of the linearized digital loop.
+    assert np.abs(traj.q - traj.q_linear).max() <= 1e-8
+    assert np.abs(traj.qdot - traj.qdot_linear).max() <= 1e-7
+
+
+def test_torque_hold_matches_a_tight_ode_solve_of_the_held_loop(model, params):
+    ctrl = _paper_controller(params)
+    traj = simulate(model, ctrl, InitialState(PAPER_Q0), duration=3.0)
+    dt = model.opt.timestep
+    x = np.array([*PAPER_Q0, 0.0, 0.0])
+    ref = [x[:2].copy()]
+    for _ in range(traj.n - 1):
+        tau = np.array(ctrl.control(*x))[:2]
+
+        def rhs(_t, y, tau=tau):
+            return np.concatenate([y[2:], dynamics.forward_dynamics(params, y[:2], y[2:], tau)])
+
+        x = solve_ivp(rhs, (0.0, dt), x, method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+        ref.append(x[:2].copy())
+    assert np.abs(traj.q - np.array(ref)).max() <= 1e-8
+
+
+@pytest.mark.parametrize("hold", ["torque", "synthetic"])
+def test_digital_loop_is_within_the_hold_error_of_the_continuous_loop(params, hold):
+    errors = {}
+    for dt in (0.002, 0.001):
+        m = load_model(timestep=dt)
+        traj = simulate(
+            m, _paper_controller(params), InitialState(PAPER_Q0), duration=3.0, hold=hold
+        )
+        joints = (design_from_spec(4.0),) * 2
+        q_cont, _ = continuous_response(joints, PAPER_QD, PAPER_Q0, (0, 0), traj.t)
+        errors[dt] = np.abs(traj.q - q_cont).max()
+    # O(dt): a few mrad at 1 ms, halving with dt.
+    assert errors[0.001] < 6e-3
+    assert 1.8 < errors[0.002] / errors[0.001] < 2.2
+
+
+def test_continuous_reference_is_the_second_order_step_response():
+    joints = (design_from_spec(4.0),) * 2
+    t = np.linspace(0, 3, 301)
+    q, qdot = continuous_response(joints, (1.0, 1.0), (0.0, 0.0), (0.0, 0.0), t)
+    w0, z = 4.0, math.sqrt(2) / 2
+    wd = w0 * math.sqrt(1 - z * z)
+    closed = 1 - np.exp(-z * w0 * t) * (np.cos(wd * t) + z / math.sqrt(1 - z * z) * np.sin(wd * t))
+    np.testing.assert_allclose(q[:, 0], closed, atol=1e-12)
+    rate = w0 / math.sqrt(1 - z * z) * np.exp(-z * w0 * t) * np.sin(wd * t)
+    np.testing.assert_allclose(qdot[:, 0], rate, atol=1e-12)
+
+
+def test_asymmetric_maneuver_separates_the_coriolis_variants(model, params):
+    start = InitialState(ASYM_Q0)
+    derived = simulate(
+        model, _paper_controller(params, qd=ASYM_QD), start, duration=3.0, hold="synthetic"
+    )
+    printed = simulate(
+        model,
+        _paper_controller(params, "printed", qd=ASYM_QD),
+        start,
+        duration=3.0,
+        hold="synthetic",
+    )
+    assert np.abs(derived.q - derived.q_linear).max() <= 1e-8
+    assert np.abs(printed.q - printed.q_linear).max() > 1e-3
+
+
+def test_paper_maneuver_hides_the_coriolis_error(model, params):
+    start = InitialState(PAPER_Q0)
+    derived = simulate(model, _paper_controller(params), start, duration=3.0, hold="synthetic")
+    printed = simulate(
+        model, _paper_controller(params, "printed"), start, duration=3.0, hold="synthetic"
+    )
+    np.testing.assert_allclose(derived.qdot[:, 1], -derived.qdot[:, 0], atol=1e-9)
+    assert np.abs(printed.q - derived.q).max() <= 1e-8
+
+
+def test_per_joint_designs_stay_linear(model, params):
+    ctrl = _paper_controller(params, w0=(4.0, 9.0), qd=ASYM_QD)
+    traj = simulate(model, ctrl, InitialState(ASYM_Q0), duration=3.0, hold="synthetic")
+    assert np.abs(traj.q - traj.q_linear).max() <= 1e-8
+
+
+def test_control_period_of_several_steps_matches_its_linear_loop(model, params):
+    traj = simulate(
+        model,
+        _paper_controller(params),
+        InitialState(PAPER_Q0),
+        duration=3.0,
+        hold="synthetic",
+        control_every=10,
+    )
+    assert np.abs(traj.q - traj.q_linear).max() <= 1e-8
+    # Held between control instants.
+    assert np.all(traj.v[1:10] == traj.v[0]) and np.any(traj.v[10] != traj.v[0])
+
+
+def test_recorded_torques_are_what_mujoco_applied(model, params):
+    traj = simulate(model, _paper_controller(params), InitialState(PAPER_Q0), duration=1.0)
+    np.testing.assert_array_equal(traj.tau_applied, traj.tau)
+    data = mujoco.MjData(model)
+    data.qpos[:] = traj.q[500]
+    data.qvel[:] = traj.qdot[500]
+    data.ctrl[:] = traj.tau[500]
+    mujoco.mj_forward(model, data)
+    np.testing.assert_allclose(
+        data.qacc,
+        dynamics.forward_dynamics(params, traj.q[500], traj.qdot[500], traj.tau[500]),
+        atol=1e-8,
+    )
+
+
+def test_tip_and_elbow_follow_forward_kinematics(model, params):
+    traj = simulate(model, _paper_controller(params), InitialState(PAPER_Q0), duration=0.5)
+    elbow, tip = dynamics.forward_kinematics(params, traj.q)
+    np.testing.assert_array_equal(traj.elbow, elbow)
+    np.testing.assert_array_equal(traj.tip, tip)
+    np.testing.assert_allclose(traj.tip[0], (0.0 + 1.0, 0.0 + 1.0), atol=1e-12)
+
+
+def test_huge_state_stops_the_run_and_keeps_what_was_recorded(model, params):
+    with pytest.raises(SimulationDiverged, match="kept the") as info:
+        simulate(
+            model, _paper_controller(params), InitialState((0.1, 0.2), (1e11, 0.0)), duration=1.0
+        )
+    assert info.value.trajectory.n < 1001
+    assert not info.value.trajectory.complete
+
+
+class _NanAfter:
+    """A controller that returns NaN torque from step 100 on."""
+
+    def __init__(self, inner):
+        self.inner, self.params, self.q_target, self.k = inner, inner.params, inner.q_target, 0
+
+    def control(self, *x):
+        self.k += 1
+        out = self.inner.control(*x)
+        return (math.nan, math.nan, *out[2:]) if self.k > 100 else out
+
+    def linearizing_torque(self, *a):
+        return self.inner.linearizing_torque(*a)
+
+
+def test_nan_control_stops_the_run(model, params):
+    with pytest.raises(SimulationDiverged) as info:
+        simulate(model, _NanAfter(_paper_controller(params)), InitialState(PAPER_Q0), duration=1.0)
+    assert info.value.trajectory.n == 100
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"duration": 0.0}, "duration = 0 must be > 0"),
+        ({"duration": -1.0}, "duration = -1 must be > 0"),
+        ({"duration": float("inf")}, "duration = inf is not finite"),
+        ({"control_every": 0}, "control_every = 0"),
+        ({"hold": "both"}, "hold = 'both'"),
+        ({"q_noise_std": -1.0}, "q_noise_std = -1 must be >= 0"),
+    ],
+)
+def test_bad_run_parameters(model, params, kwargs, match):
+    args = {"duration": 1.0, **kwargs}
+    with pytest.raises(ConfigError, match=match):
+        simulate(model, _paper_controller(params), InitialState(PAPER_Q0), **args)
+
+
+def test_measurement_noise_is_seeded(model, params):
+    runs = [
+        simulate(
+            model,
+            _paper_controller(params),
+            InitialState(PAPER_Q0),
+            duration=0.2,
+            q_noise_std=1e-3,
+            seed=s,
+        )
+        for s in (1, 1, 2)
+    ]
+    np.testing.assert_array_equal(runs[0].q, runs[1].q)
+    assert np.abs(runs[0].q - runs[2].q).max() > 0
+
+
+def test_zero_timestep_is_refused():
+    with pytest.raises(ConfigError, match="timestep = 0 must be > 0"):
+        load_model(timestep=0.0)
+    m = load_model()
+    m.opt.timestep = -0.001  # MuJoCo itself accepts this
+    p = ArmParams.from_model(m)
+    with pytest.raises(ConfigError, match="timestep = -0.001 must be > 0"):
+        simulate(m, _paper_controller(p), InitialState(PAPER_Q0), duration=1.0)

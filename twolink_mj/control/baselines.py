@@ -1,0 +1,152 @@
+"""Baseline controllers on the feedback-linearized arm, each with plain torque clipping.
+
+All three are a linear law on each joint's double integrator, v = k3 θd - k1 θ - k2 θ̇, turned
+into torque by τ = M v + C + G and then clipped to the box |τi| <= τmax,i (the plant clamps to
+the same box through its MJCF actuator limits):
+
+* :func:`one_step_clipped`: the paper's one-step MPC (eq. 15) with its (h, ρ) design;
+* :func:`lq_controller`: continuous LQ on each double integrator, as in the journal extension
+  (Guechi et al., Machines 2018): minimize ∫ q_e e² + q_d ė² + r v² dt. The Riccati equation of
+  the double integrator has the closed form k1 = √(q_e/r), k2 = √(q_d/r + 2 k1);
+* :func:`computed_torque_pd`: computed-torque control with PD gains kp = w², kd = 2 ζ w,
+  critically damped (ζ = 1) by default, so it differs from the paper's ζ = √2/2 design.
+
+Clipping τ changes the v that the arm really gets; ``control`` returns that realized v,
+M⁻¹ (τ_clipped - C - G), so that (τ, v) stay consistent in the trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from twolink_mj.control.log import ControlLog
+from twolink_mj.control.design import JointDesign
+from twolink_mj.errors import ConfigError
+from twolink_mj.plant.mjcf import ArmParams
+from twolink_mj.control.saturation import ArmTerms, TorqueLimits, saturate
+from twolink_mj.validate import finite, non_negative, pair, positive
+
+# Defaults of the baselines (their rationale is in the module docstring and the README).
+LQ_Q_E = 1.0
+LQ_Q_D = 1.0 / 16.0
+LQ_R = 1.0 / 256.0
+PD_W = 4.0
+PD_ZETA = 1.0
+
+
+class LinearLawController:
+    """v = k3 θd - k1 θ - k2 θ̇ per joint, τ = M v + C + G, clipped to the torque box.
+
+    Implements the simulation's controller protocol; ``log`` gets one entry per call.
+
+    Attributes:
+        params: the controller's nominal arm model.
+        gains: (k1 [1/s^2], k2 [1/s], k3 [1/s^2]) of joint 1 and of joint 2.
+        q_target: desired joint angles θd [rad], (2,).
+        limits: the torque box, or None.
+        log: the per-call log.
+    """
+
+    def __init__(
+        self,
+        params: ArmParams,
+        gains: tuple[tuple[float, float, float], tuple[float, float, float]],
+        q_target: tuple[float, float],
+        *,
+        tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+    ) -> None:
+        if len(gains) != 2 or any(len(g) != 3 for g in gains):
+            raise ConfigError(f"gains must be ((k1, k2, k3), (k1, k2, k3)); got {gains!r}")
+        self.params = params
+        self.gains = tuple(
+            (positive(f"k1[{i}]", g[0]), positive(f"k2[{i}]", g[1]), finite(f"k3[{i}]", g[2]))
+            for i, g in enumerate(gains)
+        )
+        self.q_target = pair("q_target", q_target)
+        self.limits = TorqueLimits.of(tau_max)
+        self.log = ControlLog()
+        self._terms = ArmTerms(params)
+        self.linearizing_torque = self._terms.torque
+
+    def reset(self) -> None:
+        """Forget the log (before a new run)."""
+        self.log.clear()
+
+    def control(
+        self, q1: float, q2: float, w1: float, w2: float
+    ) -> tuple[float, float, float, float]:
+        """Torques [N m] and the synthetic controls they realize [rad/s^2]."""
+        start = time.perf_counter()
+        (a1, a2, a3), (c1, c2, c3) = self.gains
+        d1, d2 = self.q_target
+        v1 = a3 * d1 - a1 * q1 - a2 * w1
+        v2 = c3 * d2 - c1 * q2 - c2 * w2
+        terms = self._terms(q1, q2, w1, w2)
+        m11, m12, m22, b1, b2 = terms
+        tau1 = m11 * v1 + m12 * v2 + b1
+        tau2 = m12 * v1 + m22 * v2 + b2
+        tau1, tau2, v1, v2, at_limit = saturate(terms, self.limits, tau1, tau2, v1, v2)
+        self.log.append(time.perf_counter() - start, "law", at_limit)
+        return tau1, tau2, v1, v2
+
+
+def one_step_clipped(
+    params: ArmParams,
+    joints: tuple[JointDesign, JointDesign],
+    q_target: tuple[float, float],
+    *,
+    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+) -> LinearLawController:
+    """The paper's one-step MPC (eq. 15 with each joint's design), torque clipped to the box."""
+    gains = tuple((j.k1, j.k2, j.k3) for j in joints)
+    return LinearLawController(params, gains, q_target, tau_max=tau_max)  # type: ignore[arg-type]
+
+
+def lq_gains(q_e: float, q_d: float, r: float) -> tuple[float, float, float]:
+    """(k1, k2, k3) of continuous LQ on θ̈ = v with cost ∫ q_e e² + q_d ė² + r v² dt.
+
+    Args:
+        q_e: weight of the angle error [1/rad^2], > 0.
+        q_d: weight of the rate [s^2/rad^2], >= 0.
+        r: weight of v [s^4/rad^2], > 0.
+    """
+    q_e = positive("LQ q_e", q_e)
+    q_d = non_negative("LQ q_d", q_d)
+    r = positive("LQ r", r)
+    k1 = math.sqrt(q_e / r)
+    k2 = math.sqrt(q_d / r + 2.0 * k1)
+    return k1, k2, k1
+
+
+def lq_controller(
+    params: ArmParams,
+    q_target: tuple[float, float],
+    *,
+    q_e: float = LQ_Q_E,
+    q_d: float = LQ_Q_D,
+    r: float = LQ_R,
+    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+) -> LinearLawController:
+    """LQ on each feedback-linearized joint (:func:`lq_gains`), torque clipped to the box.
+
+    The defaults give k1 = 16 1/s^2 (w0 = 4 rad/s, as the paper's chosen design) and
+    k2 = √48 ≈ 6.93 1/s (ζ ≈ 0.87).
+    """
+    g = lq_gains(q_e, q_d, r)
+    return LinearLawController(params, (g, g), q_target, tau_max=tau_max)
+
+
+def computed_torque_pd(
+    params: ArmParams,
+    q_target: tuple[float, float],
+    *,
+    w: float = PD_W,
+    zeta: float = PD_ZETA,
+    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+) -> LinearLawController:
+    """Computed-torque PD, kp = w² [1/s^2] and kd = 2 ζ w [1/s], torque clipped to the box."""
+    w = positive("PD w", w)
+    zeta = positive("PD zeta", zeta)
+    g = (w * w, 2.0 * zeta * w, w * w)
+    return LinearLawController(params, (g, g), q_target, tau_max=tau_max)

@@ -1,0 +1,109 @@
+"""What a controller records about itself, once per control instant.
+
+:func:`twolink_mj.sim.closed_loop.simulate` records the state and the torques but not how the
+controller got them, so every controller of the comparison keeps a :class:`ControlLog`:
+``control()`` appends one entry per call. Call k of a run belongs to trajectory row
+k x ``control_every``. After the run, :meth:`ControlLog.freeze` gives the frozen
+:class:`ControlRecord` that the comparison reads.
+
+Statuses (one per control instant):
+
+* ``"law"``: a closed-form law, no solver (the linear baselines);
+* ``"inactive"``: the MPC's unconstrained optimum met every constraint, so it is the QP's
+  solution and no solver was called;
+* ``"solved"``: the solver returned a solution within its tolerances;
+* ``"solved_inaccurate"``, ``"infeasible"``, ``"max_iter"``, ``"failed"``: the solver did not
+  (``"infeasible"``: the constraints admit no solution); the controller then applied its
+  fallback and says so in ``fallback``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import Counter
+
+import numpy as np
+from numpy.typing import NDArray
+
+OK_STATUSES = ("law", "inactive", "solved")
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlRecord:
+    """A controller's per-call record of one run; every array has one entry per call.
+
+    Attributes:
+        compute_s: wall time of each ``control()`` call [s], (n,).
+        status: what produced each call's torque (see the module docstring), (n,).
+        fallback: True where the controller's fallback produced the torque, (n,).
+        at_limit: True where the commanded |τi| is at its limit, (n, 2).
+        iterations: solver iterations of each call (0 without a solver), (n,).
+        excess: how far the solver's torque went past the box before the final clip [N m], (n,).
+    """
+
+    compute_s: NDArray[np.float64]
+    status: tuple[str, ...]
+    fallback: NDArray[np.bool_]
+    at_limit: NDArray[np.bool_]
+    iterations: NDArray[np.int64]
+    excess: NDArray[np.float64]
+
+    @property
+    def n(self) -> int:
+        """Number of control calls."""
+        return int(self.compute_s.shape[0])
+
+    def status_counts(self) -> dict[str, int]:
+        """How many calls ended with each status."""
+        return dict(Counter(self.status))
+
+    def failures(self) -> int:
+        """Calls whose status is not one of ``OK_STATUSES``."""
+        return sum(1 for s in self.status if s not in OK_STATUSES)
+
+
+class ControlLog:
+    """Per-call lists that ``control()`` appends to; cheap enough for the hot loop."""
+
+    def __init__(self) -> None:
+        self.compute_s: list[float] = []
+        self.status: list[str] = []
+        self.fallback: list[bool] = []
+        self.at_limit: list[tuple[bool, bool]] = []
+        self.iterations: list[int] = []
+        self.excess: list[float] = []
+
+    def clear(self) -> None:
+        """Forget everything (before a new run with the same controller)."""
+        for values in vars(self).values():
+            values.clear()
+
+    def append(
+        self,
+        compute_s: float,
+        status: str,
+        at_limit: tuple[bool, bool],
+        *,
+        fallback: bool = False,
+        iterations: int = 0,
+        excess: float = 0.0,
+    ) -> None:
+        """Record one call."""
+        self.compute_s.append(compute_s)
+        self.status.append(status)
+        self.fallback.append(fallback)
+        self.at_limit.append(at_limit)
+        self.iterations.append(iterations)
+        self.excess.append(excess)
+
+    def freeze(self) -> ControlRecord:
+        """The frozen record of what was logged so far."""
+        n = len(self.compute_s)
+        return ControlRecord(
+            compute_s=np.asarray(self.compute_s, dtype=float),
+            status=tuple(self.status),
+            fallback=np.asarray(self.fallback, dtype=bool),
+            at_limit=np.asarray(self.at_limit, dtype=bool).reshape(n, 2),
+            iterations=np.asarray(self.iterations, dtype=np.int64),
+            excess=np.asarray(self.excess, dtype=float),
+        )

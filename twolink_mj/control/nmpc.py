@@ -1,0 +1,331 @@
+"""Nonlinear MPC on the full arm dynamics with the torque box, by CasADi and IPOPT (or SQP).
+
+Multiple shooting over N intervals of δ seconds: the states x_k = (θ, θ̇) and torques τ_k are
+all decision variables, tied by x_{k+1} = F(x_k, τ_k), where F integrates the arm's forward
+dynamics θ̈ = M⁻¹ (τ - C - G) (Lagrangian C, parameters read from the MJCF) with RK4 substeps.
+The torques are bounded by the box as simple variable bounds. The cost mirrors the linear MPC's:
+
+    J = Σ_{k=1}^{N-1} (q_e ‖θ_k - θd‖² + q_d ‖θ̇_k‖²) + p_e ‖θ_N - θd‖² + p_d ‖θ̇_N‖²
+        + r Σ_{k=0}^{N-1} ‖τ_k - G(θd)‖².
+
+The torque is weighted about the gravity torque at the target, G(θd), which holds the arm
+there: weighting ‖τ‖² itself would leave a steady offset (about 2e-3 rad on the paper's
+maneuver) where the cost of holding the arm balances the cost of the error.
+
+Why CasADi + IPOPT: both ship in the ``casadi`` wheel (no compiler, no downloads), CasADi builds
+exact sparse derivatives, and IPOPT is the reference interior-point NLP solver; warm-started
+from the previous solution it needs a few iterations per control instant. acados would be
+faster, but it needs its C library built from source and a template renderer binary fetched at
+run time, which this environment cannot do. CasADi's own SQP method (``solver="sqp"``: exact
+Hessian, its active-set QP solver qrqp) is offered too: from a warm start it needs one or two
+QPs per instant and is about 3x faster than IPOPT here, but has no globalization as robust as
+IPOPT's filter line search, so IPOPT stays the default.
+
+The NMPC is slower than the control period of the linear laws, so it runs at its own period
+(``NMPCSpec.period``, 20 ms by default: the simulation's ``control_every`` = period / timestep),
+the torque held in between. Failure handling: a solve that IPOPT does not report as successful
+is logged with its status, and the torque then comes from the fallback: the first torque of
+IPOPT's last iterate, which stays inside the bounds (an interior-point property), clipped to
+the box.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any, Literal
+
+import casadi as ca
+import numpy as np
+
+from twolink_mj.control.log import ControlLog
+from twolink_mj.errors import ConfigError
+from twolink_mj.plant.mjcf import ArmParams
+from twolink_mj.control.saturation import AT_LIMIT_TOL, ArmTerms, TorqueLimits, saturate
+from twolink_mj.validate import non_negative, pair, positive
+
+NMPCSolver = Literal["ipopt", "sqp"]
+NMPC_SOLVERS: tuple[str, ...] = ("ipopt", "sqp")
+
+_STATUS = {
+    "Solve_Succeeded": "solved",
+    "Solved_To_Acceptable_Level": "solved_inaccurate",
+    "Infeasible_Problem_Detected": "infeasible",
+    "Maximum_Iterations_Exceeded": "max_iter",
+    "Maximum_CpuTime_Exceeded": "max_iter",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class NMPCSpec:
+    """Horizon, weights and solver settings of the nonlinear MPC.
+
+    Attributes:
+        horizon: shooting intervals N, >= 1.
+        step: interval length δ [s], > 0.
+        period: control period [s]: how often a solve is made, the torque held in between.
+        substeps: RK4 steps per interval, >= 1.
+        q_e: weight of ‖θ - θd‖² at intervals 1..N-1 [1/rad^2].
+        q_d: weight of ‖θ̇‖² at intervals 1..N-1 [s^2/rad^2].
+        p_e: weight of ‖θ_N - θd‖² [1/rad^2].
+        p_d: weight of ‖θ̇_N‖² [s^2/rad^2].
+        r: weight of ‖τ - G(θd)‖² for each interval [1/(N m)^2].
+        max_iter: iteration limit per solve.
+        tol: convergence tolerance (IPOPT's tol; SQP's primal and dual tolerances).
+        solver: ``"ipopt"`` (interior point) or ``"sqp"`` (CasADi sqpmethod with qrqp).
+    """
+
+    horizon: int = 20
+    step: float = 0.05
+    period: float = 0.02
+    substeps: int = 2
+    q_e: float = 1.0
+    q_d: float = 0.02
+    p_e: float = 1.0
+    p_d: float = 0.02
+    r: float = 1e-5
+    max_iter: int = 100
+    tol: float = 1e-6
+    solver: NMPCSolver = "ipopt"
+
+    def __post_init__(self) -> None:
+        if self.solver not in NMPC_SOLVERS:
+            raise ConfigError(f"NMPC solver = {self.solver!r}; valid: {NMPC_SOLVERS}")
+        for name in ("horizon", "substeps", "max_iter"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < 1:
+                raise ConfigError(f"NMPC {name} = {value!r} must be a whole number >= 1")
+            object.__setattr__(self, name, int(value))
+        for name in ("step", "period", "tol"):
+            positive(f"NMPC {name}", getattr(self, name))
+        for name in ("q_e", "q_d", "p_e", "p_d", "r"):
+            non_negative(f"NMPC weight {name}", getattr(self, name))
+
+    def control_every(self, timestep: float) -> int:
+        """Physics steps per control period for a plant of the given timestep [s].
+
+        Raises:
+            ConfigError: if the period is not a whole number of timesteps.
+        """
+        ratio = self.period / positive("timestep", timestep)
+        every = round(ratio)
+        if every < 1 or abs(ratio - every) > 1e-9 * max(1.0, ratio):
+            raise ConfigError(
+                f"NMPC period {self.period:g} s must be a whole multiple of the timestep "
+                f"{timestep:g} s"
+            )
+        return int(every)
+
+    def as_dict(self) -> dict[str, float | int]:
+        """All fields, for manifests and tables."""
+        return dataclasses.asdict(self)
+
+
+def gravity_expr(params: ArmParams, q: ca.SX) -> ca.SX:
+    """G(θ) [N m] as a CasADi expression; q = (θ1, θ2), (2,)."""
+    p = params
+    g2 = -p.m2 * p.g * p.l2 * ca.sin(q[0] + q[1])
+    g1 = -(p.m1 + p.m2) * p.g * p.l1 * ca.sin(q[0]) + g2
+    return ca.vertcat(g1, g2)
+
+
+def forward_dynamics_expr(params: ArmParams, x: ca.SX, tau: ca.SX) -> ca.SX:
+    """ẋ = (θ̇, M⁻¹ (τ - C - G)) as a CasADi expression; x = (θ1, θ2, θ̇1, θ̇2), (4,)."""
+    q2, w1, w2 = x[1], x[2], x[3]
+    p = params
+    b = p.m2 * p.l1 * p.l2
+    d4 = p.m2 * p.l2**2
+    c2 = ca.cos(q2)
+    m11 = (p.m1 + p.m2) * p.l1**2 + d4 + 2 * b * c2
+    m12 = d4 + b * c2
+    h = b * ca.sin(q2)
+    g = gravity_expr(params, x[0:2])
+    g1, g2 = g[0], g[1]
+    r1 = tau[0] - (-h * (2 * w1 * w2 + w2 * w2)) - g1
+    r2 = tau[1] - h * w1 * w1 - g2
+    det = m11 * d4 - m12 * m12
+    return ca.vertcat(w1, w2, (d4 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det)
+
+
+def rk4_map(params: ArmParams, step: float, substeps: int) -> ca.Function:
+    """F(x, τ): the state after ``step`` seconds of τ held, by ``substeps`` RK4 steps."""
+    x = ca.SX.sym("x", 4)
+    tau = ca.SX.sym("tau", 2)
+    f = ca.Function("f", [x, tau], [forward_dynamics_expr(params, x, tau)])
+    h = step / substeps
+    xk = x
+    for _ in range(substeps):
+        k1 = f(xk, tau)
+        k2 = f(xk + 0.5 * h * k1, tau)
+        k3 = f(xk + 0.5 * h * k2, tau)
+        k4 = f(xk + h * k3, tau)
+        xk = xk + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("F", [x, tau], [xk])
+
+
+class NonlinearMPC:
+    """Multiple-shooting NMPC with IPOPT, warm-started from the previous solution.
+
+    Implements the simulation's controller protocol (call it every ``spec.period``); ``log``
+    gets one entry per call.
+
+    Attributes:
+        params: the controller's nominal arm model.
+        spec: horizon, weights and solver settings.
+        q_target: desired joint angles θd [rad], (2,).
+        limits: the torque box, or None.
+        log: the per-call log.
+    """
+
+    def __init__(
+        self,
+        params: ArmParams,
+        q_target: tuple[float, float],
+        *,
+        spec: NMPCSpec | None = None,
+        tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+    ) -> None:
+        self.params = params
+        self.spec = spec if spec is not None else NMPCSpec()
+        self.q_target = pair("q_target", q_target)
+        self.limits = TorqueLimits.of(tau_max)
+        self.log = ControlLog()
+        self._terms = ArmTerms(params)
+        self.linearizing_torque = self._terms.torque
+        self._build()
+        self.reset()
+
+    def _build(self) -> None:
+        s = self.spec
+        n = s.horizon
+        f = rk4_map(self.params, s.step, s.substeps)
+        xs = ca.SX.sym("X", 4, n + 1)
+        us = ca.SX.sym("U", 2, n)
+        par = ca.SX.sym("p", 6)  # x0 (4) and θd (2)
+        qd = par[4:6]
+        tau_hold = gravity_expr(self.params, qd)
+        cost = ca.SX(0.0)
+        gaps = [xs[:, 0] - par[0:4]]
+        for k in range(n):
+            gaps.append(xs[:, k + 1] - f(xs[:, k], us[:, k]))
+            cost += s.r * ca.sumsqr(us[:, k] - tau_hold)
+            e = xs[0:2, k + 1] - qd
+            w = xs[2:4, k + 1]
+            if k + 1 < n:
+                cost += s.q_e * ca.sumsqr(e) + s.q_d * ca.sumsqr(w)
+            else:
+                cost += s.p_e * ca.sumsqr(e) + s.p_d * ca.sumsqr(w)
+        # Variables ordered stage by stage (x_0, τ_0, x_1, τ_1, ..), which keeps the KKT
+        # matrix banded for IPOPT's sparse solver.
+        blocks = []
+        for k in range(n):
+            blocks += [xs[:, k], us[:, k]]
+        blocks.append(xs[:, n])
+        z = ca.vertcat(*blocks)
+        nlp: dict[str, Any] = {"x": z, "p": par, "f": cost, "g": ca.vertcat(*gaps)}
+        opts: dict[str, Any] = {"expand": True, "print_time": False}
+        if s.solver == "ipopt":
+            opts |= {
+                "ipopt.print_level": 0,
+                "ipopt.sb": "yes",
+                "ipopt.max_iter": s.max_iter,
+                "ipopt.tol": s.tol,
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.mu_init": 1e-3,
+            }
+            self._solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
+        else:
+            opts |= {
+                "qpsol": "qrqp",
+                "qpsol_options": {
+                    "print_iter": False,
+                    "print_header": False,
+                    "error_on_fail": False,
+                },
+                "max_iter": s.max_iter,
+                "tol_pr": s.tol,
+                "tol_du": s.tol,
+                "print_header": False,
+                "print_iteration": False,
+                "print_status": False,
+            }
+            self._solver = ca.nlpsol("nmpc", "sqpmethod", nlp, opts)
+        self._n_z = int(z.shape[0])
+        self._n_g = 4 * (n + 1)
+        tmax = (np.inf, np.inf) if self.limits is None else self.limits.tau_max
+        lbz = np.full(self._n_z, -np.inf)
+        ubz = np.full(self._n_z, np.inf)
+        self._u_index = np.array([6 * k + 4 + i for k in range(n) for i in range(2)])
+        lbz[self._u_index] = np.tile((-tmax[0], -tmax[1]), n)
+        ubz[self._u_index] = np.tile(tmax, n)
+        self._lbz, self._ubz = lbz, ubz
+        self._zeros_g = np.zeros(self._n_g)
+
+    def reset(self) -> None:
+        """Forget the log and the warm start (before a new run)."""
+        self.log.clear()
+        self._z0: np.ndarray | None = None
+        self._lam_x: np.ndarray | None = None
+        self._lam_g: np.ndarray | None = None
+
+    def _initial_guess(self, x0: np.ndarray) -> np.ndarray:
+        """Hold the current state, gravity-compensating torques (clipped to the box)."""
+        n = self.spec.horizon
+        _, _, _, b1, b2 = self._terms(float(x0[0]), float(x0[1]), 0.0, 0.0)
+        tau = np.clip((b1, b2), self._lbz[4:6], self._ubz[4:6])
+        stage = np.concatenate((x0, tau))
+        return np.concatenate((np.tile(stage, n), x0))
+
+    def control(
+        self, q1: float, q2: float, w1: float, w2: float
+    ) -> tuple[float, float, float, float]:
+        """Torques [N m] for the measured state; v is NaN (the NMPC has no synthetic control)."""
+        start = time.perf_counter()
+        x0 = np.array((q1, q2, w1, w2))
+        z0 = self._initial_guess(x0) if self._z0 is None else self._z0
+        z0[0:4] = x0
+        args: dict[str, Any] = {
+            "x0": z0,
+            "p": np.concatenate((x0, self.q_target)),
+            "lbx": self._lbz,
+            "ubx": self._ubz,
+            "lbg": self._zeros_g,
+            "ubg": self._zeros_g,
+        }
+        if self._lam_x is not None:
+            args["lam_x0"] = self._lam_x
+            args["lam_g0"] = self._lam_g
+        sol = self._solver(**args)
+        stats = self._solver.stats()
+        status = _STATUS.get(str(stats.get("return_status")), "failed")
+        if status == "failed" and stats.get("success"):
+            status = "solved"
+        iterations = int(stats.get("iter_count", 0))
+        z = np.asarray(sol["x"]).reshape(-1)
+        fallback = status != "solved" or not np.all(np.isfinite(z))
+        if fallback:
+            self._z0 = self._lam_x = self._lam_g = None
+            z = np.nan_to_num(z, nan=0.0, posinf=0.0, neginf=0.0)
+        else:
+            self._z0 = z.copy()
+            self._lam_x = np.asarray(sol["lam_x"]).reshape(-1)
+            self._lam_g = np.asarray(sol["lam_g"]).reshape(-1)
+        tau1, tau2 = float(z[4]), float(z[5])
+        excess = 0.0 if self.limits is None or fallback else self.limits.excess(tau1, tau2)
+        # IPOPT stays strictly inside bounds; "at the limit" allows its barrier's margin.
+        tol = AT_LIMIT_TOL
+        if self.limits is not None:
+            tol = max(AT_LIMIT_TOL, 1e-4 * max(self.limits.tau_max))
+        nan = float("nan")
+        tau1, tau2, _, _, at_limit = saturate(
+            self._terms(q1, q2, w1, w2), self.limits, tau1, tau2, nan, nan, at_limit_tol=tol
+        )
+        self.log.append(
+            time.perf_counter() - start,
+            status,
+            at_limit,
+            fallback=fallback,
+            iterations=iterations,
+            excess=excess,
+        )
+        return tau1, tau2, float("nan"), float("nan")

@@ -1,0 +1,1 @@
+"""``twolink compare``: every controller on every maneuver under every torque limit."""

@@ -1,0 +1,163 @@
+"""Figures of the controller comparison (matplotlib, Agg backend, PNG files).
+
+One figure per question, each a grid with one panel row per maneuver and grouped bars: one
+group per controller, one bar per torque limit.
+
+* ``settling_overshoot.png``: settling time of the slower joint and the larger overshoot;
+* ``torque.png``: peak applied |τ| and the share of control calls at the limit;
+* ``violation.png``: the largest commanded and applied |τ| past the limit;
+* ``compute.png``: compute time per control call, median and 99th percentile, with each
+  controller's control period.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from twolink_mj.experiments.compare.runner import RunSummary  # noqa: E402
+from twolink_mj.runs.folder import atomic_write  # noqa: E402
+
+Metric = Callable[[RunSummary], float]
+
+
+def _keys(summaries: Sequence[RunSummary]) -> tuple[list[str], list[str], list[str]]:
+    maneuvers = list(dict.fromkeys(s.maneuver for s in summaries))
+    limits = list(dict.fromkeys(s.limit for s in summaries))
+    controllers = list(dict.fromkeys(s.controller for s in summaries))
+    return maneuvers, limits, controllers
+
+
+def _bars(
+    ax: plt.Axes,
+    summaries: Sequence[RunSummary],
+    maneuver: str,
+    metric: Metric,
+    limits: list[str],
+    controllers: list[str],
+    *,
+    log: bool = False,
+) -> None:
+    width = 0.8 / max(len(limits), 1)
+    x = np.arange(len(controllers))
+    by_key = {(s.limit, s.controller): s for s in summaries if s.maneuver == maneuver}
+    for i, lim in enumerate(limits):
+        vals = [metric(by_key[(lim, c)]) if (lim, c) in by_key else np.nan for c in controllers]
+        ax.bar(x + (i - (len(limits) - 1) / 2) * width, vals, width, label=f"τmax {lim}")
+    ax.set_xticks(x, controllers, rotation=30, ha="right", fontsize=8)
+    if log:
+        ax.set_yscale("log")
+    ax.grid(axis="y", alpha=0.3)
+
+
+def _figure(
+    path: Path,
+    summaries: Sequence[RunSummary],
+    panels: Sequence[tuple[str, Metric, bool]],
+    title: str,
+) -> Path:
+    maneuvers, limits, controllers = _keys(summaries)
+    fig, axes = plt.subplots(
+        len(maneuvers),
+        len(panels),
+        figsize=(5.5 * len(panels), 2.8 * len(maneuvers) + 0.8),
+        squeeze=False,
+    )
+    for r, maneuver in enumerate(maneuvers):
+        for c, (label, metric, log) in enumerate(panels):
+            ax = axes[r, c]
+            _bars(ax, summaries, maneuver, metric, limits, controllers, log=log)
+            ax.set_title(f"{maneuver}: {label}", fontsize=9)
+    axes[0, -1].legend(fontsize=7, loc="best")
+    fig.suptitle(title)
+    fig.tight_layout()
+
+    def write(tmp: Path) -> None:
+        fig.savefig(tmp, dpi=100, format="png")
+
+    try:
+        return atomic_write(path, write)
+    finally:
+        plt.close(fig)
+
+
+def _or(value: float, fill: float) -> float:
+    return value if np.isfinite(value) else fill
+
+
+def _floored(value: float, floor: float) -> float:
+    """NaN stays NaN (no limit: no bar); 0 and tiny values sit at the log axis' floor."""
+    return value if not np.isfinite(value) else max(value, floor)
+
+
+def write_figures(out: Path, summaries: Sequence[RunSummary]) -> list[Path]:
+    """Write the comparison's figures into ``out``; returns their paths.
+
+    A run that did not settle has no bar in the settling panel.
+    """
+    floor = 1e-12  # violations are drawn on a log axis; 0 (no violation) sits at the floor
+    by_period: dict[float, list[str]] = {}
+    for c, p in dict((s.controller, s.period_ms) for s in summaries).items():
+        by_period.setdefault(p, []).append(c)
+    # The most common period is "the rest"; others are named.
+    common = max(by_period, key=lambda p: len(by_period[p]))
+    periods = "; ".join(
+        [f"{', '.join(cs)}: {p:g} ms" for p, cs in by_period.items() if p != common]
+        + [f"{'others' if len(by_period) > 1 else 'all'}: {common:g} ms"]
+    )
+    return [
+        _figure(
+            out / "settling_overshoot.png",
+            summaries,
+            (
+                (
+                    "settling time, slower joint [s] (no bar: not settled)",
+                    lambda s: s.settle,
+                    False,
+                ),
+                ("overshoot, larger joint [% of step]", lambda s: max(s.overshoot_pct), False),
+            ),
+            "Settling (±band) and overshoot",
+        ),
+        _figure(
+            out / "torque.png",
+            summaries,
+            (
+                ("peak applied |τ| [N·m]", lambda s: max(s.peak_tau), False),
+                ("control calls at the limit [%]", lambda s: _or(s.at_limit_pct, 0.0), False),
+            ),
+            "Torque",
+        ),
+        _figure(
+            out / "violation.png",
+            summaries,
+            (
+                (
+                    f"commanded |τ| past limit [N·m] (floor {floor:g})",
+                    lambda s: _floored(s.violation_cmd, floor),
+                    True,
+                ),
+                (
+                    f"applied |τ| past limit [N·m] (floor {floor:g})",
+                    lambda s: _floored(s.violation_applied, floor),
+                    True,
+                ),
+            ),
+            "Constraint violation (no bar: no limit)",
+        ),
+        _figure(
+            out / "compute.png",
+            summaries,
+            (
+                ("compute per call, median [µs]", lambda s: s.compute_median_us, True),
+                ("compute per call, p99 [µs]", lambda s: s.compute_p99_us, True),
+            ),
+            f"Controller compute time per call (control periods: {periods})",
+        ),
+    ]

@@ -1,0 +1,173 @@
+"""The whole reproduction: run every design and study, then write the output folder.
+
+``reproduce(out)`` writes ``table1.md``, ``table1.csv``, ``errata.md``, ``fig4.png`` ...
+``fig9.png``, the chosen design's recording ``chosen-design.rrd`` (and its run files, from which
+a video can be rendered) and a ``manifest.json`` listing them with the time it took.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from twolink_mj.experiments.paper import figures
+from twolink_mj.experiments.paper.coriolis import paper_and_asymmetric
+from twolink_mj.experiments.paper.errata import Findings, errata_markdown
+from twolink_mj.experiments.paper.gravity import (
+    fitting_gravity,
+    gravity_estimate,
+    gravity_fit,
+    interior_extrema,
+)
+from twolink_mj.experiments.paper.horizon import horizon_study
+from twolink_mj.experiments.paper.overshoot import overshoot_readings
+from twolink_mj.experiments.paper.runs import CHOSEN_W0, GRAVITIES, PAPER_W0S, DesignRun, run_designs
+from twolink_mj.experiments.paper.settling import (
+    DIGITAL_1MS,
+    HORIZON_SAMPLED,
+    settling_candidates,
+    variant_runs,
+)
+from twolink_mj.experiments.paper.table1 import (
+    PublishedTable,
+    Table1Row,
+    csv_text,
+    load_published,
+    markdown,
+    textbook_metrics,
+)
+from twolink_mj.viz.recording import write_recording
+from twolink_mj.runs.folder import (
+    MANIFEST,
+    METRICS,
+    TRAJECTORY,
+    atomic_write,
+    manifest,
+    save_trajectory,
+    write_json,
+)
+
+TABLE_MD = "table1.md"
+TABLE_CSV = "table1.csv"
+ERRATA = "errata.md"
+RECORDING = "chosen-design.rrd"
+CHOSEN_DIR = "chosen-design"
+
+
+@dataclasses.dataclass(frozen=True)
+class Reproduction:
+    """A finished reproduction.
+
+    Attributes:
+        published: the printed Table I.
+        runs: the designs' runs by g [m/s^2].
+        rows: our Table I rows by g.
+        findings: what the errata reports.
+        chosen: the chosen design's run (w0 = 4 rad/s, the fitting g): Figs. 4-9, recording.
+        figures: the plotted data of Figs. 4-9.
+        files: every file written, in the order written.
+        elapsed: wall time of the reproduction [s].
+    """
+
+    published: PublishedTable
+    runs: dict[float, tuple[DesignRun, ...]]
+    rows: dict[float, tuple[Table1Row, ...]]
+    findings: Findings
+    chosen: DesignRun
+    figures: tuple[figures.FigureData, ...]
+    files: tuple[Path, ...]
+    elapsed: float
+
+
+def _write_text(path: Path, text: str) -> Path:
+    def write(tmp: Path) -> None:
+        tmp.write_text(text, encoding="utf-8")
+
+    return atomic_write(path, write)
+
+
+def study(log: Callable[[str], None] = lambda _: None) -> tuple[
+    PublishedTable, dict[float, tuple[DesignRun, ...]], Findings
+]:
+    """Run the designs under every g and every study of the errata; writes nothing."""
+    published = load_published()
+    runs = {}
+    for g in GRAVITIES:
+        log(f"running the {len(PAPER_W0S)} designs under g = {g:g} m/s²")
+        runs[g] = run_designs(PAPER_W0S, g)
+    fits = tuple(gravity_fit(published, runs[g]) for g in GRAVITIES)
+    estimate = gravity_estimate(published, PAPER_W0S)
+    g = fitting_gravity(estimate, GRAVITIES)
+    fit = next(x for x in fits if x.gravity == g)
+    log(f"settling-time candidates (g = {g:g}): sampled and digital variants")
+    variants = variant_runs(PAPER_W0S, g)
+    log("Coriolis ablation")
+    findings = Findings(
+        published=published,
+        horizon=horizon_study(published),
+        estimate=estimate,
+        fitting_gravity=g,
+        fits=fits,
+        digital_fit=gravity_fit(published, variants[DIGITAL_1MS]),
+        interior=interior_extrema(published, fit, runs[g]),
+        overshoot=overshoot_readings(published, runs[g], variants[DIGITAL_1MS]),
+        settling=settling_candidates(published, runs[g], variants),
+        horizon_sampled=variants[HORIZON_SAMPLED],
+        coriolis=paper_and_asymmetric(gravity=g),
+        timestep=float(runs[g][0].result.trajectory.timestep),
+    )
+    return published, runs, findings
+
+
+def reproduce(out: Path, *, log: Callable[[str], None] = lambda _: None) -> Reproduction:
+    """Run everything and write the output folder ``out`` (which must exist and be writable).
+
+    Args:
+        out: the output folder.
+        log: called with a line of progress at each stage.
+    """
+    start = time.perf_counter()
+    published, runs, findings = study(log)
+    g = findings.fitting_gravity
+    rows = {g: tuple(r.row for r in rs) for g, rs in runs.items()}
+    textbook = [textbook_metrics(r.result.trajectory) for r in runs[g]]
+    chosen = next(r for r in runs[g] if r.w0 == CHOSEN_W0)
+    log(f"writing tables, errata, Figs. 4-9 and the recording to {out}")
+    files = [
+        _write_text(out / TABLE_MD, markdown(published, rows, textbook, chosen_gravity=g)),
+        _write_text(out / TABLE_CSV, csv_text(published, rows)),
+        _write_text(out / ERRATA, errata_markdown(findings)),
+    ]
+    fig_data = figures.figure_data(chosen.result.trajectory)
+    files += [figures.save(d, out) for d in fig_data]
+    res = chosen.result
+    files.append(write_recording(
+        out / RECORDING, res.trajectory, model=res.model, parameters=res.config.as_dict(),
+        metrics=res.metrics,
+    ))
+    files += _write_chosen_run(out / CHOSEN_DIR, chosen)
+    elapsed = time.perf_counter() - start
+    info = manifest(
+        {"w0s_rad_s": list(PAPER_W0S), "gravities_m_s2": list(GRAVITIES),
+         "fitting_gravity_m_s2": g, "chosen_w0_rad_s": CHOSEN_W0},
+        wall_time_s=round(elapsed, 3), files=[str(p.relative_to(out)) for p in files],
+    )
+    files.append(write_json(out / MANIFEST, info))
+    return Reproduction(
+        published, runs, rows, findings, chosen, fig_data, tuple(files), time.perf_counter() - start
+    )
+
+
+def _write_chosen_run(folder: Path, run: DesignRun) -> list[Path]:
+    """The chosen design as a ``twolink simulate`` run folder (what the video renders from)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    res = run.result
+    info = manifest(res.config.as_dict(), status="complete", rows=res.trajectory.n,
+                    files=[TRAJECTORY, METRICS])
+    return [
+        save_trajectory(folder / TRAJECTORY, res.trajectory),
+        write_json(folder / METRICS, res.metrics.as_dict()),
+        write_json(folder / MANIFEST, info),
+    ]

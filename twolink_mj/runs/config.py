@@ -1,0 +1,161 @@
+"""One closed-loop run, described by a frozen config and executed from it.
+
+A :class:`RunConfig` carries every parameter of a run; :func:`execute` loads the plant, builds
+the controller from the plant's own parameters and simulates. The command line, the paper
+reproduction and the sweeps all go through here, so a run's manifest always means the same.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import mujoco
+
+from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
+from twolink_mj.control.design import ZETA_PAPER, JointDesign, design_from_spec
+from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS, CoriolisVariant
+from twolink_mj.errors import ConfigError
+from twolink_mj.sim.metrics import BAND_REFERENCES, BandReference, RunMetrics, run_metrics
+from twolink_mj.plant.mjcf import ArmParams, load_model
+from twolink_mj.sim.closed_loop import HOLDS, Hold, InitialState, Trajectory, simulate
+from twolink_mj.validate import non_negative, pair, positive
+
+PAPER_Q0 = (math.pi / 2, -math.pi / 2)
+PAPER_QD = (-math.pi / 2, math.pi / 2)
+PAPER_W0 = 4.0
+PAPER_DURATION = 3.0
+
+
+def paper_joints(w0: float = PAPER_W0, zeta: float = ZETA_PAPER) -> tuple[JointDesign, JointDesign]:
+    """Both joints designed alike from (w0 [rad/s], ζ), as in the paper."""
+    d = design_from_spec(w0, zeta)
+    return d, d
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """Every parameter of one closed-loop run.
+
+    Attributes:
+        joints: the one-step MPC design of joint 1 and joint 2.
+        q0: initial angles [rad], (2,).
+        qdot0: initial rates [rad/s], (2,).
+        q_target: desired angles θd [rad], (2,).
+        duration: simulated time [s].
+        model_path: MJCF file, or None for ``models/twolink.xml``.
+        gravity: g [m/s^2] for the plant and hence the controller's model; None keeps the MJCF's.
+        timestep: physics timestep [s]; None keeps the MJCF's.
+        integrator: MuJoCo integrator name; None keeps the MJCF's.
+        control_every: control period in physics steps.
+        hold: what is held between control instants (``"torque"`` or ``"synthetic"``).
+        coriolis: C vector used by the controller (``"lagrangian"`` or ``"printed"``).
+        q_noise_std: measurement noise on the angles [rad].
+        seed: seed of all randomness in the run.
+        band: settling band, relative (0.05 = ±5 %).
+        band_reference: what the band is relative to (``"step"`` or ``"final"``).
+    """
+
+    joints: tuple[JointDesign, JointDesign] = dataclasses.field(default_factory=paper_joints)
+    q0: tuple[float, float] = PAPER_Q0
+    qdot0: tuple[float, float] = (0.0, 0.0)
+    q_target: tuple[float, float] = PAPER_QD
+    duration: float = PAPER_DURATION
+    model_path: str | None = None
+    gravity: float | None = None
+    timestep: float | None = None
+    integrator: str | None = None
+    control_every: int = 1
+    hold: Hold = "torque"
+    coriolis: CoriolisVariant = "lagrangian"
+    q_noise_std: float = 0.0
+    seed: int = 0
+    band: float = 0.05
+    band_reference: BandReference = "step"
+
+    def __post_init__(self) -> None:
+        if len(self.joints) != 2 or not all(isinstance(j, JointDesign) for j in self.joints):
+            raise ConfigError("joints must be two JointDesign objects, one per joint")
+        for name in ("q0", "qdot0", "q_target"):
+            object.__setattr__(self, name, pair(name, getattr(self, name)))
+        positive("duration", self.duration)
+        positive("band", self.band)
+        non_negative("q_noise_std", self.q_noise_std)
+        if self.timestep is not None:
+            positive("timestep", self.timestep)
+        if int(self.control_every) != self.control_every or self.control_every < 1:
+            raise ConfigError(f"control_every = {self.control_every!r} must be a whole number >= 1")
+        if self.hold not in HOLDS:
+            raise ConfigError(f"hold = {self.hold!r}; valid: {HOLDS}")
+        if self.coriolis not in CORIOLIS_VARIANTS:
+            raise ConfigError(f"coriolis = {self.coriolis!r}; valid: {CORIOLIS_VARIANTS}")
+        if self.band_reference not in BAND_REFERENCES:
+            raise ConfigError(f"band_reference = {self.band_reference!r}; valid: {BAND_REFERENCES}")
+
+    def load(self) -> mujoco.MjModel:
+        """The plant for this run (MJCF with this run's overrides), checked."""
+        return load_model(
+            self.model_path,
+            gravity=self.gravity,
+            timestep=self.timestep,
+            integrator=self.integrator,
+        )
+
+    def controller(self, model: mujoco.MjModel) -> FeedbackLinearizedMPC:
+        """The paper's controller, its nominal model read from ``model``."""
+        return FeedbackLinearizedMPC(
+            ArmParams.from_model(model), self.joints, self.q_target, self.coriolis
+        )
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready form, every parameter included."""
+        d = dataclasses.asdict(self)
+        d["joints"] = [j.as_dict() for j in self.joints]
+        d["model_path"] = self.model_path
+        return d
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """A finished run.
+
+    Attributes:
+        config: what was run.
+        model: the plant it ran on.
+        trajectory: the recorded run.
+        metrics: its metrics.
+    """
+
+    config: RunConfig
+    model: mujoco.MjModel
+    trajectory: Trajectory
+    metrics: RunMetrics
+
+
+def execute(
+    config: RunConfig, *, progress: Callable[[float], None] | None = None
+) -> RunResult:
+    """Load the plant, build the controller from it, and run the closed loop.
+
+    Raises:
+        ModelError, ConfigError, SimulationDiverged, Interrupted: see :func:`simulate`.
+    """
+    model = config.load()
+    controller = config.controller(model)
+    traj = simulate(
+        model,
+        controller,
+        InitialState(config.q0, config.qdot0),
+        duration=config.duration,
+        control_every=config.control_every,
+        hold=config.hold,
+        q_noise_std=config.q_noise_std,
+        seed=config.seed,
+        progress=progress,
+    )
+    return RunResult(config, model, traj, metrics_of(config, traj))
+
+
+def metrics_of(config: RunConfig, traj: Trajectory) -> RunMetrics:
+    """The run's metrics with the config's band settings."""
+    return run_metrics(traj, band=config.band, reference=config.band_reference)

@@ -1,0 +1,92 @@
+"""The default layout of a recording: the 3D arm beside the stacked plots.
+
+One run and a comparison of several use the same layout. In a comparison every plot view lists
+the same plot entity of each run (``runs/<name>/plots/...``), so their series overlay.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import rerun.blueprint as rrb
+
+from twolink_mj.viz.scene_log import TIMELINE, TRAIL, WORLD, ArmScene
+
+# Plot entity (relative to a run's prefix) -> view title.
+PLOT_VIEWS: dict[str, str] = {
+    "plots/angle/joint1": "joint 1: θ and θd [rad]",
+    "plots/angle/joint2": "joint 2: θ and θd [rad]",
+    "plots/error": "error θd − θ [rad]",
+    "plots/v": "synthetic control v [rad/s²]",
+    "plots/torque": "torque τ, commanded and applied [N·m]",
+    "plots/tip": "tip position [m]",
+}
+INFO = "info"
+
+
+def entity(prefix: str, path: str) -> str:
+    """The absolute entity path of ``path`` in the run logged under ``prefix``."""
+    prefix = prefix.strip("/")
+    return f"/{prefix}/{path}" if prefix else f"/{path}"
+
+
+def _eye(scene: ArmScene | None) -> rrb.EyeControls3D | None:
+    if scene is None or scene.eye is None:
+        return None
+    position, target, up = (np.asarray(v, dtype=np.float32) for v in scene.eye)
+    return rrb.EyeControls3D(
+        kind=rrb.Eye3DKind.Orbital, position=position, look_target=target, eye_up=up
+    )
+
+
+def _trail_ranges(prefixes: Sequence[str]) -> Mapping[Any, Any]:
+    """Show each trail from the start up to the cursor, so it grows as the run plays."""
+    since_start = rrb.VisibleTimeRanges(
+        timeline=TIMELINE,
+        start=rrb.TimeRangeBoundary.infinite(),
+        end=rrb.TimeRangeBoundary.cursor_relative(),
+    )
+    return {entity(p, f"{WORLD}/{TRAIL}"): since_start for p in prefixes}
+
+
+def recording_blueprint(
+    prefixes: Sequence[str] = ("",), *, scene: ArmScene | None = None,
+    labels: Sequence[str] | None = None,
+) -> rrb.Blueprint:
+    """The default blueprint for one run (``prefixes=("",)``) or several overlaid.
+
+    Args:
+        prefixes: the entity prefix of each run, e.g. ``("runs/w0-4", "runs/w0-8")``.
+        scene: the model's scene, for the initial camera (the MJCF's first camera).
+        labels: a tab title per run for its metrics and parameters; default: the prefixes.
+
+    Returns:
+        3D view on the left (with the texts below it), one plot view per quantity on the right.
+    """
+    prefixes = list(prefixes)
+    labels = list(labels) if labels is not None else [p.strip("/") or "run" for p in prefixes]
+    spatial = rrb.Spatial3DView(
+        origin="/", name="arm", eye_controls=_eye(scene), overrides=_trail_ranges(prefixes)
+    )
+    plots = [
+        rrb.TimeSeriesView(
+            origin="/", contents=[entity(p, path) for p in prefixes], name=title,
+            plot_legend=rrb.Corner2D.RightTop,
+        )
+        for path, title in PLOT_VIEWS.items()
+    ]
+    texts = [
+        rrb.TextDocumentView(
+            origin=entity(p, INFO), name="metrics and parameters" if len(prefixes) == 1 else label
+        )
+        for p, label in zip(prefixes, labels, strict=True)
+    ]
+    left = rrb.Vertical(spatial, rrb.Tabs(*texts), row_shares=[3, 1])
+    return rrb.Blueprint(
+        rrb.Horizontal(left, rrb.Vertical(*plots), column_shares=[1, 1]),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+    )

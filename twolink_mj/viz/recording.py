@@ -1,0 +1,409 @@
+"""A run in rerun: the 3D arm, the plots, the parameters and metrics, on the ``sim_time`` timeline.
+
+Everything time-varying goes in with ``send_columns``, one call per entity for the whole run
+(one ``rr.log`` per step would cost about 200 µs each). Each plot entity holds several series
+(one scalar per series and row) with their names and colours, so a plot view needs one entity.
+
+Entity layout of a run logged under ``prefix`` (empty for a single run):
+
+* ``world/...``: the arm's bodies and geoms (:mod:`twolink_mj.viz.scene_log`), the target ghost
+  ``world/target/...`` and the tip trail ``world/tip_trail``;
+* ``plots/angle/joint1``, ``plots/angle/joint2``: θ, θd and the ideal linear loop's θ [rad];
+* ``plots/error``: θd − θ per joint [rad]; ``plots/v``: v per joint [rad/s²];
+* ``plots/torque``: τ commanded and applied per joint [N m]; ``plots/tip``: tip x and y [m];
+* ``info``: the metrics and parameters as markdown tables.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import uuid
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from twolink_mj.viz.blueprint import INFO, entity, recording_blueprint
+from twolink_mj.errors import ConfigError, TwolinkError
+from twolink_mj.sim.metrics import RunMetrics
+from twolink_mj.plant.mjcf import load_model
+from twolink_mj.runs.folder import atomic_write
+from twolink_mj.viz.scene_log import (
+    GHOST,
+    GHOST_RGBA,
+    TIMELINE,
+    TRAIL,
+    WORLD,
+    ArmScene,
+    log_body_motion,
+    log_geoms,
+    log_trail,
+    time_column,
+)
+from twolink_mj.sim.closed_loop import Trajectory
+
+__all__ = [
+    "APPLICATION_ID", "TIMELINE", "RunContent", "Series", "log_text", "log_trajectory",
+    "markdown_table", "plot_series", "run_prefix", "serve_recording", "stream_recording",
+    "write_comparison", "write_recording",
+]
+
+APPLICATION_ID = "twolink_mj"
+Color = tuple[int, int, int]
+
+JOINT_COLORS: tuple[Color, Color] = ((31, 119, 180), (255, 127, 14))
+TARGET_COLOR: Color = (150, 150, 150)
+TIP_COLORS: tuple[Color, Color] = ((44, 160, 44), (148, 103, 189))
+# Runs of a comparison, in order (tab10 without the joint colours).
+RUN_COLORS: tuple[Color, ...] = (
+    (31, 119, 180), (214, 39, 40), (44, 160, 44), (148, 103, 189), (255, 127, 14),
+    (140, 86, 75), (227, 119, 194), (23, 190, 207), (188, 189, 34), (127, 127, 127),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Series:
+    """One line of a plot.
+
+    Attributes:
+        name: legend label.
+        color: RGB, 0-255.
+        values: one value per trajectory row, (n,).
+        width: line width [ui points].
+    """
+
+    name: str
+    color: Color
+    values: np.ndarray
+    width: float = 1.5
+
+
+def _lighter(color: Color, amount: float) -> Color:
+    r, g, b = (int(round(c + (255 - c) * amount)) for c in color)
+    return r, g, b
+
+
+def plot_series(
+    traj: Trajectory, *, label: str = "", color: Color | None = None
+) -> dict[str, list[Series]]:
+    """The series of every plot entity of a run.
+
+    Args:
+        traj: the run.
+        label: prefix of every legend label (a run's name in a comparison).
+        color: one colour for the whole run (shades of it tell the series apart); None uses
+            a colour per joint.
+
+    Returns:
+        Plot entity path (relative to the run's prefix) -> its series.
+    """
+    tag = f"{label}: " if label else ""
+    joint = JOINT_COLORS if color is None else (color, _lighter(color, 0.45))
+    target = TARGET_COLOR if color is None else _lighter(color, 0.7)
+    tip = TIP_COLORS if color is None else joint
+    out: dict[str, list[Series]] = {}
+    for i in range(2):
+        n = i + 1
+        angle = [
+            Series(f"{tag}θ{n}", joint[i], traj.q[:, i], 2.0),
+            Series(f"{tag}θd{n}", target, traj.q_target[:, i]),
+        ]
+        if np.isfinite(traj.q_linear[:, i]).all():
+            ideal = _lighter(joint[i], 0.55)
+            angle.append(Series(f"{tag}θ{n} ideal linear", ideal, traj.q_linear[:, i], 1.0))
+        out[f"plots/angle/joint{n}"] = angle
+    error = traj.q_target - traj.q
+    out["plots/error"] = [Series(f"{tag}e{i + 1}", joint[i], error[:, i]) for i in range(2)]
+    out["plots/v"] = [Series(f"{tag}v{i + 1}", joint[i], traj.v[:, i]) for i in range(2)]
+    out["plots/torque"] = [
+        s
+        for i in range(2)
+        for s in (
+            Series(f"{tag}τ{i + 1} commanded", joint[i], traj.tau[:, i], 2.0),
+            Series(
+                f"{tag}τ{i + 1} applied", _lighter(joint[i], 0.55), traj.tau_applied[:, i], 1.0
+            ),
+        )
+    ]
+    out["plots/tip"] = [
+        Series(f"{tag}tip x", tip[0], traj.tip[:, 0]),
+        Series(f"{tag}tip y", tip[1], traj.tip[:, 1]),
+    ]
+    return out
+
+
+def _join(prefix: str, path: str) -> str:
+    return entity(prefix, path).lstrip("/")
+
+
+def log_trajectory(
+    rec: rr.RecordingStream, traj: Trajectory, *, prefix: str = "",
+    model: mujoco.MjModel | ArmScene | None = None, label: str = "",
+    color: Color | None = None,
+) -> None:
+    """Log one run: the plots and, given a model, the moving arm, its target ghost and trail.
+
+    Args:
+        rec: where to log.
+        traj: the run.
+        prefix: entity path under which the run goes, e.g. ``"runs/w0-8"``; empty for one run.
+        model: the plant (or its :class:`ArmScene`) to draw; None logs the plots only.
+        label: prefix of the legend labels (a run's name in a comparison).
+        color: one colour for the run's series and arm; None keeps the joint and MJCF colours.
+    """
+    times = time_column(traj.t)
+    for path, series in plot_series(traj, label=label, color=color).items():
+        name = _join(prefix, path)
+        rec.log(
+            name,
+            rr.SeriesLines(
+                names=[s.name for s in series], colors=[s.color for s in series],
+                widths=[s.width for s in series],
+            ),
+            static=True,
+        )
+        values = np.column_stack([s.values for s in series]).astype(float)
+        rec.send_columns(
+            name, indexes=[times],
+            columns=rr.Scalars.columns(scalars=values.ravel()).partition(
+                np.full(traj.n, values.shape[1])
+            ),
+        )
+    if model is None:
+        return
+    scene = model if isinstance(model, ArmScene) else ArmScene.from_model(model)
+    world = _join(prefix, WORLD)
+    log_geoms(rec, scene, world, tint=None if color is None else (*color, 255))
+    log_body_motion(rec, scene, world, traj.t, traj.q)
+    ghost = f"{world}/{GHOST}"
+    log_geoms(rec, scene, ghost, tint=GHOST_RGBA, moving_only=True)
+    log_body_motion(rec, scene, ghost, traj.t, traj.q_target)
+    tip = np.column_stack([traj.tip[:, 0], np.zeros(traj.n), traj.tip[:, 1]])
+    log_trail(rec, f"{world}/{TRAIL}", times, tip)
+
+
+def markdown_table(title: str, values: Mapping[str, Any]) -> str:
+    """A two-column markdown table of ``values``; nested mappings and lists become dotted keys."""
+    rows = [f"## {title}", "", "| | |", "|---|---|"]
+    for key, value in _flatten(values):
+        rows.append(f"| {key} | {_shown(value)} |")
+    return "\n".join(rows) + "\n"
+
+
+def _shown(value: Any) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_shown(v) for v in value)
+    return str(value)
+
+
+def _flatten(values: Any, key: str = "") -> list[tuple[str, Any]]:
+    if isinstance(values, Mapping):
+        return [
+            kv for k, v in values.items() for kv in _flatten(v, f"{key}.{k}" if key else str(k))
+        ]
+    nested = isinstance(values, (list, tuple)) and any(
+        isinstance(v, (Mapping, list, tuple)) for v in values
+    )
+    if nested:
+        return [kv for i, v in enumerate(values) for kv in _flatten(v, f"{key}[{i}]")]
+    return [(key, values)]
+
+
+def log_text(
+    rec: rr.RecordingStream, *, prefix: str = "",
+    parameters: Mapping[str, Any] | None = None,
+    metrics: RunMetrics | Mapping[str, Any] | None = None,
+) -> None:
+    """Log a run's parameters and metrics as one markdown document (static) at ``info``."""
+    if isinstance(metrics, RunMetrics):
+        metrics = metrics.as_dict()
+    parts = [
+        markdown_table(title, values)
+        for title, values in (("Metrics", metrics), ("Parameters", parameters))
+        if values is not None
+    ]
+    if parts:
+        rec.log(
+            _join(prefix, INFO),
+            rr.TextDocument("\n".join(parts), media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
+
+
+def _scene(model: mujoco.MjModel | None) -> ArmScene:
+    return ArmScene.from_model(load_model() if model is None else model)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunContent:
+    """What the recording of one run shows.
+
+    Attributes:
+        traj: the run.
+        scene: the plant's bodies and geoms, drawn in 3D.
+        parameters: the run's parameters, shown as a table (e.g. ``RunConfig.as_dict()``).
+        metrics: the run's metrics, shown as a table.
+    """
+
+    traj: Trajectory
+    scene: ArmScene
+    parameters: Mapping[str, Any] | None = None
+    metrics: RunMetrics | Mapping[str, Any] | None = None
+
+    @classmethod
+    def of(
+        cls, traj: Trajectory, *, model: mujoco.MjModel | None = None,
+        parameters: Mapping[str, Any] | None = None,
+        metrics: RunMetrics | Mapping[str, Any] | None = None,
+    ) -> RunContent:
+        """The content of a run on ``model`` (None: ``models/twolink.xml``)."""
+        return cls(traj, _scene(model), parameters, metrics)
+
+    def blueprint(self) -> rrb.Blueprint:
+        """The default layout for this run."""
+        return recording_blueprint(scene=self.scene)
+
+    def log(self, rec: rr.RecordingStream) -> None:
+        """Log everything into ``rec``: the world axes, the arm, the plots and the text."""
+        rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        log_trajectory(rec, self.traj, model=self.scene)
+        log_text(rec, parameters=self.parameters, metrics=self.metrics)
+
+
+def _stream() -> rr.RecordingStream:
+    # A fresh id per stream: rerun's default id is shared by the whole process.
+    return rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+
+
+def _write(
+    path: Path, blueprint: rrb.Blueprint, log: Callable[[rr.RecordingStream], None]
+) -> Path:
+    def write(tmp: Path) -> None:
+        rec = _stream()
+        rec.save(tmp, default_blueprint=blueprint)
+        log(rec)
+        rec.flush()
+        # Closes the file (and writes its footer) before the rename makes it visible.
+        rec.disconnect()
+
+    return atomic_write(path, write)
+
+
+def write_recording(
+    path: str | Path, traj: Trajectory, *, model: mujoco.MjModel | None = None,
+    parameters: Mapping[str, Any] | None = None,
+    metrics: RunMetrics | Mapping[str, Any] | None = None,
+) -> Path:
+    """Write one run to an ``.rrd`` that opens in ``rerun FILE`` ready to read, atomically.
+
+    Args:
+        path: the ``.rrd`` to write; replaced only once the new file is complete.
+        traj: the run.
+        model: the plant the run used, drawn in 3D; None draws ``models/twolink.xml``.
+        parameters: the run's parameters, shown as a table (e.g. ``RunConfig.as_dict()``).
+        metrics: the run's metrics, shown as a table.
+
+    Returns:
+        ``path``.
+    """
+    content = RunContent.of(traj, model=model, parameters=parameters, metrics=metrics)
+    return _write(Path(path), content.blueprint(), content.log)
+
+
+def stream_recording(url: str, content: RunContent, *, timeout: float = 30.0) -> None:
+    """Send one run, with its blueprint, to a running viewer.
+
+    Args:
+        url: the viewer's gRPC URL, e.g. ``rerun+http://127.0.0.1:9876/proxy``.
+        content: what to show.
+        timeout: how long to wait for the viewer to take the data [s].
+
+    Raises:
+        TwolinkError: if the viewer does not take the data in time.
+    """
+    rec = _stream()
+    rec.connect_grpc(url, default_blueprint=content.blueprint())
+    try:
+        content.log(rec)
+        rec.flush(timeout_sec=timeout)
+    except RuntimeError as exc:
+        raise TwolinkError(f"could not stream the recording to {url}: {exc}") from exc
+    finally:
+        rec.disconnect()
+
+
+def serve_recording(
+    content: RunContent, *, grpc_port: int, web_port: int, open_browser: bool = False
+) -> tuple[rr.RecordingStream, str]:
+    """Host one run on a gRPC server and a web viewer; they live as long as the returned stream.
+
+    Args:
+        content: what to show.
+        grpc_port: port of the gRPC server that viewers connect to.
+        web_port: port of the web viewer.
+        open_browser: open the web viewer in the default browser.
+
+    Returns:
+        (the stream, to ``disconnect()`` when done; the gRPC URL viewers connect to).
+    """
+    rec = _stream()
+    url = rec.serve_grpc(grpc_port=grpc_port, default_blueprint=content.blueprint())
+    rr.serve_web_viewer(web_port=web_port, open_browser=open_browser, connect_to=url)
+    content.log(rec)
+    rec.flush()
+    return rec, url
+
+
+def run_prefix(name: str) -> str:
+    """The entity prefix of a comparison's run called ``name``; ``/`` in a name nests it."""
+    parts = [p for p in str(name).split("/") if p]
+    return "/".join(["runs", *(rr.escape_entity_path_part(p) for p in parts)])
+
+
+def write_comparison(
+    path: str | Path, runs: Mapping[str, Trajectory], *, model: mujoco.MjModel | None = None,
+    parameters: Mapping[str, Mapping[str, Any]] | None = None,
+    metrics: Mapping[str, RunMetrics | Mapping[str, Any]] | None = None,
+    colors: Sequence[Color] = RUN_COLORS,
+) -> Path:
+    """Write several runs into one ``.rrd``: each under ``runs/<name>``, their plots overlaid.
+
+    Args:
+        path: the ``.rrd`` to write, atomically.
+        runs: run name -> trajectory, in legend order.
+        model: the plant drawn for every run; None draws ``models/twolink.xml``.
+        parameters: run name -> its parameters, for a text tab per run.
+        metrics: run name -> its metrics.
+        colors: a colour per run (cycled).
+
+    Raises:
+        ConfigError: if ``runs`` is empty or a name is empty.
+    """
+    if not runs:
+        raise ConfigError("write_comparison needs at least one run")
+    if any(not str(name).strip() for name in runs):
+        raise ConfigError(f"run names must be non-empty; got {list(runs)}")
+    scene = _scene(model)
+    names = list(runs)
+    prefixes = [run_prefix(n) for n in names]
+
+    def log(rec: rr.RecordingStream) -> None:
+        rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        for i, (name, prefix) in enumerate(zip(names, prefixes, strict=True)):
+            color = colors[i % len(colors)]
+            log_trajectory(rec, runs[name], prefix=prefix, model=scene, label=name, color=color)
+            log_text(
+                rec, prefix=prefix, parameters=(parameters or {}).get(name),
+                metrics=(metrics or {}).get(name),
+            )
+
+    blueprint = recording_blueprint(prefixes, scene=scene, labels=names)
+    return _write(Path(path), blueprint, log)

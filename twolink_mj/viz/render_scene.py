@@ -1,0 +1,384 @@
+"""The picture of one instant of a run, rendered offscreen.
+
+MuJoCo's own scene of the arm, plus extra geoms added after ``mjv_updateScene``: a backdrop
+behind the arm's plane, a translucent ghost of the target configuration, and the tip's trail;
+and optionally text drawn over the frame. :class:`OffscreenRenderer` is the only object here
+that touches the GL context and MjrContext; everything else computes geometry from the model.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from twolink_mj.errors import ConfigError
+from twolink_mj.viz.gl_backend import open_context
+from twolink_mj.validate import finite, positive
+
+Array = NDArray[np.float64]
+
+GHOST_RGBA = (0.2, 0.75, 0.35, 0.35)
+TRAIL_RGBA = (0.85, 0.2, 0.75, 1.0)
+GHOST_INSET = 0.15
+# Geoms whose size[0] is a radius and size[1] a half-length.
+_RADIUS_FIRST = (
+    int(mujoco.mjtGeom.mjGEOM_SPHERE),
+    int(mujoco.mjtGeom.mjGEOM_CAPSULE),
+    int(mujoco.mjtGeom.mjGEOM_CYLINDER),
+)
+BACKDROP_RGBA = (0.8, 0.82, 0.86, 1.0)
+# The largest frame any GL implementation we target can render offscreen.
+MAX_SIZE = 4096
+
+
+@dataclasses.dataclass(frozen=True)
+class Quality:
+    """A rendering preset; shadows and multisampling dominate the cost on a CPU renderer.
+
+    Attributes:
+        name: the preset's name.
+        shadows: shadow mapping (and reflections) on.
+        multisamples: multisample anti-aliasing samples per pixel, 0 for none.
+    """
+
+    name: str
+    shadows: bool
+    multisamples: int
+
+
+QUALITY_PRESETS: dict[str, Quality] = {
+    "fast": Quality("fast", shadows=False, multisamples=0),
+    "standard": Quality("standard", shadows=False, multisamples=4),
+    "high": Quality("high", shadows=True, multisamples=4),
+}
+DEFAULT_QUALITY = "fast"
+
+
+def quality_preset(name: str) -> Quality:
+    """The preset called ``name``.
+
+    Raises:
+        ConfigError: naming the valid presets.
+    """
+    if name not in QUALITY_PRESETS:
+        raise ConfigError(f"quality = {name!r}; valid: {', '.join(QUALITY_PRESETS)}")
+    return QUALITY_PRESETS[name]
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraSpec:
+    """The camera to render from: one of the MJCF's cameras by name, or a free camera.
+
+    Free-camera values left as None take MuJoCo's defaults for the model
+    (``mjv_defaultFreeCamera``: looking at the model's centre, from the azimuth and elevation
+    in the MJCF's ``<visual><global>``).
+
+    Attributes:
+        name: a camera in the MJCF; None for a free camera.
+        lookat: point the free camera looks at [m], (3,).
+        distance: free camera's distance from ``lookat`` [m].
+        azimuth: free camera's azimuth about +z [deg]; 90 looks along +y.
+        elevation: free camera's elevation [deg]; negative looks down.
+    """
+
+    name: str | None = "front"
+    lookat: tuple[float, float, float] | None = None
+    distance: float | None = None
+    azimuth: float | None = None
+    elevation: float | None = None
+
+    def __post_init__(self) -> None:
+        free = (self.lookat, self.distance, self.azimuth, self.elevation)
+        if self.name is not None and any(v is not None for v in free):
+            raise ConfigError(
+                f"camera {self.name!r} is a named camera; give free-camera values "
+                "(lookat, distance, azimuth, elevation) only with a free camera"
+            )
+        if self.lookat is not None:
+            if len(self.lookat) != 3:
+                raise ConfigError(f"camera lookat = {self.lookat!r}: give x, y, z [m]")
+            lookat = tuple(finite(f"camera lookat[{i}]", v) for i, v in enumerate(self.lookat))
+            object.__setattr__(self, "lookat", lookat)
+        if self.distance is not None:
+            object.__setattr__(self, "distance", positive("camera distance", self.distance))
+        for name in ("azimuth", "elevation"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, finite(f"camera {name}", value))
+
+
+def make_camera(model: mujoco.MjModel, spec: CameraSpec) -> mujoco.MjvCamera:
+    """The ``MjvCamera`` that ``spec`` describes.
+
+    Raises:
+        ConfigError: if the named camera is not in the model (naming those that are).
+    """
+    cam = mujoco.MjvCamera()
+    if spec.name is not None:
+        cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, spec.name)
+        if cam_id < 0:
+            names = [
+                mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)
+            ]
+            raise ConfigError(
+                f"camera {spec.name!r} is not in the model; its cameras: {names or 'none'} "
+                "(or use a free camera)"
+            )
+        cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        cam.fixedcamid = cam_id
+        return cam
+    mujoco.mjv_defaultFreeCamera(model, cam)
+    if spec.lookat is not None:
+        cam.lookat[:] = spec.lookat
+    if spec.distance is not None:
+        cam.distance = spec.distance
+    if spec.azimuth is not None:
+        cam.azimuth = spec.azimuth
+    if spec.elevation is not None:
+        cam.elevation = spec.elevation
+    return cam
+
+
+@dataclasses.dataclass(frozen=True)
+class ExtraGeom:
+    """A geom added to the scene, in the model's size convention (as ``geom_size``).
+
+    Attributes:
+        type: a ``mujoco.mjtGeom`` value.
+        size: geom size [m], (3,).
+        pos: centre in world coordinates [m], (3,).
+        mat: orientation, row-major rotation matrix, (9,).
+        rgba: colour and opacity, (4,).
+        matte: no specular highlight, and lit partly by itself, for an evenly lit surface.
+    """
+
+    type: int
+    size: Array
+    pos: Array
+    mat: Array
+    rgba: NDArray[np.float32]
+    matte: bool = False
+
+
+def arm_geoms(model: mujoco.MjModel) -> list[int]:
+    """Ids of the geoms that move with the arm (those not on the world body)."""
+    return [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0]
+
+
+def ghost_geoms(
+    model: mujoco.MjModel,
+    q: Sequence[float],
+    *,
+    rgba: Sequence[float] = GHOST_RGBA,
+    inset: float = GHOST_INSET,
+) -> list[ExtraGeom]:
+    """The arm's geoms posed at joint angles ``q`` [rad], (2,), translucent and slightly thinner.
+
+    The cross-section is shrunk by ``inset`` (a fraction) so that where the arm reaches the
+    target the ghost lies inside the opaque arm and is hidden by the depth test, instead of
+    tinting it.
+    """
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    colour = np.asarray(rgba, dtype=np.float32)
+    out = []
+    for g in arm_geoms(model):
+        kind = int(model.geom_type[g])
+        size = model.geom_size[g].copy()
+        if kind in _RADIUS_FIRST:
+            size[0] *= 1.0 - inset  # the radius; the length stays joint to joint
+        else:
+            size *= 1.0 - inset
+        pos, mat = data.geom_xpos[g].copy(), data.geom_xmat[g].copy()
+        out.append(ExtraGeom(kind, size, pos, mat, colour))
+    return out
+
+
+def backdrop_geom(model: mujoco.MjModel, *, rgba: Sequence[float] = BACKDROP_RGBA) -> ExtraGeom:
+    """A light wall just behind the arm's x-z plane (on +y), sized from the model's extent."""
+    extent = float(model.stat.extent)
+    centre = np.asarray(model.stat.center, dtype=float)
+    return ExtraGeom(
+        int(mujoco.mjtGeom.mjGEOM_BOX),
+        np.array([3.0 * extent, 0.01, 3.0 * extent]),
+        np.array([centre[0], 0.3 * extent, centre[2]]),
+        np.eye(3).ravel(),
+        np.asarray(rgba, dtype=np.float32),
+        matte=True,
+    )
+
+
+def tip_positions(model: mujoco.MjModel, q: Array) -> Array:
+    """World positions of the tip mass (the last body's centre of mass) [m], (n, 3).
+
+    Args:
+        model: the arm.
+        q: joint angles [rad], (n, 2).
+    """
+    data = mujoco.MjData(model)
+    tip_body = int(model.jnt_bodyid[-1])
+    out = np.empty((len(q), 3))
+    for i, qi in enumerate(q):
+        data.qpos[:] = qi
+        mujoco.mj_kinematics(model, data)
+        out[i] = data.xipos[tip_body]
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class TextOverlay:
+    """Two columns of text in one corner of the frame.
+
+    Attributes:
+        labels: the left column, lines separated by newlines.
+        values: the right column, as many lines.
+        corner: a ``mujoco.mjtGridPos`` value.
+    """
+
+    labels: str
+    values: str
+    corner: int = int(mujoco.mjtGridPos.mjGRID_TOPLEFT)
+
+
+def font_scale(height: int) -> int:
+    """A ``mjtFontScale`` value that keeps text at about the same share of frames of 480 px or more.
+
+    MuJoCo's smallest normal font is scale 100 (18 px lines), so smaller frames get more text.
+    """
+    return int(min(300, max(100, 50 * round(height / 480 * 100 / 50))))
+
+
+class OffscreenRenderer:
+    """Renders frames of one model offscreen: the scene at ``data`` plus extra geoms and text.
+
+    Renders from a copy of the model whose offscreen buffer and multisampling are set for this
+    renderer, so the caller's model is not changed. Use as a context manager, or call
+    :meth:`close`.
+
+    Args:
+        model: the arm.
+        width: frame width [px].
+        height: frame height [px].
+        quality: a rendering preset.
+        camera: which camera to render from.
+        max_extra_geoms: room in the scene for geoms added per frame.
+
+    Raises:
+        ConfigError: for a size out of range or an unknown camera.
+        RenderError: if no GL context can be created (see :mod:`twolink_mj.viz.gl_backend`).
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        width: int,
+        height: int,
+        *,
+        quality: Quality = QUALITY_PRESETS[DEFAULT_QUALITY],
+        camera: CameraSpec | None = None,
+        max_extra_geoms: int = 1000,
+    ) -> None:
+        for name, value in (("width", width), ("height", height)):
+            if int(value) != value or not 1 <= value <= MAX_SIZE:
+                raise ConfigError(
+                    f"frame {name} = {value!r} must be a whole number of pixels in 1..{MAX_SIZE}"
+                )
+        self.width, self.height = int(width), int(height)
+        self.model = copy.copy(model)
+        vis = self.model.vis
+        vis.global_.offwidth = max(int(vis.global_.offwidth), self.width)
+        vis.global_.offheight = max(int(vis.global_.offheight), self.height)
+        vis.quality.offsamples = quality.multisamples
+        self.quality = quality
+        self.camera = make_camera(self.model, camera if camera is not None else CameraSpec())
+        self.option = mujoco.MjvOption()
+        self.scene = mujoco.MjvScene(self.model, maxgeom=self.model.ngeom + 10 + max_extra_geoms)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = quality.shadows
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = quality.shadows
+        self.rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._pixels = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._gl, self._mjr = open_context(
+            self.model, self.width, self.height, font_scale(self.height)
+        )
+
+    def render(
+        self,
+        data: mujoco.MjData,
+        *,
+        geoms: Sequence[ExtraGeom] = (),
+        trail: Array | None = None,
+        trail_width: float | None = None,
+        trail_rgba: Sequence[float] = TRAIL_RGBA,
+        text: Sequence[TextOverlay] = (),
+    ) -> NDArray[np.uint8]:
+        """One frame of ``data`` (after ``mj_forward``), top row first, (height, width, 3).
+
+        Args:
+            data: the state to draw; its kinematics must be current.
+            geoms: extra geoms to draw.
+            trail: points joined by lines, [m], (m, 3); None or fewer than 2 for none.
+            trail_width: line width [px]; None for 3 px per 480 px of frame height.
+            trail_rgba: colour of the trail, (4,).
+            text: text overlays.
+        """
+        if self._mjr is None:
+            raise RuntimeError("render() called after close()")
+        self._gl.make_current()
+        scene = self.scene
+        mujoco.mjv_updateScene(
+            self.model, data, self.option, None, self.camera, mujoco.mjtCatBit.mjCAT_ALL, scene
+        )
+        for g in geoms:
+            geom = self._next_geom()
+            mujoco.mjv_initGeom(geom, g.type, g.size, g.pos, g.mat, g.rgba)
+            if g.matte:
+                geom.specular = 0.0
+                geom.emission = 0.25
+            scene.ngeom += 1
+        if trail is not None and len(trail) >= 2:
+            width = max(2.0, 3.0 * self.height / 480) if trail_width is None else trail_width
+            self._add_trail(trail, width, np.asarray(trail_rgba, dtype=np.float32))
+        mujoco.mjr_render(self.rect, scene, self._mjr)
+        for t in text:
+            mujoco.mjr_overlay(
+                mujoco.mjtFont.mjFONT_NORMAL, t.corner, self.rect, t.labels, t.values, self._mjr
+            )
+        mujoco.mjr_readPixels(self._pixels, None, self.rect, self._mjr)
+        # OpenGL's rows start at the bottom.
+        return self._pixels[::-1].copy()
+
+    def _next_geom(self) -> mujoco.MjvGeom:
+        if self.scene.ngeom >= self.scene.maxgeom:
+            raise RuntimeError(f"scene is full ({self.scene.maxgeom} geoms); raise max_extra_geoms")
+        return self.scene.geoms[self.scene.ngeom]
+
+    def _add_trail(self, points: Array, width: float, rgba: NDArray[np.float32]) -> None:
+        # Lines, not capsules: a capsule is ~1000 triangles, and 40 of them cost a software
+        # renderer more than the arm itself.
+        line = int(mujoco.mjtGeom.mjGEOM_LINE)
+        zeros, eye = np.zeros(3), np.eye(3).ravel()
+        for a, b in zip(points[:-1], points[1:], strict=True):
+            geom = self._next_geom()
+            mujoco.mjv_initGeom(geom, line, zeros, zeros, eye, rgba)
+            mujoco.mjv_connector(geom, line, width, a, b)
+            self.scene.ngeom += 1
+
+    def close(self) -> None:
+        """Free the GL and MuJoCo rendering contexts (idempotent)."""
+        if self._mjr is not None:
+            self._gl.make_current()
+            self._mjr.free()
+            self._mjr = None
+            self._gl.free()
+
+    def __enter__(self) -> OffscreenRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -21,7 +21,7 @@ import numpy as np
 from twolink_mj.experiments.compare.runner import CONTROLLERS, MANEUVERS, CompareSettings, run_one
 from twolink_mj.control.log import OK_STATUSES
 from twolink_mj.plant.mjcf import load_model
-from twolink_mj.control.saturation import TorqueLimits, limit_label
+from twolink_mj.plant.torque_box import TorqueLimits, limit_label
 
 
 def bare_step_us(model: mujoco.MjModel, n_steps: int) -> float:

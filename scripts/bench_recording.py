@@ -22,7 +22,8 @@ import rerun as rr
 from twolink_mj.viz.recording import APPLICATION_ID, RunContent, log_trajectory, write_recording
 from twolink_mj.runs.config import RunConfig
 from twolink_mj.runs.folder import save_trajectory
-from twolink_mj.sim.closed_loop import InitialState, simulate
+from twolink_mj.sim.closed_loop import simulate
+from twolink_mj.sim.trajectory import InitialState
 
 
 def timed(fn: Callable[[], object]) -> float:
@@ -49,7 +50,7 @@ def main() -> None:
     controller = config.controller(model)
     start = InitialState(config.q0)
     out = Path(tempfile.mkdtemp(prefix="bench_recording_"))
-    traj = simulate(model, controller, start, duration=config.duration)
+    traj = simulate(model, controller, start, duration=config.duration, target=config.q_target)
     content = RunContent.of(traj, model=model, parameters=config.as_dict())
 
     def full() -> None:
@@ -57,7 +58,7 @@ def main() -> None:
 
     cold = timed(full)
     cases: dict[str, Callable[[], object]] = {
-        "simulation": lambda: simulate(model, controller, start, duration=config.duration),
+        "simulation": lambda: simulate(model, controller, start, duration=config.duration, target=config.q_target),
         "recording (full default)": full,
         "  plots only": lambda: bare_rrd(out / "plots.rrd", lambda r: log_trajectory(r, traj)),
         "  empty .rrd + blueprint": lambda: bare_rrd(
@@ -89,10 +90,10 @@ def marginal(config, model, controller, start, out, repeats, short):  # type: ig
     grow with the run, and a part per row (the bulk columns); this separates the two.
     """
     long_duration = 10 * config.duration
-    traj = simulate(model, controller, start, duration=long_duration)
+    traj = simulate(model, controller, start, duration=long_duration, target=config.q_target)
     sims, recs = [], []
     for _ in range(max(3, repeats // 3)):
-        sims.append(timed(lambda: simulate(model, controller, start, duration=long_duration)))
+        sims.append(timed(lambda: simulate(model, controller, start, duration=long_duration, target=config.q_target)))
         recs.append(timed(lambda: write_recording(out / "long.rrd", traj, model=model)))
     d_sim = statistics.median(sims) - short["simulation"]
     d_rec = statistics.median(recs) - short["recording (full default)"]

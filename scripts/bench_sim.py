@@ -16,7 +16,8 @@ import time
 import mujoco
 
 from twolink_mj.runs.config import RunConfig
-from twolink_mj.sim.closed_loop import Hold, InitialState, simulate
+from twolink_mj.sim.closed_loop import Hold, simulate
+from twolink_mj.sim.trajectory import InitialState
 
 
 def bare_loop(model: mujoco.MjModel, config: RunConfig, n_steps: int) -> float:
@@ -34,7 +35,10 @@ def closed_loop(model: mujoco.MjModel, config: RunConfig, hold: Hold) -> float:
     """simulate(): controller, physics, per-step recording and the assembled Trajectory."""
     controller = config.controller(model)
     start = time.perf_counter()
-    simulate(model, controller, InitialState(config.q0), duration=config.duration, hold=hold)
+    simulate(
+        model, controller, InitialState(config.q0), duration=config.duration,
+        target=config.q_target, hold=hold, linearizing_torque=controller.linearizing_torque,
+    )
     return time.perf_counter() - start
 
 

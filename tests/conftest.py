@@ -10,7 +10,8 @@ import pytest
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
-from twolink_mj.plant.mjcf import ArmParams, load_model  # noqa: E402
+from twolink_mj.plant.mjcf import load_model  # noqa: E402
+from twolink_mj.plant.params import ArmParams
 
 
 @pytest.fixture(scope="session")

@@ -30,7 +30,7 @@ def test_unclipped_one_step_equals_the_papers_controller(params, rng):
     ours = one_step_clipped(params, paper_joints(), PAPER_QD)
     paper = FeedbackLinearizedMPC(params, paper_joints(), PAPER_QD)
     for state in rng.uniform(-3, 3, (50, 4)):
-        assert ours.control(*state) == pytest.approx(paper.control(*state), rel=1e-14, abs=1e-12)
+        assert ours.control(0.0, *state) == pytest.approx(paper.control(0.0, *state), rel=1e-14, abs=1e-12)
 
 
 def test_clipping_keeps_the_box_and_reports_the_v_it_realizes(params, rng):
@@ -39,8 +39,8 @@ def test_clipping_keeps_the_box_and_reports_the_v_it_realizes(params, rng):
     free = lq_controller(params, PAPER_QD)
     clipped = 0
     for q1, q2, w1, w2 in rng.uniform(-3, 3, (200, 4)):
-        tau1, tau2, v1, v2 = ctrl.control(q1, q2, w1, w2)
-        f1, f2, _, _ = free.control(q1, q2, w1, w2)
+        tau1, tau2, v1, v2 = ctrl.control(0.0, q1, q2, w1, w2)
+        f1, f2, _, _ = free.control(0.0, q1, q2, w1, w2)
         assert abs(tau1) <= limit[0] and abs(tau2) <= limit[1]
         assert tau1 == pytest.approx(np.clip(f1, -limit[0], limit[0]), abs=1e-12)
         assert tau2 == pytest.approx(np.clip(f2, -limit[1], limit[1]), abs=1e-12)
@@ -48,7 +48,7 @@ def test_clipping_keeps_the_box_and_reports_the_v_it_realizes(params, rng):
         tau = dynamics.inverse_dynamics(params, [q1, q2], [w1, w2], [v1, v2])
         np.testing.assert_allclose(tau, (tau1, tau2), atol=1e-9)
         clipped += abs(f1) > limit[0] or abs(f2) > limit[1]
-    rec = ctrl.log.freeze()
+    rec = ctrl.control_record()
     assert rec.n == 200 and set(rec.status) == {"law"}
     assert rec.at_limit.any(axis=1).sum() == clipped > 0
 

@@ -18,7 +18,7 @@ def test_float_path_equals_batched_inverse_dynamics(params, rng, variant):
     )
     q = rng.uniform(-np.pi, np.pi, (300, 2))
     qdot = rng.uniform(-5, 5, (300, 2))
-    out = np.array([ctrl.control(*q[i], *qdot[i]) for i in range(len(q))])
+    out = np.array([ctrl.control(0.0, *q[i], *qdot[i]) for i in range(len(q))])
     j1, j2 = ctrl.joints
     v = np.stack(
         [

@@ -33,8 +33,8 @@ def test_unconstrained_one_step_mpc_equals_the_papers_law(params, rng, design):
     paper = FeedbackLinearizedMPC(params, (design, design), PAPER_QD)
     mpc = ConstrainedMPC(params, MPCSpec.paper(design), PAPER_QD)
     for q1, q2, w1, w2 in rng.uniform(-4, 4, (200, 4)):
-        ours = np.array(mpc.control(q1, q2, w1, w2))
-        theirs = np.array(paper.control(q1, q2, w1, w2))
+        ours = np.array(mpc.control(0.0, q1, q2, w1, w2))
+        theirs = np.array(paper.control(0.0, q1, q2, w1, w2))
         np.testing.assert_allclose(ours, theirs, rtol=1e-12, atol=1e-12 * np.abs(theirs).max())
     assert set(mpc.log.status) == {"inactive"}
 

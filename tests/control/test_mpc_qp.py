@@ -14,8 +14,9 @@ from twolink_mj.sim.metrics import run_metrics
 from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.control.mpc_qp import ConstrainedMPC
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
-from twolink_mj.sim.closed_loop import InitialState, simulate
-from twolink_mj.control.saturation import TorqueLimits, limited_model
+from twolink_mj.sim.closed_loop import simulate
+from twolink_mj.sim.trajectory import InitialState
+from twolink_mj.plant.torque_box import TorqueLimits, limited_model
 
 TIGHT = 50.0  # [N m]: the paper's design asks for 120 N m at t = 0
 
@@ -30,8 +31,11 @@ class Recorder:
         self.linearizing_torque = mpc.linearizing_torque
         self.solutions = []
 
-    def control(self, q1, q2, w1, w2):
-        out = self.mpc.control(q1, q2, w1, w2)
+    def reset(self, t0, q, qdot):
+        self.mpc.reset(t0, q, qdot)
+
+    def control(self, t, q1, q2, w1, w2):
+        out = self.mpc.control(t, q1, q2, w1, w2)
         sol = self.mpc.last_solution()
         if sol is not None:
             self.solutions.append(sol)
@@ -40,7 +44,7 @@ class Recorder:
 
 def _run(model, controller, duration=1.5):
     plant = limited_model(TorqueLimits((TIGHT, TIGHT)), base=model)
-    return simulate(plant, controller, InitialState(PAPER_Q0), duration=duration)
+    return simulate(plant, controller, InitialState(PAPER_Q0), duration=duration, target=PAPER_QD)
 
 
 @pytest.mark.parametrize(
@@ -55,7 +59,7 @@ def _run(model, controller, duration=1.5):
 def test_torque_box_holds_commanded_and_applied_at_every_step(model, params, spec, constraints):
     mpc = ConstrainedMPC(params, spec, PAPER_QD, tau_max=TIGHT, constraints=constraints)
     traj = _run(model, mpc)
-    rec = mpc.log.freeze()
+    rec = mpc.control_record()
     assert rec.n == traj.n
     assert np.abs(traj.tau).max() <= TIGHT + 1e-6
     assert np.abs(traj.tau_applied).max() <= TIGHT + 1e-6
@@ -143,8 +147,8 @@ def test_an_infeasible_qp_reports_its_status_and_uses_the_fallback(params):
     # A rate limit of 1 rad/s while joint 1 already turns at 5 rad/s: no torque in the box can
     # bring the rate back within 1 rad/s at the first prediction step.
     mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, qdot_max=1.0)
-    tau1, tau2, v1, v2 = mpc.control(PAPER_Q0[0], PAPER_Q0[1], 5.0, 0.0)
-    rec = mpc.log.freeze()
+    tau1, tau2, v1, v2 = mpc.control(0.0, PAPER_Q0[0], PAPER_Q0[1], 5.0, 0.0)
+    rec = mpc.control_record()
     assert rec.status == ("infeasible",)
     assert rec.fallback.tolist() == [True]
     assert rec.failures() == 1
@@ -153,22 +157,22 @@ def test_an_infeasible_qp_reports_its_status_and_uses_the_fallback(params):
     # The fallback is the unconstrained optimum with its torque clipped: τ1 saturates.
     assert abs(tau1) == TIGHT
     # Within the rate limit the same controller solves normally.
-    mpc.control(PAPER_Q0[0], PAPER_Q0[1], 0.5, 0.0)
+    mpc.control(0.0, PAPER_Q0[0], PAPER_Q0[1], 0.5, 0.0)
     assert mpc.log.status[-1] in ("solved", "inactive")
 
 
 def test_a_solver_that_stops_early_reports_max_iter(params):
     mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, max_iter=1)
-    mpc.control(*PAPER_Q0, 0.0, 0.0)
+    mpc.control(0.0, *PAPER_Q0, 0.0, 0.0)
     assert mpc.log.status == ["max_iter"] and mpc.log.fallback == [True]
 
 
 @pytest.mark.parametrize("constraints", ["frozen", "predicted"])
 def test_a_nan_measurement_is_reported_and_does_not_poison_the_next_solve(params, constraints):
     mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints=constraints)
-    mpc.control(float("nan"), PAPER_Q0[1], 0.0, 0.0)
+    mpc.control(0.0, float("nan"), PAPER_Q0[1], 0.0, 0.0)
     assert mpc.log.status[0] not in ("solved", "inactive") and mpc.log.fallback == [True]
-    tau1, tau2, _, _ = mpc.control(*PAPER_Q0, 0.0, 0.0)
+    tau1, tau2, _, _ = mpc.control(0.0, *PAPER_Q0, 0.0, 0.0)
     assert mpc.log.status[1] == "solved" and abs(tau1) == TIGHT and abs(tau2) <= TIGHT
 
 

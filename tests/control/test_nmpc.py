@@ -12,8 +12,9 @@ from twolink_mj.errors import ConfigError
 from twolink_mj.sim.metrics import run_metrics
 from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC, forward_dynamics_expr, rk4_map
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
-from twolink_mj.sim.closed_loop import InitialState, simulate
-from twolink_mj.control.saturation import TorqueLimits, limited_model
+from twolink_mj.sim.closed_loop import simulate
+from twolink_mj.sim.trajectory import InitialState
+from twolink_mj.plant.torque_box import TorqueLimits, limited_model
 
 
 def test_casadi_model_matches_the_analytic_forward_dynamics(params, rng):
@@ -50,8 +51,10 @@ def test_nmpc_converges_on_the_papers_maneuver_within_the_box(model, params, sol
     nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver=solver), tau_max=limit)
     every = nmpc.spec.control_every(plant.opt.timestep)
     assert every == 20
-    traj = simulate(plant, nmpc, InitialState(PAPER_Q0), duration=2.5, control_every=every)
-    rec = nmpc.log.freeze()
+    traj = simulate(
+        plant, nmpc, InitialState(PAPER_Q0), duration=2.5, target=PAPER_QD, control_every=every
+    )
+    rec = nmpc.control_record()
     assert rec.n == (traj.n - 1) // every + 1
     assert rec.failures() == 0
     assert np.abs(traj.tau).max() <= limit + 1e-6
@@ -66,10 +69,9 @@ def test_nmpc_converges_on_the_papers_maneuver_within_the_box(model, params, sol
 @pytest.mark.parametrize("solver", ["ipopt", "sqp"])
 def test_a_solve_cut_short_reports_max_iter_and_falls_back_inside_the_box(params, solver):
     nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(max_iter=1, solver=solver), tau_max=20.0)
-    tau1, tau2, v1, v2 = nmpc.control(*PAPER_Q0, 0.0, 0.0)
+    tau1, tau2 = nmpc.control(0.0, *PAPER_Q0, 0.0, 0.0)
     assert nmpc.log.status == ["max_iter"] and nmpc.log.fallback == [True]
     assert abs(tau1) <= 20.0 and abs(tau2) <= 20.0
-    assert np.isnan(v1) and np.isnan(v2)
 
 
 def test_bad_specs_are_refused():

@@ -8,7 +8,9 @@ import pytest
 
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.mjcf import load_model
-from twolink_mj.control.saturation import ArmTerms, TorqueLimits, limited_model, realized_v
+from twolink_mj.control.saturation import realized_v
+from twolink_mj.control.linearization import ArmTerms
+from twolink_mj.plant.torque_box import TorqueLimits, limited_model
 
 
 def test_limited_plant_clamps_the_applied_torque(model):

@@ -20,7 +20,7 @@ from twolink_mj.experiments.compare.runner import (
 )
 from twolink_mj.errors import ConfigError
 from twolink_mj.sim.metrics import run_metrics
-from twolink_mj.control.saturation import TorqueLimits
+from twolink_mj.plant.torque_box import TorqueLimits
 
 
 @pytest.fixture(scope="module")

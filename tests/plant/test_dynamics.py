@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from twolink_mj.plant import dynamics
-from twolink_mj.plant.mjcf import ArmParams, load_model
+from twolink_mj.plant.mjcf import load_model
+from twolink_mj.plant.params import ArmParams
 
 N_STATES = 1200
 

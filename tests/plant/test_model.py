@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from twolink_mj.errors import ConfigError, ModelError
-from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH, ArmParams, load_model
+from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH, load_model
+from twolink_mj.plant.params import ArmParams
 
 
 def test_model_is_the_paper_arm(model):

@@ -12,7 +12,7 @@ from twolink_mj.control.design import design_from_spec
 from twolink_mj.errors import ConfigError
 from twolink_mj.sim.linear_reference import continuous_response
 from twolink_mj.sim.metrics import joint_metrics, run_metrics, settling_time
-from twolink_mj.sim.closed_loop import Trajectory
+from twolink_mj.sim.trajectory import Trajectory
 
 
 def _trajectory(q0, qd, w0=4.0, duration=6.0, dt=1e-4):
@@ -30,8 +30,6 @@ def _trajectory(q0, qd, w0=4.0, duration=6.0, dt=1e-4):
         q_target=np.tile(qd, (len(t), 1)),
         elbow=z,
         tip=z,
-        q_linear=q,
-        qdot_linear=qdot,
         timestep=dt,
     )
 

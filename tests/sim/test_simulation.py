@@ -14,12 +14,36 @@ from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.control.design import design_from_spec
 from twolink_mj.errors import ConfigError, SimulationDiverged
 from twolink_mj.sim.linear_reference import continuous_response
-from twolink_mj.plant.mjcf import ArmParams, load_model
+from twolink_mj.plant.mjcf import load_model
+from twolink_mj.plant.params import ArmParams
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
-from twolink_mj.sim.closed_loop import InitialState, simulate
+from twolink_mj.sim.closed_loop import simulate as _simulate
+from twolink_mj.sim.linear_reference import linear_loop_of
+from twolink_mj.sim.trajectory import InitialState
 
 ASYM_Q0 = (0.3, 0.2)
 ASYM_QD = (1.2, -0.8)
+
+
+_RUNS: dict[int, tuple] = {}
+
+
+def simulate(model, ctrl, initial, **kwargs):
+    """The closed loop with the target and linearizing torque of the paper's controller."""
+    kwargs.setdefault("target", ctrl.q_target)
+    kwargs.setdefault("linearizing_torque", ctrl.linearizing_torque)
+    traj = _simulate(model, ctrl, initial, **kwargs)
+    _RUNS[id(traj)] = (ctrl, initial, kwargs.get("control_every", 1))
+    return traj
+
+
+def linear(traj):
+    """The ideal linear loop (exact sampled-data solution) on the rows of a run above."""
+    ctrl, initial, every = _RUNS[id(traj)]
+    return linear_loop_of(
+        ctrl.joints, ctrl.q_target, initial.q, initial.qdot, dt=traj.timestep, n=traj.n,
+        control_every=every,
+    )
 
 
 def _paper_controller(params, coriolis="lagrangian", w0=(4.0, 4.0), qd=PAPER_QD):
@@ -33,8 +57,8 @@ def test_synthetic_hold_matches_exact_sampled_data_solution(model, params):
     )
     assert traj.n == 3001
     # q_linear is the exact discrete-time solution of the linearized digital loop.
-    assert np.abs(traj.q - traj.q_linear).max() <= 1e-8
-    assert np.abs(traj.qdot - traj.qdot_linear).max() <= 1e-7
+    assert np.abs(traj.q - linear(traj)[0]).max() <= 1e-8
+    assert np.abs(traj.qdot - linear(traj)[1]).max() <= 1e-7
 
 
 def test_torque_hold_matches_a_tight_ode_solve_of_the_held_loop(model, params):
@@ -44,7 +68,7 @@ def test_torque_hold_matches_a_tight_ode_solve_of_the_held_loop(model, params):
     x = np.array([*PAPER_Q0, 0.0, 0.0])
     ref = [x[:2].copy()]
     for _ in range(traj.n - 1):
-        tau = np.array(ctrl.control(*x))[:2]
+        tau = np.array(ctrl.control(0.0, *x))[:2]
 
         def rhs(_t, y, tau=tau):
             return np.concatenate([y[2:], dynamics.forward_dynamics(params, y[:2], y[2:], tau)])
@@ -94,8 +118,8 @@ def test_asymmetric_maneuver_separates_the_coriolis_variants(model, params):
         duration=3.0,
         hold="synthetic",
     )
-    assert np.abs(derived.q - derived.q_linear).max() <= 1e-8
-    assert np.abs(printed.q - printed.q_linear).max() > 1e-3
+    assert np.abs(derived.q - linear(derived)[0]).max() <= 1e-8
+    assert np.abs(printed.q - linear(printed)[0]).max() > 1e-3
 
 
 def test_paper_maneuver_hides_the_coriolis_error(model, params):
@@ -111,7 +135,7 @@ def test_paper_maneuver_hides_the_coriolis_error(model, params):
 def test_per_joint_designs_stay_linear(model, params):
     ctrl = _paper_controller(params, w0=(4.0, 9.0), qd=ASYM_QD)
     traj = simulate(model, ctrl, InitialState(ASYM_Q0), duration=3.0, hold="synthetic")
-    assert np.abs(traj.q - traj.q_linear).max() <= 1e-8
+    assert np.abs(traj.q - linear(traj)[0]).max() <= 1e-8
 
 
 def test_control_period_of_several_steps_matches_its_linear_loop(model, params):
@@ -123,7 +147,7 @@ def test_control_period_of_several_steps_matches_its_linear_loop(model, params):
         hold="synthetic",
         control_every=10,
     )
-    assert np.abs(traj.q - traj.q_linear).max() <= 1e-8
+    assert np.abs(traj.q - linear(traj)[0]).max() <= 1e-8
     # Held between control instants.
     assert np.all(traj.v[1:10] == traj.v[0]) and np.any(traj.v[10] != traj.v[0])
 
@@ -146,8 +170,8 @@ def test_recorded_torques_are_what_mujoco_applied(model, params):
 def test_tip_and_elbow_follow_forward_kinematics(model, params):
     traj = simulate(model, _paper_controller(params), InitialState(PAPER_Q0), duration=0.5)
     elbow, tip = dynamics.forward_kinematics(params, traj.q)
-    np.testing.assert_array_equal(traj.elbow, elbow)
-    np.testing.assert_array_equal(traj.tip, tip)
+    np.testing.assert_allclose(traj.elbow, elbow, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(traj.tip, tip, rtol=0, atol=1e-12)
     np.testing.assert_allclose(traj.tip[0], (0.0 + 1.0, 0.0 + 1.0), atol=1e-12)
 
 
@@ -166,9 +190,12 @@ class _NanAfter:
     def __init__(self, inner):
         self.inner, self.params, self.q_target, self.k = inner, inner.params, inner.q_target, 0
 
-    def control(self, *x):
+    def reset(self, t0, q, qdot):
+        self.inner.reset(t0, q, qdot)
+
+    def control(self, t, *x):
         self.k += 1
-        out = self.inner.control(*x)
+        out = self.inner.control(t, *x)
         return (math.nan, math.nan, *out[2:]) if self.k > 100 else out
 
     def linearizing_torque(self, *a):

@@ -142,6 +142,7 @@ def rrd(tmp_path_factory, paper_run) -> Path:
     return write_recording(
         path, paper_run.trajectory, model=paper_run.model,
         parameters=paper_run.config.as_dict(), metrics=paper_run.metrics,
+        ideal=paper_run.q_linear,
     )
 
 
@@ -156,8 +157,8 @@ def test_rerun_verifies_the_file(rrd):
 def test_plots_hold_the_trajectory_arrays_on_sim_time(rrd, paper_run):
     traj = paper_run.trajectory
     expected = {
-        "angle/joint1": [traj.q[:, 0], traj.q_target[:, 0], traj.q_linear[:, 0]],
-        "angle/joint2": [traj.q[:, 1], traj.q_target[:, 1], traj.q_linear[:, 1]],
+        "angle/joint1": [traj.q[:, 0], traj.q_target[:, 0], paper_run.q_linear[:, 0]],
+        "angle/joint2": [traj.q[:, 1], traj.q_target[:, 1], paper_run.q_linear[:, 1]],
         "error": [traj.q_target[:, 0] - traj.q[:, 0], traj.q_target[:, 1] - traj.q[:, 1]],
         "v": [traj.v[:, 0], traj.v[:, 1]],
         "torque": [traj.tau[:, 0], traj.tau_applied[:, 0], traj.tau[:, 1], traj.tau_applied[:, 1]],

@@ -21,7 +21,7 @@ from twolink_mj.errors import ConfigError
 from twolink_mj.viz.gl_backend import RenderError, prefer_headless
 from twolink_mj.viz.render_scene import CameraSpec
 from twolink_mj.runs.folder import load_trajectory
-from twolink_mj.viz.video import VideoOptions, encode, iter_frames, read_run, trail_rows
+from twolink_mj.viz.video import VideoOptions, encode, iter_frames, load_run, trail_rows
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,7 @@ def test_simulate_video_on_defaults_decodes_to_duration_times_fps_frames(default
 
 
 def test_tip_pixels_sit_on_the_projected_simulated_tip(default_run):
-    model, traj, _ = read_run(default_run)
+    model, traj, _ = load_run(default_run)
     data = mujoco.MjData(model)
     cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "front")
     video = decode(default_run / "video.mp4")
@@ -86,7 +86,7 @@ def test_tip_pixels_sit_on_the_projected_simulated_tip(default_run):
 
 
 def test_ghost_and_trail_are_where_the_target_and_the_past_tip_are(default_run):
-    model, traj, metrics = read_run(default_run)
+    model, traj, metrics = load_run(default_run)
     data = mujoco.MjData(model)
     cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "front")
     options = VideoOptions(width=320, height=240, fps=4, start=0.0, end=0.75, text=False)
@@ -120,7 +120,7 @@ def test_ghost_and_trail_are_where_the_target_and_the_past_tip_are(default_run):
 
 
 def test_free_camera_with_the_front_cameras_pose_gives_the_same_picture(default_run):
-    model, traj, _ = read_run(default_run)
+    model, traj, _ = load_run(default_run)
     common = dict(width=160, height=120, fps=2, start=0.0, end=1.0, text=False)
     front = list(iter_frames(model, traj, VideoOptions(**common)))
     # The front camera sits at (0, -7, 0) looking along +y; the model's free-camera fovy is 45.
@@ -162,7 +162,7 @@ def test_render_evens_odd_sizes_says_so_and_writes_the_gif(default_run, tmp_path
 
 
 def test_text_overlay_changes_only_its_corners(default_run):
-    model, traj, metrics = read_run(default_run)
+    model, traj, metrics = load_run(default_run)
     common = dict(fps=2, start=1.0, end=1.5, trail=False)
     with_text = next(iter_frames(model, traj, VideoOptions(**common), metrics=metrics)).astype(int)
     without = next(iter_frames(model, traj, VideoOptions(text=False, **common))).astype(int)

@@ -9,6 +9,9 @@ import time
 from pathlib import Path
 
 from twolink_mj.cli.options import add_metrics, add_plant, number
+from twolink_mj.control.nmpc import NMPCSpec
+from twolink_mj.errors import ConfigError, Interrupted
+from twolink_mj.experiments.compare.plots import write_figures
 from twolink_mj.experiments.compare.runner import (
     CONTROLLERS,
     DEFAULT_DURATION,
@@ -24,10 +27,8 @@ from twolink_mj.experiments.compare.runner import (
     table_markdown,
     write_compare_recording,
 )
-from twolink_mj.experiments.compare.plots import write_figures
-from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.plant.mjcf import load_model
-from twolink_mj.control.nmpc import NMPCSpec
+from twolink_mj.plant.torque_box import limit_label
 from twolink_mj.runs.folder import (
     MANIFEST,
     atomic_write,
@@ -36,7 +37,6 @@ from twolink_mj.runs.folder import (
     prepare_output_dir,
     write_json,
 )
-from twolink_mj.control.saturation import limit_label
 
 COMMAND = "compare"
 ORDER = 40

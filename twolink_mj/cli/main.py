@@ -56,7 +56,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
             description=getattr(mod, "DESCRIPTION", mod.HELP),
         )
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(_run=mod.run, _parser=p, _tables=getattr(mod, "CONFIG_TABLES", ()))
     return parser
 
 
@@ -68,6 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser(command)
     args = parser.parse_args(words)
     try:
+        args = _with_files(parser, args, words)
         return int(args._run(args) or 0)
     except SimulationDiverged as exc:
         print(f"twolink {args.command}: error: {exc}", file=sys.stderr)
@@ -81,6 +82,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"twolink {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def _with_files(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, words: list[str]
+) -> argparse.Namespace:
+    """Parse again over the options of ``--replay`` and ``--config``; flags still win."""
+    replay, config = getattr(args, "replay", None), getattr(args, "config", None)
+    if replay is None and config is None:
+        return args
+    from twolink_mj.cli.config_file import apply_defaults, load_replay, load_toml
+
+    if replay is not None:
+        apply_defaults(args._parser, load_replay(replay), source=f"--replay {replay}")
+    if config is not None:
+        apply_defaults(
+            args._parser, load_toml(config), source=f"config file {str(config)!r}",
+            ignore=args._tables,
+        )  # fmt: skip
+    return parser.parse_args(words)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -14,12 +14,12 @@ from twolink_mj.control.design import (
     design_from_horizon,
     design_from_spec,
 )
-from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS
 from twolink_mj.errors import ConfigError
-from twolink_mj.sim.metrics import BAND_REFERENCES
+from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS
 from twolink_mj.plant.mjcf import INTEGRATORS
 from twolink_mj.runs.config import PAPER_DURATION, PAPER_Q0, PAPER_QD, PAPER_W0, RunConfig
 from twolink_mj.sim.closed_loop import HOLDS
+from twolink_mj.sim.metrics import BAND_REFERENCES
 
 _EXPR = re.compile(r"^[0-9eE.+\-*/() pi]+$")
 

@@ -16,8 +16,8 @@ from pathlib import Path
 from urllib.parse import quote, urlparse
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.viz.recording import RunContent, serve_recording, stream_recording
 from twolink_mj.runs.folder import prepare_output_dir
+from twolink_mj.viz.recording import RunContent, serve_recording, stream_recording
 
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
 DEFAULT_GRPC_PORT = 9876

@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-import mujoco
-
+from twolink_mj.cli.config_file import add_config_arguments, replay_options
 from twolink_mj.cli.options import (
     add_design,
     add_maneuver,
@@ -19,20 +19,10 @@ from twolink_mj.cli.options import (
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.cli.rerun_options import add_rerun_args, publish_live, recording_targets
 from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError
+from twolink_mj.runs.config import result_of
+from twolink_mj.runs.folder import output_lock, prepare_output_dir, write_run
 from twolink_mj.sim.metrics import RunMetrics
 from twolink_mj.viz.recording import RunContent, write_recording
-from twolink_mj.runs.config import RunConfig, metrics_of
-from twolink_mj.runs.folder import (
-    MANIFEST,
-    METRICS,
-    TRAJECTORY,
-    manifest,
-    output_lock,
-    prepare_output_dir,
-    save_trajectory,
-    write_json,
-)
-from twolink_mj.sim.closed_loop import InitialState, Trajectory, simulate
 
 COMMAND = "simulate"
 ORDER = 10
@@ -58,42 +48,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_run_extras(parser)
     add_video_arguments(parser)
     add_rerun_args(parser)
+    add_config_arguments(parser, replay=True)
 
 
 def _progress(fraction: float) -> None:
     print(f"\r  simulating: {100 * fraction:5.1f} %", end="", file=sys.stderr, flush=True)
-
-
-def save_outputs(
-    out: Path, config: RunConfig, traj: Trajectory, metrics: RunMetrics, status: str,
-    elapsed: float, *, model: mujoco.MjModel | None = None, recording: Path | None = None,
-) -> list[Path]:
-    """Write the run's files into ``out``, the manifest last; returns their paths.
-
-    The recording goes to ``recording`` (default ``out/run.rrd``).
-    """
-    recording = out / RECORDING if recording is None else recording
-    paths = [
-        save_trajectory(out / TRAJECTORY, traj),
-        write_json(out / METRICS, metrics.as_dict()),
-        write_recording(
-            recording, traj, model=model, parameters=config.as_dict(), metrics=metrics
-        ),
-    ]
-    write_manifest(out, config, traj, status, elapsed, paths)
-    return [*paths, out / MANIFEST]
-
-
-def write_manifest(
-    out: Path, config: RunConfig, traj: Trajectory, status: str, elapsed: float,
-    files: list[Path],
-) -> Path:
-    """The run's manifest.json, listing ``files`` (relative to ``out`` where inside it)."""
-    names = [str(p.relative_to(out)) if p.is_relative_to(out) else str(p) for p in files]
-    info = manifest(
-        config.as_dict(), status=status, rows=traj.n, wall_time_s=round(elapsed, 4), files=names
-    )
-    return write_json(out / MANIFEST, info)
 
 
 def _render(out: Path, args: argparse.Namespace, *, diverged: bool) -> list[Path]:
@@ -105,6 +64,10 @@ def _render(out: Path, args: argparse.Namespace, *, diverged: bool) -> list[Path
             raise
         print(f"twolink simulate: no video of the diverged run: {exc}", file=sys.stderr)
         return []
+
+
+def _wants_video(args: argparse.Namespace) -> bool:
+    return bool(getattr(args, "video", False))
 
 
 def print_summary(metrics: RunMetrics) -> None:
@@ -123,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     config = run_config_from_args(args)
     video_options_from_args(args)  # refuse bad video options or MUJOCO_GL before simulating
     model = config.load()
-    controller = config.controller(model)
+    config.controller(model)  # refuse a bad design before anything is written
     out = prepare_output_dir(args.out)
     targets = recording_targets(args, out / RECORDING)
     n_steps = round(config.duration / model.opt.timestep)
@@ -133,33 +96,47 @@ def run(args: argparse.Namespace) -> int:
         status = "complete"
         failure: Exception | None = None
         try:
-            traj = simulate(
-                model, controller, InitialState(config.q0, config.qdot0),
-                duration=config.duration, control_every=config.control_every, hold=config.hold,
-                q_noise_std=config.q_noise_std, seed=config.seed, progress=progress,
-            )
+            traj = config.simulate(model, progress=progress)
         except (SimulationDiverged, Interrupted) as exc:
             traj, failure = exc.trajectory, exc
             status = "diverged" if isinstance(exc, SimulationDiverged) else "interrupted"
         if progress is not None:
             print(file=sys.stderr)
         elapsed = time.perf_counter() - start
-        metrics = metrics_of(config, traj)
-        paths = save_outputs(
-            out, config, traj, metrics, status, elapsed, model=model, recording=targets.path
-        )
+        result = result_of(config, model, traj)
+        metrics = result.metrics
+
+        def recording(_out: Path) -> Path:
+            return write_recording(
+                targets.path, traj, model=model, parameters=config.as_dict(), metrics=metrics,
+                ideal=result.q_linear,
+            )
+
+        def video(_out: Path) -> list[Path]:
+            return _render(out, args, diverged=failure is not None)
+
+        def write(extras: list[Callable[[Path], Path | list[Path]]]) -> list[Path]:
+            return write_run(
+                out, result, status=status, elapsed=elapsed, extras=extras,
+                options=replay_options(args),
+            )
+
+        paths = write([recording])
+        written = paths[2]
         print(f"simulated {traj.t[-1]:.3f} s ({traj.n} rows) in {elapsed:.3f} s: {status}")
         print_summary(metrics)
         print("wrote " + ", ".join(str(p) for p in paths))
-        if not isinstance(failure, Interrupted):
-            videos = _render(out, args, diverged=failure is not None)
-            if videos:
-                write_manifest(out, config, traj, status, elapsed, [*paths[:-1], *videos])
+        if not isinstance(failure, Interrupted) and _wants_video(args):
+            # The video renders from the written folder, then the manifest is rewritten to list it.
+            write([lambda _out: written, video])
     if not isinstance(failure, Interrupted):
         # Last, since --serve keeps serving until Ctrl-C.
         publish_live(
             targets,
-            RunContent.of(traj, model=model, parameters=config.as_dict(), metrics=metrics),
+            RunContent.of(
+                traj, model=model, parameters=config.as_dict(), metrics=metrics,
+                ideal=result.q_linear,
+            ),
         )
     if failure is not None:
         raise failure

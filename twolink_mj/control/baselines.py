@@ -20,12 +20,12 @@ from __future__ import annotations
 import math
 import time
 
-from twolink_mj.control.log import ControlLog
+from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.design import JointDesign
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.mjcf import ArmParams
-from twolink_mj.control.saturation import ArmTerms, TorqueLimits, saturate
-from twolink_mj.validate import finite, non_negative, pair, positive
+from twolink_mj.plant.params import ArmParams
+from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.validate import finite, non_negative, positive
 
 # Defaults of the baselines (their rationale is in the module docstring and the README).
 LQ_Q_E = 1.0
@@ -35,10 +35,10 @@ PD_W = 4.0
 PD_ZETA = 1.0
 
 
-class LinearLawController:
+class LinearLawController(BoxedController):
     """v = k3 θd - k1 θ - k2 θ̇ per joint, τ = M v + C + G, clipped to the torque box.
 
-    Implements the simulation's controller protocol; ``log`` gets one entry per call.
+    Implements :class:`~twolink_mj.control.protocol.Controller` and ``Logged``.
 
     Attributes:
         params: the controller's nominal arm model.
@@ -58,23 +58,14 @@ class LinearLawController:
     ) -> None:
         if len(gains) != 2 or any(len(g) != 3 for g in gains):
             raise ConfigError(f"gains must be ((k1, k2, k3), (k1, k2, k3)); got {gains!r}")
-        self.params = params
+        super().__init__(params, q_target, tau_max)
         self.gains = tuple(
             (positive(f"k1[{i}]", g[0]), positive(f"k2[{i}]", g[1]), finite(f"k3[{i}]", g[2]))
             for i, g in enumerate(gains)
         )
-        self.q_target = pair("q_target", q_target)
-        self.limits = TorqueLimits.of(tau_max)
-        self.log = ControlLog()
-        self._terms = ArmTerms(params)
-        self.linearizing_torque = self._terms.torque
-
-    def reset(self) -> None:
-        """Forget the log (before a new run)."""
-        self.log.clear()
 
     def control(
-        self, q1: float, q2: float, w1: float, w2: float
+        self, t: float, q1: float, q2: float, w1: float, w2: float
     ) -> tuple[float, float, float, float]:
         """Torques [N m] and the synthetic controls they realize [rad/s^2]."""
         start = time.perf_counter()
@@ -86,9 +77,7 @@ class LinearLawController:
         m11, m12, m22, b1, b2 = terms
         tau1 = m11 * v1 + m12 * v2 + b1
         tau2 = m12 * v1 + m22 * v2 + b2
-        tau1, tau2, v1, v2, at_limit = saturate(terms, self.limits, tau1, tau2, v1, v2)
-        self.log.append(time.perf_counter() - start, "law", at_limit)
-        return tau1, tau2, v1, v2
+        return self.finish(start, terms, tau1, tau2, v1, v2, "law", clipping_is_the_law=True)
 
 
 def one_step_clipped(

@@ -41,13 +41,13 @@ import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from twolink_mj.control.log import ControlLog
-from twolink_mj.plant.dynamics import coriolis, gravity, mass_matrix
-from twolink_mj.errors import ConfigError
-from twolink_mj.plant.mjcf import ArmParams
+from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.mpc_problem import CondensedProblem, MPCSpec
-from twolink_mj.control.saturation import ArmTerms, TorqueLimits, saturate
-from twolink_mj.validate import pair, positive
+from twolink_mj.errors import ConfigError
+from twolink_mj.plant.dynamics import coriolis, gravity, mass_matrix
+from twolink_mj.plant.params import ArmParams
+from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.validate import positive
 
 Array = NDArray[np.float64]
 ConstraintModel = Literal["frozen", "predicted"]
@@ -127,10 +127,10 @@ class QPSolution:
         )
 
 
-class ConstrainedMPC:
+class ConstrainedMPC(BoxedController):
     """Multi-step MPC on the feedback-linearized arm with the torque box as QP constraints.
 
-    Implements the simulation's controller protocol. ``log`` gets one entry per call.
+    Implements :class:`~twolink_mj.control.protocol.Controller` and ``Logged``.
 
     Attributes:
         params: the controller's nominal arm model.
@@ -158,16 +158,11 @@ class ConstrainedMPC:
             raise ConfigError(f"constraints = {constraints!r}; valid: {CONSTRAINT_MODELS}")
         if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
             raise ConfigError(f"max_iter = {max_iter!r} must be a whole number >= 1")
-        self.params = params
+        super().__init__(params, q_target, tau_max)
         self.problem = CondensedProblem.build(spec)
-        self.q_target = pair("q_target", q_target)
-        self.limits = TorqueLimits.of(tau_max)
         self.constraints: ConstraintModel = constraints
         self.qdot_max = None if qdot_max is None else positive("qdot_max", qdot_max)
         self.eps = positive("eps", eps)
-        self.log = ControlLog()
-        self._terms = ArmTerms(params)
-        self.linearizing_torque = self._terms.torque
         n, nu = spec.horizon, spec.control_horizon
         self._n_moves = 2 * nu
         self._n_tau = 0 if self.limits is None else 2 * (nu if constraints == "frozen" else n)
@@ -277,16 +272,15 @@ class ConstrainedMPC:
 
     # -- the controller protocol -----------------------------------------------------------
 
-    def reset(self) -> None:
-        """Forget the log, the last plan and the warm start (before a new run)."""
-        self.log.clear()
+    def _reset_state(self) -> None:
+        """Forget the last plan and the warm start."""
         self._last = None
         self._plan = np.zeros(self._n_moves)
         if self._solver is not None:
             self._solver.warm_start(x=np.zeros(self._n_moves), y=np.zeros(self._n_rows))
 
     def control(
-        self, q1: float, q2: float, w1: float, w2: float
+        self, t: float, q1: float, q2: float, w1: float, w2: float
     ) -> tuple[float, float, float, float]:
         """Torques [N m] and synthetic controls [rad/s^2] for the measured state."""
         start = time.perf_counter()
@@ -312,17 +306,9 @@ class ConstrainedMPC:
         v1, v2 = float(z[0]), float(z[1])
         tau1 = m11 * v1 + m12 * v2 + b1
         tau2 = m12 * v1 + m22 * v2 + b2
-        excess = 0.0 if self.limits is None or fallback else self.limits.excess(tau1, tau2)
-        tau1, tau2, v1, v2, at_limit = saturate(terms, self.limits, tau1, tau2, v1, v2)
-        self.log.append(
-            time.perf_counter() - start,
-            status,
-            at_limit,
-            fallback=fallback,
-            iterations=iterations,
-            excess=excess,
+        return self.finish(
+            start, terms, tau1, tau2, v1, v2, status, fallback=fallback, iterations=iterations
         )
-        return tau1, tau2, v1, v2
 
     def _solve(
         self, a: Array, lo: Array, hi: Array, xi1: Array, xi2: Array, z_free: Array

@@ -38,11 +38,12 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
-from twolink_mj.control.log import ControlLog
+from twolink_mj.control.boxed import BoxedController
+from twolink_mj.control.saturation import AT_LIMIT_TOL
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.mjcf import ArmParams
-from twolink_mj.control.saturation import AT_LIMIT_TOL, ArmTerms, TorqueLimits, saturate
-from twolink_mj.validate import non_negative, pair, positive
+from twolink_mj.plant.params import ArmParams
+from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.validate import non_negative, positive
 
 NMPCSolver = Literal["ipopt", "sqp"]
 NMPC_SOLVERS: tuple[str, ...] = ("ipopt", "sqp")
@@ -163,11 +164,11 @@ def rk4_map(params: ArmParams, step: float, substeps: int) -> ca.Function:
     return ca.Function("F", [x, tau], [xk])
 
 
-class NonlinearMPC:
+class NonlinearMPC(BoxedController):
     """Multiple-shooting NMPC with IPOPT, warm-started from the previous solution.
 
-    Implements the simulation's controller protocol (call it every ``spec.period``); ``log``
-    gets one entry per call.
+    Implements :class:`~twolink_mj.control.protocol.Controller` and ``Logged`` (call it every
+    ``spec.period``). It has no synthetic control, so ``control`` returns (τ1, τ2) alone.
 
     Attributes:
         params: the controller's nominal arm model.
@@ -185,15 +186,10 @@ class NonlinearMPC:
         spec: NMPCSpec | None = None,
         tau_max: float | tuple[float, float] | TorqueLimits | None = None,
     ) -> None:
-        self.params = params
+        super().__init__(params, q_target, tau_max)
         self.spec = spec if spec is not None else NMPCSpec()
-        self.q_target = pair("q_target", q_target)
-        self.limits = TorqueLimits.of(tau_max)
-        self.log = ControlLog()
-        self._terms = ArmTerms(params)
-        self.linearizing_torque = self._terms.torque
         self._build()
-        self.reset()
+        self._reset_state()
 
     def _build(self) -> None:
         s = self.spec
@@ -261,9 +257,8 @@ class NonlinearMPC:
         self._lbz, self._ubz = lbz, ubz
         self._zeros_g = np.zeros(self._n_g)
 
-    def reset(self) -> None:
-        """Forget the log and the warm start (before a new run)."""
-        self.log.clear()
+    def _reset_state(self) -> None:
+        """Forget the warm start."""
         self._z0: np.ndarray | None = None
         self._lam_x: np.ndarray | None = None
         self._lam_g: np.ndarray | None = None
@@ -276,10 +271,8 @@ class NonlinearMPC:
         stage = np.concatenate((x0, tau))
         return np.concatenate((np.tile(stage, n), x0))
 
-    def control(
-        self, q1: float, q2: float, w1: float, w2: float
-    ) -> tuple[float, float, float, float]:
-        """Torques [N m] for the measured state; v is NaN (the NMPC has no synthetic control)."""
+    def control(self, t: float, q1: float, q2: float, w1: float, w2: float) -> tuple[float, float]:
+        """Torques [N m] for the measured state."""
         start = time.perf_counter()
         x0 = np.array((q1, q2, w1, w2))
         z0 = self._initial_guess(x0) if self._z0 is None else self._z0
@@ -311,21 +304,13 @@ class NonlinearMPC:
             self._lam_x = np.asarray(sol["lam_x"]).reshape(-1)
             self._lam_g = np.asarray(sol["lam_g"]).reshape(-1)
         tau1, tau2 = float(z[4]), float(z[5])
-        excess = 0.0 if self.limits is None or fallback else self.limits.excess(tau1, tau2)
         # IPOPT stays strictly inside bounds; "at the limit" allows its barrier's margin.
         tol = AT_LIMIT_TOL
         if self.limits is not None:
             tol = max(AT_LIMIT_TOL, 1e-4 * max(self.limits.tau_max))
         nan = float("nan")
-        tau1, tau2, _, _, at_limit = saturate(
-            self._terms(q1, q2, w1, w2), self.limits, tau1, tau2, nan, nan, at_limit_tol=tol
-        )
-        self.log.append(
-            time.perf_counter() - start,
-            status,
-            at_limit,
-            fallback=fallback,
-            iterations=iterations,
-            excess=excess,
-        )
-        return tau1, tau2, float("nan"), float("nan")
+        tau1, tau2, _, _ = self.finish(
+            start, self._terms(q1, q2, w1, w2), tau1, tau2, nan, nan, status,
+            fallback=fallback, iterations=iterations, at_limit_tol=tol,
+        )  # fmt: skip
+        return tau1, tau2

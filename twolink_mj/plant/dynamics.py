@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.mjcf import ArmParams
+from twolink_mj.plant.params import ArmParams
 
 CoriolisVariant = Literal["lagrangian", "printed"]
 CORIOLIS_VARIANTS: tuple[str, ...] = ("lagrangian", "printed")

@@ -1,12 +1,13 @@
-"""Loading the arm's MJCF and reading the controller's nominal parameters from it.
+"""Loading the arm's MJCF as the plant, and checking that it is the two-link arm.
 
 The MJCF in ``models/`` is the one source of the plant's physical parameters: nothing here
-repeats M1, M2, L1, L2 or g as constants.
+repeats M1, M2, L1, L2 or g as constants. Every plant goes through :class:`mujoco.MjSpec`
+(:func:`plant_spec`, :func:`compile_plant`), which adds two ``framepos`` sensors, the elbow and
+the tip, so that the closed loop records where the plant's arm really is.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -36,47 +37,7 @@ INTEGRATORS = {
 _TOL = 1e-9
 
 
-@dataclasses.dataclass(frozen=True)
-class ArmParams:
-    """Nominal parameters of the paper's arm (eq. 6).
-
-    Attributes:
-        m1: point mass at the elbow [kg].
-        m2: point mass at the tip [kg].
-        l1: length of link 1, shoulder to elbow [m].
-        l2: length of link 2, elbow to tip [m].
-        g: gravitational acceleration, pointing down [m/s^2].
-    """
-
-    m1: float
-    m2: float
-    l1: float
-    l2: float
-    g: float
-
-    def __post_init__(self) -> None:
-        for name in ("m1", "m2", "l1", "l2"):
-            positive(f"ArmParams.{name}", getattr(self, name))
-        if not np.isfinite(self.g) or self.g < 0:
-            raise ModelError(f"ArmParams.g = {self.g} must be finite and >= 0")
-
-    @classmethod
-    def from_model(cls, model: mujoco.MjModel) -> ArmParams:
-        """Read the parameters from a compiled model, after checking it is the paper's arm.
-
-        Raises:
-            ModelError: if the model is not a planar chain of two parallel hinges, each driven
-                by one actuator, with point masses on the link axes, and gravity along -z.
-        """
-        check_arm(model)
-        b1, b2 = _arm_bodies(model)
-        l1 = float(np.linalg.norm(model.body_pos[b2]))
-        l2 = float(np.linalg.norm(model.body_ipos[b2]))
-        g = float(-model.opt.gravity[2])
-        return cls(m1=float(model.body_mass[b1]), m2=float(model.body_mass[b2]), l1=l1, l2=l2, g=g)
-
-
-def _arm_bodies(model: mujoco.MjModel) -> tuple[int, int]:
+def arm_bodies(model: mujoco.MjModel) -> tuple[int, int]:
     b1 = int(model.jnt_bodyid[0])
     b2 = int(model.jnt_bodyid[1])
     return b1, b2
@@ -98,7 +59,7 @@ def check_arm(model: mujoco.MjModel) -> None:
     if any(k != hinge for k in kinds):
         names = [mujoco.mjtJoint(k).name for k in kinds]
         raise ModelError(f"both joints must be hinges; found {names}")
-    b1, b2 = _arm_bodies(model)
+    b1, b2 = arm_bodies(model)
     if model.body_parentid[b1] != 0 or model.body_parentid[b2] != b1:
         raise ModelError(
             "joints must form a chain world -> link 1 -> link 2; found joint bodies "
@@ -141,32 +102,64 @@ def check_arm(model: mujoco.MjModel) -> None:
             raise ModelError("actuator i must drive joint i (shoulder first, then elbow)")
 
 
-def load_model(
-    path: str | Path | None = None,
-    *,
-    gravity: float | None = None,
-    timestep: float | None = None,
-    integrator: str | None = None,
-) -> mujoco.MjModel:
-    """Load and check the arm's MJCF, optionally overriding options for one run.
+ELBOW_SENSOR = "twolink_elbow"
+TIP_SENSOR = "twolink_tip"
 
-    Args:
-        path: MJCF file; defaults to ``models/twolink.xml``.
-        gravity: magnitude of g [m/s^2], pointing down; None keeps the file's value.
-        timestep: physics timestep [s]; None keeps the file's value.
-        integrator: one of ``INTEGRATORS``; None keeps the file's value.
+
+def plant_spec(path: str | Path | None = None) -> mujoco.MjSpec:
+    """The MJCF as an editable :class:`mujoco.MjSpec` (the start of every plant).
 
     Raises:
-        ModelError: if the file is missing, malformed or not the two-link arm.
-        ConfigError: if an override is out of range.
+        ModelError: if the file is missing or malformed.
     """
     path = Path(path) if path is not None else DEFAULT_MODEL_PATH
     if not path.is_file():
         raise ModelError(f"MJCF file not found: {path}")
     try:
-        model = mujoco.MjModel.from_xml_path(str(path))
-    except ValueError as exc:  # MuJoCo raises ValueError on parse/compile errors
+        return mujoco.MjSpec.from_file(str(path))
+    except ValueError as exc:  # MuJoCo raises ValueError on parse errors
         raise ModelError(f"could not load MJCF {path}: {exc}") from exc
+
+
+def compile_plant(
+    spec: mujoco.MjSpec,
+    *,
+    gravity: float | None = None,
+    timestep: float | None = None,
+    integrator: str | None = None,
+) -> mujoco.MjModel:
+    """Compile a plant spec, with the elbow and tip sensors, options overridden, checked.
+
+    Args:
+        spec: the plant, from :func:`plant_spec` and any edits; not modified.
+        gravity: magnitude of g [m/s^2], pointing down; None keeps the spec's value.
+        timestep: physics timestep [s]; None keeps the spec's value.
+        integrator: one of ``INTEGRATORS``; None keeps the spec's value.
+
+    Raises:
+        ModelError: if the spec does not compile or is not the two-link arm.
+        ConfigError: if an override is out of range.
+    """
+    spec = spec.copy()
+    if not any(s.name in (ELBOW_SENSOR, TIP_SENSOR) for s in spec.sensors):
+        bodies = [b for b in spec.bodies if b.name != "world"]
+        if len(bodies) >= 2:
+            # framepos of the second body's frame (xpos, the elbow) and of its inertial
+            # frame (xipos, the point mass at the tip).
+            for name, objtype in (
+                (ELBOW_SENSOR, mujoco.mjtObj.mjOBJ_XBODY),
+                (TIP_SENSOR, mujoco.mjtObj.mjOBJ_BODY),
+            ):
+                spec.add_sensor(
+                    name=name,
+                    type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                    objtype=objtype,
+                    objname=bodies[1].name,
+                )
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        raise ModelError(f"could not compile the plant: {exc}") from exc
     if gravity is not None:
         g = float(gravity)
         if not np.isfinite(g) or g < 0:
@@ -180,3 +173,42 @@ def load_model(
         model.opt.integrator = INTEGRATORS[integrator]
     check_arm(model)
     return model
+
+
+def load_model(
+    path: str | Path | None = None,
+    *,
+    gravity: float | None = None,
+    timestep: float | None = None,
+    integrator: str | None = None,
+) -> mujoco.MjModel:
+    """Load and check the arm's MJCF as the plant, optionally overriding options for one run.
+
+    Args:
+        path: MJCF file; defaults to ``models/twolink.xml``.
+        gravity: magnitude of g [m/s^2], pointing down; None keeps the file's value.
+        timestep: physics timestep [s]; None keeps the file's value.
+        integrator: one of ``INTEGRATORS``; None keeps the file's value.
+
+    Raises:
+        ModelError: if the file is missing, malformed or not the two-link arm.
+        ConfigError: if an override is out of range.
+    """
+    return compile_plant(
+        plant_spec(path), gravity=gravity, timestep=timestep, integrator=integrator
+    )
+
+
+def point_sensors(model: mujoco.MjModel) -> int | None:
+    """Address in ``sensordata`` of the elbow then tip positions (6 values), or None.
+
+    They are the ``framepos`` sensors :func:`compile_plant` adds; None for a model compiled
+    without them.
+    """
+    try:
+        elbow = model.sensor(ELBOW_SENSOR)
+        tip = model.sensor(TIP_SENSOR)
+    except KeyError:
+        return None
+    adr = int(elbow.adr[0])
+    return adr if int(tip.adr[0]) == adr + 3 else None

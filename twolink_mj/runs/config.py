@@ -12,15 +12,22 @@ import math
 from collections.abc import Callable
 
 import mujoco
+import numpy as np
+from numpy.typing import NDArray
 
-from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.control.design import ZETA_PAPER, JointDesign, design_from_spec
-from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS, CoriolisVariant
+from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS, CoriolisVariant
+from twolink_mj.plant.mjcf import load_model
+from twolink_mj.plant.params import ArmParams
+from twolink_mj.sim.closed_loop import HOLDS, Hold, simulate
+from twolink_mj.sim.linear_reference import linear_loop_of
 from twolink_mj.sim.metrics import BAND_REFERENCES, BandReference, RunMetrics, run_metrics
-from twolink_mj.plant.mjcf import ArmParams, load_model
-from twolink_mj.sim.closed_loop import HOLDS, Hold, InitialState, Trajectory, simulate
+from twolink_mj.sim.trajectory import InitialState, Trajectory
 from twolink_mj.validate import non_negative, pair, positive
+
+Array = NDArray[np.float64]
 
 PAPER_Q0 = (math.pi / 2, -math.pi / 2)
 PAPER_QD = (-math.pi / 2, math.pi / 2)
@@ -108,6 +115,25 @@ class RunConfig:
             ArmParams.from_model(model), self.joints, self.q_target, self.coriolis
         )
 
+    def simulate(
+        self, model: mujoco.MjModel, *, progress: Callable[[float], None] | None = None
+    ) -> Trajectory:
+        """Run this config's closed loop on ``model`` (see :func:`simulate`)."""
+        controller = self.controller(model)
+        return simulate(
+            model,
+            controller,
+            InitialState(self.q0, self.qdot0),
+            duration=self.duration,
+            target=self.q_target,
+            control_every=self.control_every,
+            hold=self.hold,
+            linearizing_torque=controller.linearizing_torque,
+            q_noise_std=self.q_noise_std,
+            seed=self.seed,
+            progress=progress,
+        )
+
     def as_dict(self) -> dict[str, object]:
         """JSON-ready form, every parameter included."""
         d = dataclasses.asdict(self)
@@ -124,12 +150,17 @@ class RunResult:
         model: the plant it ran on.
         trajectory: the recorded run.
         metrics: its metrics.
+        q_linear: the ideal linear loop's angles on the same rows [rad], (n, 2): what the
+            design promises, to compare the plant's response with.
+        qdot_linear: the ideal linear loop's rates [rad/s], (n, 2).
     """
 
     config: RunConfig
     model: mujoco.MjModel
     trajectory: Trajectory
     metrics: RunMetrics
+    q_linear: Array
+    qdot_linear: Array
 
 
 def execute(
@@ -141,19 +172,22 @@ def execute(
         ModelError, ConfigError, SimulationDiverged, Interrupted: see :func:`simulate`.
     """
     model = config.load()
-    controller = config.controller(model)
-    traj = simulate(
-        model,
-        controller,
-        InitialState(config.q0, config.qdot0),
-        duration=config.duration,
+    traj = config.simulate(model, progress=progress)
+    return result_of(config, model, traj)
+
+
+def result_of(config: RunConfig, model: mujoco.MjModel, traj: Trajectory) -> RunResult:
+    """A :class:`RunResult` for a trajectory of this config (partial runs included)."""
+    q_lin, qdot_lin = linear_loop_of(
+        config.joints,
+        config.q_target,
+        config.q0,
+        config.qdot0,
+        dt=traj.timestep,
+        n=traj.n,
         control_every=config.control_every,
-        hold=config.hold,
-        q_noise_std=config.q_noise_std,
-        seed=config.seed,
-        progress=progress,
     )
-    return RunResult(config, model, traj, metrics_of(config, traj))
+    return RunResult(config, model, traj, metrics_of(config, traj), q_lin, qdot_lin)
 
 
 def metrics_of(config: RunConfig, traj: Trajectory) -> RunMetrics:

@@ -1,4 +1,8 @@
-"""A run's files on disk: the output folder, its lock, and atomic writes of every file.
+"""A run's files on disk: the output folder, its lock, atomic writes, and the run folder itself.
+
+:func:`write_run` writes a run folder (``trajectory.npz``, ``metrics.json``, any extra files
+such as the recording, then ``manifest.json`` last) and :func:`read_run` reads one back; every
+command that writes or reads a run goes through these two.
 
 Files are written under a temporary name in the same folder and renamed into place, so a crash
 or a second writer never leaves a truncated file under a final name. A lock file refuses a
@@ -8,20 +12,28 @@ second run writing into the same folder at the same time.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime
+import hashlib
 import json
 import os
 import platform
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.sim.closed_loop import Trajectory
+from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH
+from twolink_mj.plant.params import unmodeled
+from twolink_mj.runs.config import RunResult
+from twolink_mj.sim.trajectory import Trajectory
+
+Array = NDArray[np.float64]
 
 TRAJECTORY = "trajectory.npz"
 METRICS = "metrics.json"
@@ -146,12 +158,12 @@ def _nan_to_none(obj: Any) -> Any:
     return obj
 
 
-def save_trajectory(path: Path, traj: Trajectory) -> Path:
-    """Write the trajectory arrays to an ``.npz``, atomically."""
+def save_trajectory(path: Path, traj: Trajectory, **extra: Array) -> Path:
+    """Write the trajectory arrays (and any ``extra`` arrays) to an ``.npz``, atomically."""
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
-            arrays: dict[str, Any] = dict(traj.arrays())
+            arrays: dict[str, Any] = {**traj.arrays(), **extra}
             np.savez(
                 fh,
                 **arrays,
@@ -169,7 +181,11 @@ def load_trajectory(path: str | Path) -> Trajectory:
     Raises:
         ConfigError: if the file is missing or not a trajectory.
     """
-    path = Path(path)
+    return _load_arrays(Path(path))[0]
+
+
+def _load_arrays(path: Path) -> tuple[Trajectory, dict[str, Array]]:
+    """The trajectory of an ``.npz`` and its other arrays."""
     if not path.is_file():
         raise ConfigError(f"no trajectory file at {str(path)!r}")
     try:
@@ -177,12 +193,126 @@ def load_trajectory(path: str | Path) -> Trajectory:
             arrays = {k: z[k] for k in z.files}
     except (OSError, ValueError) as exc:
         raise ConfigError(f"{str(path)!r} is not a readable .npz: {exc}") from exc
-    return Trajectory.from_arrays(
+    traj = Trajectory.from_arrays(
         arrays,
         timestep=float(arrays.get("timestep", np.diff(arrays["t"][:2]).item())),
         control_every=int(arrays.get("control_every", 1)),
         complete=bool(arrays.get("complete", True)),
     )
+    meta = {"timestep", "control_every", "complete", *Trajectory.ARRAYS}
+    return traj, {k: v for k, v in arrays.items() if k not in meta}
+
+
+def save_run_trajectory(path: Path, result: RunResult) -> Path:
+    """The trajectory of a run, with the ideal linear loop's ``q_linear``/``qdot_linear``."""
+    return save_trajectory(
+        path, result.trajectory, q_linear=result.q_linear, qdot_linear=result.qdot_linear
+    )
+
+
+def write_run(
+    out: Path,
+    result: RunResult,
+    *,
+    status: str = "complete",
+    elapsed: float | None = None,
+    extras: Sequence[Callable[[Path], Path | Sequence[Path]]] = (),
+    options: Mapping[str, Any] | None = None,
+) -> list[Path]:
+    """Write a run folder: trajectory, metrics, each extra, and the manifest last.
+
+    Args:
+        out: the folder (made writable by :func:`prepare_output_dir`).
+        result: the run.
+        status: ``"complete"``, ``"diverged"`` or ``"interrupted"``.
+        elapsed: wall time of the run [s], or None.
+        extras: writers called with ``out`` after the data files (the recording, a video);
+            each returns the path or paths it wrote, which the manifest lists.
+        options: the command's options, stored so that ``--replay`` can run it again.
+
+    Returns:
+        The paths written, the manifest last.
+    """
+    files: list[Path] = [
+        save_run_trajectory(out / TRAJECTORY, result),
+        write_json(out / METRICS, result.metrics.as_dict()),
+    ]
+    for extra in extras:
+        written = extra(out)
+        files.extend([written] if isinstance(written, Path) else written)
+    names = [str(p.relative_to(out)) if p.is_relative_to(out) else str(p) for p in files]
+    model_path = resolved_model_path(result.config.model_path)
+    info = manifest(
+        result.config.as_dict(),
+        status=status,
+        rows=result.trajectory.n,
+        wall_time_s=None if elapsed is None else round(elapsed, 4),
+        files=names,
+        plant={
+            "model_path": str(model_path),
+            "model_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
+            "unmodeled": unmodeled(result.model),
+        },
+        **({} if options is None else {"options": dict(options)}),
+    )
+    return [*files, write_json(out / MANIFEST, info)]
+
+
+def resolved_model_path(path: str | Path | None) -> Path:
+    """The absolute path of a run's MJCF (``models/twolink.xml`` for None)."""
+    return (Path(path) if path is not None else DEFAULT_MODEL_PATH).resolve()
+
+
+@dataclasses.dataclass(frozen=True)
+class SavedRun:
+    """A run folder read back.
+
+    Attributes:
+        folder: where it is.
+        manifest: the parsed ``manifest.json``.
+        trajectory: the recorded run.
+        metrics: the parsed ``metrics.json``, or None if absent or unreadable.
+        extras: the other arrays of ``trajectory.npz`` (e.g. ``q_linear``), by name.
+    """
+
+    folder: Path
+    manifest: dict[str, Any]
+    trajectory: Trajectory
+    metrics: dict[str, Any] | None
+    extras: dict[str, Array]
+
+    @property
+    def model_path(self) -> str | None:
+        """The MJCF the run used, as its manifest names it (None: ``models/twolink.xml``)."""
+        plant = self.manifest.get("plant") or {}
+        path = plant.get("model_path") or self.manifest.get("parameters", {}).get("model_path")
+        return None if path is None else str(path)
+
+
+def read_run(run_dir: str | Path) -> SavedRun:
+    """Read a run folder written by :func:`write_run`.
+
+    Raises:
+        ConfigError: if the folder has no manifest or trajectory, or either is malformed.
+    """
+    run_dir = Path(run_dir)
+    manifest_path = run_dir / MANIFEST
+    try:
+        info = json.loads(manifest_path.read_text())
+        if not isinstance(info, dict) or not isinstance(info["parameters"], dict):
+            raise TypeError("no parameters table")
+    except FileNotFoundError:
+        raise ConfigError(
+            f"{str(run_dir)!r} is not a run folder: no {MANIFEST} "
+            "(write one with twolink simulate --out)"
+        ) from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"{str(manifest_path)!r} is not a run manifest: {exc}") from exc
+    traj, extras = _load_arrays(run_dir / TRAJECTORY)
+    metrics = None
+    with contextlib.suppress(OSError, ValueError):
+        metrics = json.loads((run_dir / METRICS).read_text())
+    return SavedRun(run_dir, info, traj, metrics, extras)
 
 
 def package_versions() -> dict[str, str]:

@@ -86,6 +86,27 @@ def sampled_data_response(
     return q, w, v
 
 
+def linear_loop_of(
+    joints: tuple[JointDesign, JointDesign],
+    q_target: tuple[float, float],
+    q0: tuple[float, float],
+    qdot0: tuple[float, float],
+    *,
+    dt: float,
+    n: int,
+    control_every: int = 1,
+) -> tuple[Array, Array]:
+    """The ideal linear loop's angles [rad] and rates [rad/s] on a run's n rows, (n, 2) each.
+
+    What the paper's controller would give on exact double integrators
+    (:func:`sampled_data_response`), for comparing with a trajectory of n rows at spacing dt.
+    """
+    q, qdot, _ = sampled_data_response(
+        joints, q_target, q0, qdot0, dt=dt, n_steps=max(n - 1, 0), control_every=control_every
+    )
+    return q[:n], qdot[:n]
+
+
 def second_order_response(
     k1: float, k2: float, k3: float, target: float, q0: float, qdot0: float, t: Array
 ) -> tuple[Array, Array]:

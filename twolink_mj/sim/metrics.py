@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.sim.closed_loop import Trajectory
+from twolink_mj.sim.trajectory import Trajectory
 from twolink_mj.validate import positive
 
 BandReference = Literal["step", "final"]

@@ -26,12 +26,14 @@ import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+from numpy.typing import NDArray
 
-from twolink_mj.viz.blueprint import INFO, entity, recording_blueprint
 from twolink_mj.errors import ConfigError, TwolinkError
-from twolink_mj.sim.metrics import RunMetrics
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.folder import atomic_write
+from twolink_mj.sim.metrics import RunMetrics
+from twolink_mj.sim.trajectory import Trajectory
+from twolink_mj.viz.blueprint import INFO, entity, recording_blueprint
 from twolink_mj.viz.scene_log import (
     GHOST,
     GHOST_RGBA,
@@ -44,7 +46,6 @@ from twolink_mj.viz.scene_log import (
     log_trail,
     time_column,
 )
-from twolink_mj.sim.closed_loop import Trajectory
 
 __all__ = [
     "APPLICATION_ID", "TIMELINE", "RunContent", "Series", "log_text", "log_trajectory",
@@ -52,6 +53,7 @@ __all__ = [
     "write_comparison", "write_recording",
 ]
 
+Array = NDArray[np.float64]
 APPLICATION_ID = "twolink_mj"
 Color = tuple[int, int, int]
 
@@ -88,12 +90,15 @@ def _lighter(color: Color, amount: float) -> Color:
 
 
 def plot_series(
-    traj: Trajectory, *, label: str = "", color: Color | None = None
+    traj: Trajectory, *, label: str = "", color: Color | None = None,
+    ideal: Array | None = None,
 ) -> dict[str, list[Series]]:
     """The series of every plot entity of a run.
 
     Args:
         traj: the run.
+        ideal: the ideal linear loop's angles on the run's rows [rad], (n, 2), plotted beside
+            θ; None for a controller that promises none.
         label: prefix of every legend label (a run's name in a comparison).
         color: one colour for the whole run (shades of it tell the series apart); None uses
             a colour per joint.
@@ -112,13 +117,14 @@ def plot_series(
             Series(f"{tag}θ{n}", joint[i], traj.q[:, i], 2.0),
             Series(f"{tag}θd{n}", target, traj.q_target[:, i]),
         ]
-        if np.isfinite(traj.q_linear[:, i]).all():
-            ideal = _lighter(joint[i], 0.55)
-            angle.append(Series(f"{tag}θ{n} ideal linear", ideal, traj.q_linear[:, i], 1.0))
+        if ideal is not None:
+            shade = _lighter(joint[i], 0.55)
+            angle.append(Series(f"{tag}θ{n} ideal linear", shade, ideal[:, i], 1.0))
         out[f"plots/angle/joint{n}"] = angle
     error = traj.q_target - traj.q
     out["plots/error"] = [Series(f"{tag}e{i + 1}", joint[i], error[:, i]) for i in range(2)]
-    out["plots/v"] = [Series(f"{tag}v{i + 1}", joint[i], traj.v[:, i]) for i in range(2)]
+    if traj.v is not None:
+        out["plots/v"] = [Series(f"{tag}v{i + 1}", joint[i], traj.v[:, i]) for i in range(2)]
     out["plots/torque"] = [
         s
         for i in range(2)
@@ -143,7 +149,7 @@ def _join(prefix: str, path: str) -> str:
 def log_trajectory(
     rec: rr.RecordingStream, traj: Trajectory, *, prefix: str = "",
     model: mujoco.MjModel | ArmScene | None = None, label: str = "",
-    color: Color | None = None,
+    color: Color | None = None, ideal: Array | None = None,
 ) -> None:
     """Log one run: the plots and, given a model, the moving arm, its target ghost and trail.
 
@@ -154,9 +160,10 @@ def log_trajectory(
         model: the plant (or its :class:`ArmScene`) to draw; None logs the plots only.
         label: prefix of the legend labels (a run's name in a comparison).
         color: one colour for the run's series and arm; None keeps the joint and MJCF colours.
+        ideal: the ideal linear loop's angles [rad], (n, 2), or None (see :func:`plot_series`).
     """
     times = time_column(traj.t)
-    for path, series in plot_series(traj, label=label, color=color).items():
+    for path, series in plot_series(traj, label=label, color=color, ideal=ideal).items():
         name = _join(prefix, path)
         rec.log(
             name,
@@ -251,21 +258,24 @@ class RunContent:
         scene: the plant's bodies and geoms, drawn in 3D.
         parameters: the run's parameters, shown as a table (e.g. ``RunConfig.as_dict()``).
         metrics: the run's metrics, shown as a table.
+        ideal: the ideal linear loop's angles [rad], (n, 2), plotted beside θ, or None.
     """
 
     traj: Trajectory
     scene: ArmScene
     parameters: Mapping[str, Any] | None = None
     metrics: RunMetrics | Mapping[str, Any] | None = None
+    ideal: Array | None = None
 
     @classmethod
     def of(
         cls, traj: Trajectory, *, model: mujoco.MjModel | None = None,
         parameters: Mapping[str, Any] | None = None,
         metrics: RunMetrics | Mapping[str, Any] | None = None,
+        ideal: Array | None = None,
     ) -> RunContent:
         """The content of a run on ``model`` (None: ``models/twolink.xml``)."""
-        return cls(traj, _scene(model), parameters, metrics)
+        return cls(traj, _scene(model), parameters, metrics, ideal)
 
     def blueprint(self) -> rrb.Blueprint:
         """The default layout for this run."""
@@ -274,7 +284,7 @@ class RunContent:
     def log(self, rec: rr.RecordingStream) -> None:
         """Log everything into ``rec``: the world axes, the arm, the plots and the text."""
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        log_trajectory(rec, self.traj, model=self.scene)
+        log_trajectory(rec, self.traj, model=self.scene, ideal=self.ideal)
         log_text(rec, parameters=self.parameters, metrics=self.metrics)
 
 
@@ -301,6 +311,7 @@ def write_recording(
     path: str | Path, traj: Trajectory, *, model: mujoco.MjModel | None = None,
     parameters: Mapping[str, Any] | None = None,
     metrics: RunMetrics | Mapping[str, Any] | None = None,
+    ideal: Array | None = None,
 ) -> Path:
     """Write one run to an ``.rrd`` that opens in ``rerun FILE`` ready to read, atomically.
 
@@ -310,11 +321,14 @@ def write_recording(
         model: the plant the run used, drawn in 3D; None draws ``models/twolink.xml``.
         parameters: the run's parameters, shown as a table (e.g. ``RunConfig.as_dict()``).
         metrics: the run's metrics, shown as a table.
+        ideal: the ideal linear loop's angles [rad], (n, 2), plotted beside θ, or None.
 
     Returns:
         ``path``.
     """
-    content = RunContent.of(traj, model=model, parameters=parameters, metrics=metrics)
+    content = RunContent.of(
+        traj, model=model, parameters=parameters, metrics=metrics, ideal=ideal
+    )
     return _write(Path(path), content.blueprint(), content.log)
 
 

@@ -17,8 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.viz.gl_backend import open_context
 from twolink_mj.validate import finite, positive
+from twolink_mj.viz.gl_backend import open_context
 
 Array = NDArray[np.float64]
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import math
 import os
 import subprocess
@@ -28,8 +27,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.viz.gl_backend import RenderError
 from twolink_mj.plant.mjcf import load_model
+from twolink_mj.runs.folder import (
+    output_lock,
+    prepare_output_dir,
+    read_run,
+    temporary_sibling,
+)
+from twolink_mj.sim.trajectory import Trajectory
+from twolink_mj.validate import non_negative, positive
+from twolink_mj.viz.gl_backend import RenderError
 from twolink_mj.viz.render_scene import (
     DEFAULT_QUALITY,
     MAX_SIZE,
@@ -42,17 +49,6 @@ from twolink_mj.viz.render_scene import (
     quality_preset,
     tip_positions,
 )
-from twolink_mj.runs.folder import (
-    MANIFEST,
-    METRICS,
-    TRAJECTORY,
-    load_trajectory,
-    output_lock,
-    prepare_output_dir,
-    temporary_sibling,
-)
-from twolink_mj.sim.closed_loop import Trajectory
-from twolink_mj.validate import non_negative, positive
 
 VIDEO = "video.mp4"
 MAX_FPS = 240.0
@@ -447,30 +443,15 @@ def encode(
     return count
 
 
-def read_run(run_dir: Path) -> tuple[mujoco.MjModel, Trajectory, dict[str, Any] | None]:
-    """The model, trajectory and metrics (None if absent) of a run folder.
+def load_run(run_dir: Path) -> tuple[mujoco.MjModel, Trajectory, dict[str, Any] | None]:
+    """The plant model, trajectory and metrics (None if absent) of a run folder.
 
     Raises:
         ConfigError: if the folder has no manifest or trajectory.
         ModelError: if the run's MJCF cannot be loaded.
     """
-    manifest_path = run_dir / MANIFEST
-    try:
-        info = json.loads(manifest_path.read_text())
-        params = info["parameters"]
-    except FileNotFoundError:
-        raise ConfigError(
-            f"{str(run_dir)!r} is not a run folder: no {MANIFEST} "
-            "(write one with twolink simulate --out)"
-        ) from None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ConfigError(f"{str(manifest_path)!r} is not a run manifest: {exc}") from exc
-    model = load_model(params.get("model_path"))
-    traj = load_trajectory(run_dir / TRAJECTORY)
-    metrics = None
-    with contextlib.suppress(OSError, ValueError):
-        metrics = json.loads((run_dir / METRICS).read_text())
-    return model, traj, metrics
+    saved = read_run(run_dir)
+    return load_model(saved.model_path), saved.trajectory, saved.metrics
 
 
 def render_run(
@@ -493,7 +474,7 @@ def render_run(
     start_clock = time.perf_counter()
     options = options if options is not None else VideoOptions()
     run_dir = Path(run_dir)
-    model, traj, metrics = read_run(run_dir)
+    model, traj, metrics = load_run(run_dir)
     times, _ = frame_rows(traj, options)
     path = options.path if options.path is not None else run_dir / VIDEO
     gif_path = path.with_suffix(".gif") if options.gif else None

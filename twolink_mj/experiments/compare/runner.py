@@ -34,20 +34,21 @@ import numpy as np
 import rerun as rr
 
 from twolink_mj.control.baselines import computed_torque_pd, lq_controller, one_step_clipped
-from twolink_mj.control.log import ControlRecord
 from twolink_mj.control.design import JointDesign
-from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
-from twolink_mj.sim.metrics import BAND_REFERENCES, BandReference, RunMetrics, run_metrics
-from twolink_mj.plant.mjcf import ArmParams
+from twolink_mj.control.log import ControlRecord
 from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.control.mpc_qp import ConstrainedMPC
 from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC
-from twolink_mj.viz.recording import APPLICATION_ID, TIMELINE, log_trajectory
+from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
+from twolink_mj.plant.params import ArmParams
+from twolink_mj.plant.torque_box import TorqueLimits, limit_label, limited_model
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
 from twolink_mj.runs.folder import atomic_write
-from twolink_mj.sim.closed_loop import InitialState, Trajectory, simulate
-from twolink_mj.control.saturation import TorqueLimits, limit_label, limited_model
+from twolink_mj.sim.closed_loop import simulate
+from twolink_mj.sim.metrics import BAND_REFERENCES, BandReference, RunMetrics, run_metrics
+from twolink_mj.sim.trajectory import InitialState, Trajectory
 from twolink_mj.validate import pair, positive
+from twolink_mj.viz.recording import APPLICATION_ID, TIMELINE, log_trajectory
 
 # The multi-step MPC of the comparison: a 1 s horizon of 50 ms steps, three moves. Tuned so that
 # without limits it is about as fast and uses about as much torque as the paper's design
@@ -368,13 +369,13 @@ def run_one(
             ctrl,
             InitialState(maneuver.q0),
             duration=settings.duration,
+            target=maneuver.q_target,
             control_every=every,
         )
     except SimulationDiverged as exc:
         traj, status = exc.trajectory, "diverged"
     wall = time.perf_counter() - start
-    log = ctrl.log
-    record = log.freeze()
+    record = ctrl.control_record()
     metrics = run_metrics(traj, band=settings.band, reference=settings.band_reference)
     return CompareRun(maneuver, limits, controller, traj, record, metrics, status, wall)
 

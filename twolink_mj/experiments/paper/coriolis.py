@@ -61,20 +61,19 @@ def coriolis_ablation(
     Both runs use the reproduction's continuous linearization, so that any departure comes
     from C alone (a τ held over 1 ms would itself break the symmetry by about 1e-2 rad/s).
     """
-    trajs = {
-        c: execute(
-            paper_config(w0, gravity, q0=q0, q_target=qd, duration=3.0, coriolis=c)
-        ).trajectory
+    results = {
+        c: execute(paper_config(w0, gravity, q0=q0, q_target=qd, duration=3.0, coriolis=c))
         for c in ("lagrangian", "printed")
     }
-    derived, printed = trajs["lagrangian"], trajs["printed"]
+    derived, printed = results["lagrangian"].trajectory, results["printed"].trajectory
+    derived_linear, printed_linear = results["lagrangian"].q_linear, results["printed"].q_linear
     return CoriolisAblation(
         q0=q0,
         qd=qd,
         symmetry=float(np.max(np.abs(derived.qdot[:, 0] + derived.qdot[:, 1]))),
         departure=_pair(np.max(np.abs(printed.q - derived.q), axis=0)),
-        tracking_printed=_pair(np.max(np.abs(printed.q - printed.q_linear), axis=0)),
-        tracking_derived=_pair(np.max(np.abs(derived.q - derived.q_linear), axis=0)),
+        tracking_printed=_pair(np.max(np.abs(printed.q - printed_linear), axis=0)),
+        tracking_derived=_pair(np.max(np.abs(derived.q - derived_linear), axis=0)),
         torque_departure=_pair(np.max(np.abs(printed.tau - derived.tau), axis=0)),
     )
 

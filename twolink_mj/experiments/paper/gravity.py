@@ -66,7 +66,7 @@ def tau1_at_start(w0: float, gravity: float, *, h: float | None = None, rho: flo
     controller = config.controller(config.load())
     q1, q2 = config.q0
     w1, w2 = config.qdot0
-    return controller.control(q1, q2, w1, w2)[0]
+    return controller.control(0.0, q1, q2, w1, w2)[0]
 
 
 @dataclasses.dataclass(frozen=True)

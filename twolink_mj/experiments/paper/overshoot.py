@@ -12,9 +12,9 @@ import math
 from collections.abc import Sequence
 
 from twolink_mj.control.design import ZETA_PAPER
-from twolink_mj.sim.metrics import overshoot
 from twolink_mj.experiments.paper.runs import DesignRun
 from twolink_mj.experiments.paper.table1 import PublishedTable
+from twolink_mj.sim.metrics import overshoot
 
 
 def ideal_overshoot_fraction(zeta: float = ZETA_PAPER) -> float:

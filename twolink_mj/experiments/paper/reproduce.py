@@ -23,7 +23,13 @@ from twolink_mj.experiments.paper.gravity import (
 )
 from twolink_mj.experiments.paper.horizon import horizon_study
 from twolink_mj.experiments.paper.overshoot import overshoot_readings
-from twolink_mj.experiments.paper.runs import CHOSEN_W0, GRAVITIES, PAPER_W0S, DesignRun, run_designs
+from twolink_mj.experiments.paper.runs import (
+    CHOSEN_W0,
+    GRAVITIES,
+    PAPER_W0S,
+    DesignRun,
+    run_designs,
+)
 from twolink_mj.experiments.paper.settling import (
     DIGITAL_1MS,
     HORIZON_SAMPLED,
@@ -38,16 +44,14 @@ from twolink_mj.experiments.paper.table1 import (
     markdown,
     textbook_metrics,
 )
-from twolink_mj.viz.recording import write_recording
 from twolink_mj.runs.folder import (
     MANIFEST,
-    METRICS,
-    TRAJECTORY,
     atomic_write,
     manifest,
-    save_trajectory,
     write_json,
+    write_run,
 )
+from twolink_mj.viz.recording import write_recording
 
 TABLE_MD = "table1.md"
 TABLE_CSV = "table1.csv"
@@ -145,7 +149,7 @@ def reproduce(out: Path, *, log: Callable[[str], None] = lambda _: None) -> Repr
     res = chosen.result
     files.append(write_recording(
         out / RECORDING, res.trajectory, model=res.model, parameters=res.config.as_dict(),
-        metrics=res.metrics,
+        metrics=res.metrics, ideal=res.q_linear,
     ))
     files += _write_chosen_run(out / CHOSEN_DIR, chosen)
     elapsed = time.perf_counter() - start
@@ -163,11 +167,4 @@ def reproduce(out: Path, *, log: Callable[[str], None] = lambda _: None) -> Repr
 def _write_chosen_run(folder: Path, run: DesignRun) -> list[Path]:
     """The chosen design as a ``twolink simulate`` run folder (what the video renders from)."""
     folder.mkdir(parents=True, exist_ok=True)
-    res = run.result
-    info = manifest(res.config.as_dict(), status="complete", rows=res.trajectory.n,
-                    files=[TRAJECTORY, METRICS])
-    return [
-        save_trajectory(folder / TRAJECTORY, res.trajectory),
-        write_json(folder / METRICS, res.metrics.as_dict()),
-        write_json(folder / MANIFEST, info),
-    ]
+    return write_run(folder, run.result)

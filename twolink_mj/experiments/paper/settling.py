@@ -14,12 +14,16 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from twolink_mj.experiments.paper.runs import DesignRun, paper_config
+from twolink_mj.experiments.paper.table1 import (
+    PAPER_SETTLING_HALFWIDTH,
+    SETTLING_ATOL,
+    PublishedTable,
+)
+from twolink_mj.runs.config import execute
 from twolink_mj.sim.linear_reference import continuous_response
 from twolink_mj.sim.metrics import settling_time
-from twolink_mj.experiments.paper.runs import DesignRun, paper_config
-from twolink_mj.experiments.paper.table1 import PAPER_SETTLING_HALFWIDTH, SETTLING_ATOL, PublishedTable
-from twolink_mj.runs.config import execute
-from twolink_mj.sim.closed_loop import Trajectory
+from twolink_mj.sim.trajectory import Trajectory
 
 # Sample spacing of the closed-form reference [s]: fine enough for 0.001 s settling times.
 _CLOSED_FORM_DT = 1e-4

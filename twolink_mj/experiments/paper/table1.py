@@ -25,7 +25,7 @@ from importlib import resources
 
 from twolink_mj.control.design import JointDesign
 from twolink_mj.sim.metrics import overshoot, run_metrics, settling_time
-from twolink_mj.sim.closed_loop import Trajectory
+from twolink_mj.sim.trajectory import Trajectory
 
 PUBLISHED_RESOURCE = "table1_published.json"
 

@@ -1,0 +1,52 @@
+"""The controller protocol: what the closed loop asks of every controller, ours or a user's.
+
+A controller is any object with two methods::
+
+    reset(t0, q, qdot)                 # once, before the first control call of a run
+    control(t, q1, q2, qd1, qd2)       # once per control instant
+
+``control`` gets the time t [s] and the *measured* state on plain floats (angles [rad], rates
+[rad/s]) and returns the torques to command, ``(τ1, τ2)`` [N m], or ``(τ1, τ2, v1, v2)`` when
+the controller also has a synthetic acceleration v [rad/s^2] to report (the feedback-linearized
+laws do). A run's controller returns the same length at every call. Floats in, a tuple out:
+a numpy round-trip per call would cost as much as the physics step itself.
+
+Optionally a controller keeps a per-call log (:class:`Logged`): ``control_record()`` returns
+the :class:`~twolink_mj.control.log.ControlRecord` of compute time, status and at-limit flags
+that the comparison reads after each run.
+
+The controller never sees the plant: it carries its own (nominal) model, built by whoever
+builds the controller.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
+
+from twolink_mj.control.log import ControlRecord
+
+ControlOutput = tuple[float, float] | tuple[float, float, float, float]
+TorqueFn = Callable[[float, float, float, float, float, float], tuple[float, float]]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the closed loop (:func:`twolink_mj.sim.closed_loop.simulate`) calls."""
+
+    def reset(self, t0: float, q: tuple[float, float], qdot: tuple[float, float]) -> None:
+        """Start a run at time t0 [s] from angles q [rad] and rates qdot [rad/s]."""
+        ...
+
+    def control(self, t: float, q1: float, q2: float, w1: float, w2: float) -> ControlOutput:
+        """Torques (τ1, τ2) [N m], optionally followed by (v1, v2) [rad/s^2]."""
+        ...
+
+
+@runtime_checkable
+class Logged(Protocol):
+    """A controller that logs each call (compute time, solver status, at-limit flags)."""
+
+    def control_record(self) -> ControlRecord:
+        """The log of the calls since the last ``reset``."""
+        ...

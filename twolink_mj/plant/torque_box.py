@@ -1,0 +1,96 @@
+"""The plant's torque box |τi| <= τmax,i, set in the MJCF's own actuator limits.
+
+:func:`limited_model` edits the plant's :class:`mujoco.MjSpec` (``ctrlrange`` and
+``forcerange`` of both motors), so no second copy of the plant's constants exists; MuJoCo then
+clamps every control to the box, whatever a controller commands. Controllers read the same
+:class:`TorqueLimits` to respect the box themselves (:mod:`twolink_mj.control.saturation`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import mujoco
+
+from twolink_mj.errors import ConfigError
+from twolink_mj.plant.mjcf import compile_plant, plant_spec
+from twolink_mj.validate import pair, positive
+
+
+@dataclasses.dataclass(frozen=True)
+class TorqueLimits:
+    """A symmetric torque box |τi| <= tau_max[i].
+
+    Attributes:
+        tau_max: limit of joint 1 and of joint 2 [N m], each > 0.
+    """
+
+    tau_max: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        t1, t2 = pair("tau_max", self.tau_max)
+        object.__setattr__(
+            self, "tau_max", (positive("tau_max[0]", t1), positive("tau_max[1]", t2))
+        )
+
+    @classmethod
+    def of(cls, tau_max: float | tuple[float, float] | TorqueLimits | None) -> TorqueLimits | None:
+        """Normalize a limit given as None (no limit), one value, a pair or a TorqueLimits."""
+        if tau_max is None or isinstance(tau_max, TorqueLimits):
+            return tau_max
+        return cls(pair("tau_max", tau_max))
+
+    def excess(self, tau1: float, tau2: float) -> float:
+        """How far (τ1, τ2) [N m] lies outside the box, in the worse joint [N m]; 0 inside."""
+        t1, t2 = self.tau_max
+        return max(abs(tau1) - t1, abs(tau2) - t2, 0.0)
+
+    def label(self) -> str:
+        """Short text for tables: ``"100"`` or ``"100/50"`` [N m]."""
+        t1, t2 = self.tau_max
+        return f"{t1:g}" if t1 == t2 else f"{t1:g}/{t2:g}"
+
+
+def limit_label(limits: TorqueLimits | None) -> str:
+    """``"none"`` for no limit, else :meth:`TorqueLimits.label`."""
+    return "none" if limits is None else limits.label()
+
+
+def limited_model(
+    limits: TorqueLimits | None,
+    *,
+    base: mujoco.MjModel,
+    path: str | Path | None = None,
+) -> mujoco.MjModel:
+    """The plant with actuator limits set to the box, its options copied from ``base``.
+
+    Args:
+        limits: the torque box, or None for the unlimited plant (``base`` itself is returned).
+        base: the plant as loaded by :func:`twolink_mj.plant.mjcf.load_model` (with any gravity,
+            timestep or integrator overrides); its options are copied into the new model.
+        path: the MJCF file ``base`` came from; defaults to ``models/twolink.xml``.
+
+    Returns:
+        A compiled, checked model whose motors clamp ctrl and force to ±tau_max.
+    """
+    if limits is None:
+        return base
+    spec = plant_spec(path)
+    if len(spec.actuators) != 2:
+        raise ConfigError(f"torque limits need the arm's 2 actuators; found {len(spec.actuators)}")
+    for act, t in zip(spec.actuators, limits.tau_max, strict=True):
+        gear = float(act.gear[0])
+        if gear <= 0:
+            raise ConfigError(
+                f"actuator {act.name!r} has gear {gear:g}; torque limits need gear > 0"
+            )
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = [-t / gear, t / gear]
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-t, t]
+    model = compile_plant(spec)
+    model.opt.gravity[:] = base.opt.gravity
+    model.opt.timestep = base.opt.timestep
+    model.opt.integrator = base.opt.integrator
+    return model

@@ -108,6 +108,8 @@ def _text(value: Any) -> str:
 
 def _convert(action: argparse.Action, value: Any) -> Any:
     """``value`` as argparse would have stored it from the command line."""
+    if value is None:
+        return None
     if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
         if not isinstance(value, bool):
             raise TypeError("expected true or false")
@@ -163,6 +165,36 @@ def apply_defaults(
         except (TypeError, ValueError, argparse.ArgumentTypeError) as exc:
             raise ConfigError(f"{source}: bad value for {key!r}: {exc}") from None
     parser.set_defaults(**defaults)
+
+
+def apply_stored(parser: argparse.ArgumentParser, values: Mapping[str, Any], *, source: str) -> None:
+    """Set the option values a manifest stored (already converted) as the parser's defaults.
+
+    They are what argparse stored for the run, through JSON: floats come back exactly, lists
+    become the tuples the options hold, and paths become paths again.
+
+    Raises:
+        ConfigError: on a key this command does not have.
+    """
+    actions = _actions(parser)
+    defaults: dict[str, Any] = {}
+    for key, value in values.items():
+        if key not in actions or key in NOT_REPLAYED:
+            raise ConfigError(f"{source}: stored option {key!r} is not an option of this command")
+        defaults[key] = _revive(actions[key], value)
+    parser.set_defaults(**defaults)
+
+
+def _revive(action: argparse.Action, value: Any) -> Any:
+    if value is None:
+        return None
+    if action.type is Path:
+        return Path(value)
+    if isinstance(value, list):
+        if action.nargs in ("+", "*") or isinstance(action.nargs, int):
+            return [tuple(v) if isinstance(v, list) else v for v in value]
+        return tuple(value)
+    return value
 
 
 def replay_options(args: argparse.Namespace) -> dict[str, Any]:

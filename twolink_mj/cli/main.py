@@ -91,10 +91,10 @@ def _with_files(
     replay, config = getattr(args, "replay", None), getattr(args, "config", None)
     if replay is None and config is None:
         return args
-    from twolink_mj.cli.config_file import apply_defaults, load_replay, load_toml
+    from twolink_mj.cli.config_file import apply_defaults, apply_stored, load_replay, load_toml
 
     if replay is not None:
-        apply_defaults(args._parser, load_replay(replay), source=f"--replay {replay}")
+        apply_stored(args._parser, load_replay(replay), source=f"--replay {replay}")
     if config is not None:
         apply_defaults(
             args._parser, load_toml(config), source=f"config file {str(config)!r}",

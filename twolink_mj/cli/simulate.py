@@ -19,6 +19,7 @@ from twolink_mj.cli.options import (
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.cli.rerun_options import add_rerun_args, publish_live, recording_targets
 from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError
+from twolink_mj.plant.params import unmodeled
 from twolink_mj.runs.config import result_of
 from twolink_mj.runs.folder import output_lock, prepare_output_dir, write_run
 from twolink_mj.sim.metrics import RunMetrics
@@ -87,6 +88,14 @@ def run(args: argparse.Namespace) -> int:
     video_options_from_args(args)  # refuse bad video options or MUJOCO_GL before simulating
     model = config.load()
     config.controller(model)  # refuse a bad design before anything is written
+    left_out = unmodeled(model)
+    if left_out:
+        terms = ", ".join(f"{k} {v}" for k, v in left_out.items())
+        print(
+            f"twolink simulate: note: the controller's point-mass model leaves out {terms} "
+            "of this plant (stated in manifest.json under plant.unmodeled)",
+            file=sys.stderr,
+        )
     out = prepare_output_dir(args.out)
     targets = recording_targets(args, out / RECORDING)
     n_steps = round(config.duration / model.opt.timestep)

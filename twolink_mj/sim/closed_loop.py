@@ -212,7 +212,12 @@ def _loop(
     step = mujoco.mj_step
     qpos, qvel, ctrl, force = data.qpos, data.qvel, data.ctrl, data.actuator_force
     # Without the point sensors the row still has their six columns (zeros, filled later).
-    sens = data.sensordata[sensors : sensors + 6] if sensors is not None else np.zeros(6)
+    if sensors is None:
+        sens = np.zeros(6)
+    elif sensors == 0 and data.sensordata.shape[0] == 6:
+        sens = data.sensordata  # a view costs a little more per step than the array itself
+    else:
+        sens = data.sensordata[sensors : sensors + 6]
     append = rows.append
     dt = float(model.opt.timestep)
     chunk = max(1, n_steps // 10) if progress is not None else n_steps
@@ -220,10 +225,11 @@ def _loop(
         start = 0
         while start < n_steps:
             stop = min(n_steps, start + chunk)
-            for k in range(start, stop):
+            # t_k = k dt, the same floats as Trajectory.t, without a multiply per step.
+            for t in (np.arange(start, stop) * dt).tolist():
                 q1, q2 = qpos.tolist()
                 w1, w2 = qvel.tolist()
-                out = control(k * dt, q1, q2, w1, w2)
+                out = control(t, q1, q2, w1, w2)
                 ctrl[0] = out[0]
                 ctrl[1] = out[1]
                 step(model, data)
@@ -236,7 +242,7 @@ def _loop(
         # The last row: the state reached, and what the controller would apply from it.
         q1, q2 = qpos.tolist()
         w1, w2 = qvel.tolist()
-        out = control(n_steps * dt, q1, q2, w1, w2)
+        out = control(float(np.float64(n_steps) * dt), q1, q2, w1, w2)
         ctrl[:] = out[:2]
         mujoco.mj_forward(model, data)
         if caught:
@@ -259,7 +265,7 @@ def _assemble(
     dt = float(model.opt.timestep)
     n = len(rows)
     width = len(rows[0]) if rows else _STATE_COLS + 2
-    if width not in (_STATE_COLS + 2, _STATE_COLS + 4) or any(len(r) != width for r in rows):
+    if width not in (_STATE_COLS + 2, _STATE_COLS + 4) or sum(map(len, rows)) != n * width:
         lengths = sorted({len(r) - _STATE_COLS for r in rows})
         raise ConfigError(
             f"controller.control returned tuples of length {lengths}; it must return "
@@ -270,7 +276,7 @@ def _assemble(
     rec = np.fromiter(flat, dtype=float, count=n * width).reshape(n, width)
     q = rec[:, 0:2]
     if sensors is not None:
-        elbow, tip = rec[:, [6, 8]], rec[:, [9, 11]]
+        elbow, tip = rec[:, 6:9:2], rec[:, 9:12:2]
     else:
         elbow, tip = plant_points(model, q)
     out = rec[:, _STATE_COLS:]

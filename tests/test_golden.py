@@ -20,13 +20,9 @@ import numpy as np
 import pytest
 
 from twolink_mj.cli.main import main
-from twolink_mj.experiments.compare.runner import (
-    CONTROLLERS,
-    MANEUVERS,
-    CompareSettings,
-    parse_limits,
-    run_one,
-)
+from twolink_mj.experiments.compare.maneuvers import MANEUVERS
+from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.compare.runner import parse_limits, run_one
 from twolink_mj.plant import dynamics
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.params import ArmParams

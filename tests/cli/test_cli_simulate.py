@@ -11,8 +11,8 @@ import pytest
 
 from twolink_mj.cli.main import main
 from twolink_mj.control.design import design_from_spec
-from twolink_mj.sim.linear_reference import sampled_data_response
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
+from twolink_mj.sim.linear_reference import sampled_data_response
 
 
 def test_default_run_writes_every_output(tmp_path, capsys):

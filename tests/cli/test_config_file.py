@@ -106,3 +106,22 @@ def test_the_manifest_states_what_the_analytic_model_leaves_out(tmp_path, capsys
     assert "damping" in capsys.readouterr().err
     plain = json.loads((tmp_path / "r" / "manifest.json").read_text())
     assert plain["plant"]["model_path"] == str(damped.resolve())
+
+
+def test_compare_takes_maneuvers_limits_and_settings_from_a_config_file(tmp_path, capsys):
+    cfg = tmp_path / "compare.toml"
+    cfg.write_text(
+        'controllers = "one_step,lq"\nlimits = "30,none"\nduration = 1.0\nmaneuvers_ = 0\n'
+    )
+    assert main(["compare", "--config", str(cfg), "--out", str(tmp_path / "bad")]) == 2
+    assert "unknown key 'maneuvers_'" in capsys.readouterr().err
+    cfg.write_text(
+        'controllers = "one_step,lq"\nlimits = "30,none"\nduration = 1.0\n'
+        'no-recording = true\n'
+        '[maneuvers.reach]\nq0 = [0.1, 0.2]\nq_target = [0.5, -0.3]\n'
+    )
+    out = tmp_path / "c"
+    assert main(["compare", "--config", str(cfg), "--maneuvers", "reach", "--out", str(out)]) == 0
+    table = (out / "table.csv").read_text().splitlines()
+    assert len(table) == 1 + 2 * 2
+    assert all(row.startswith("reach,") for row in table[1:])

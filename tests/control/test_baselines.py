@@ -8,10 +8,15 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_are
 
-from twolink_mj.plant import dynamics
-from twolink_mj.control.baselines import computed_torque_pd, lq_controller, lq_gains, one_step_clipped
+from twolink_mj.control.baselines import (
+    computed_torque_pd,
+    lq_controller,
+    lq_gains,
+    one_step_clipped,
+)
 from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant import dynamics
 from twolink_mj.runs.config import PAPER_QD, paper_joints
 
 

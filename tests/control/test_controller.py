@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twolink_mj.plant import dynamics
-from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.control.design import design_from_spec
+from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant import dynamics
 
 
 @pytest.mark.parametrize("variant", ["lagrangian", "printed"])

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.control.design import design_from_horizon, design_from_spec
-from twolink_mj.errors import ConfigError
 from twolink_mj.control.mpc_problem import CondensedProblem, MPCSpec, prediction_matrices
 from twolink_mj.control.mpc_qp import ConstrainedMPC
+from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
+from twolink_mj.errors import ConfigError
 from twolink_mj.runs.config import PAPER_QD
 
 DESIGNS = [

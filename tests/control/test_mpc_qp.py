@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 from twolink_mj.control.baselines import one_step_clipped
-from twolink_mj.experiments.compare.runner import DEFAULT_MPC
-from twolink_mj.errors import ConfigError
-from twolink_mj.sim.metrics import run_metrics
 from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.control.mpc_qp import ConstrainedMPC
+from twolink_mj.errors import ConfigError
+from twolink_mj.experiments.compare.registry import DEFAULT_MPC
+from twolink_mj.plant.torque_box import TorqueLimits, limited_model
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
 from twolink_mj.sim.closed_loop import simulate
+from twolink_mj.sim.metrics import run_metrics
 from twolink_mj.sim.trajectory import InitialState
-from twolink_mj.plant.torque_box import TorqueLimits, limited_model
 
 TIGHT = 50.0  # [N m]: the paper's design asks for 120 N m at t = 0
 

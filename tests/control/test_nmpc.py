@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from twolink_mj.plant import dynamics
-from twolink_mj.errors import ConfigError
-from twolink_mj.sim.metrics import run_metrics
 from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC, forward_dynamics_expr, rk4_map
+from twolink_mj.errors import ConfigError
+from twolink_mj.plant import dynamics
+from twolink_mj.plant.torque_box import TorqueLimits, limited_model
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
 from twolink_mj.sim.closed_loop import simulate
+from twolink_mj.sim.metrics import run_metrics
 from twolink_mj.sim.trajectory import InitialState
-from twolink_mj.plant.torque_box import TorqueLimits, limited_model
 
 
 def test_casadi_model_matches_the_analytic_forward_dynamics(params, rng):

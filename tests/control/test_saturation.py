@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
+from twolink_mj.control.linearization import ArmTerms
+from twolink_mj.control.saturation import realized_v
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.mjcf import load_model
-from twolink_mj.control.saturation import realized_v
-from twolink_mj.control.linearization import ArmTerms
 from twolink_mj.plant.torque_box import TorqueLimits, limited_model
 
 

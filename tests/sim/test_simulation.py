@@ -9,16 +9,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from twolink_mj.plant import dynamics
-from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.control.design import design_from_spec
+from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.errors import ConfigError, SimulationDiverged
-from twolink_mj.sim.linear_reference import continuous_response
+from twolink_mj.plant import dynamics
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
 from twolink_mj.sim.closed_loop import simulate as _simulate
-from twolink_mj.sim.linear_reference import linear_loop_of
+from twolink_mj.sim.linear_reference import continuous_response, linear_loop_of
 from twolink_mj.sim.trajectory import InitialState
 
 ASYM_Q0 = (0.3, 0.2)

@@ -28,8 +28,8 @@ import rerun_cli
 from rerun.experimental import ViewerClient
 
 from twolink_mj.cli.main import main
-from twolink_mj.viz.recording import write_recording
 from twolink_mj.runs.config import RunConfig, execute
+from twolink_mj.viz.recording import write_recording
 
 RERUN = str(Path(rerun_cli.__file__).with_name("rerun"))
 ENV = dict(os.environ, RERUN_ANALYTICS="0", RUST_LOG="error")

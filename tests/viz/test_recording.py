@@ -24,9 +24,9 @@ from rerun.chunk import RrdReader
 
 from twolink_mj.cli.main import main
 from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH
-from twolink_mj.viz.recording import write_comparison, write_recording
 from twolink_mj.runs.config import RunConfig, execute, paper_joints
 from twolink_mj.runs.folder import load_trajectory, save_trajectory
+from twolink_mj.viz.recording import write_comparison, write_recording
 
 # The CLI binary itself (not the venv's Python wrapper), so that a timeout kills what runs.
 RERUN = str(Path(rerun_cli.__file__).with_name("rerun"))

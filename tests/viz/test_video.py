@@ -18,9 +18,9 @@ import pytest
 
 from twolink_mj.cli.main import main
 from twolink_mj.errors import ConfigError
+from twolink_mj.runs.folder import load_trajectory
 from twolink_mj.viz.gl_backend import RenderError, prefer_headless
 from twolink_mj.viz.render_scene import CameraSpec
-from twolink_mj.runs.folder import load_trajectory
 from twolink_mj.viz.video import VideoOptions, encode, iter_frames, load_run, trail_rows
 
 

@@ -11,22 +11,19 @@ from pathlib import Path
 from twolink_mj.cli.options import add_metrics, add_plant, number
 from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
+from twolink_mj.cli.config_file import add_config_arguments, load_toml
+from twolink_mj.experiments.compare.maneuvers import MANEUVERS, maneuvers_from
 from twolink_mj.experiments.compare.plots import write_figures
-from twolink_mj.experiments.compare.runner import (
+from twolink_mj.experiments.compare.recording import write_compare_recording
+from twolink_mj.experiments.compare.registry import (
     CONTROLLERS,
     DEFAULT_DURATION,
     DEFAULT_LIMITS,
     DEFAULT_MPC,
-    MANEUVERS,
-    CompareRun,
     CompareSettings,
-    parse_limits,
-    run_comparison,
-    select,
-    table_csv,
-    table_markdown,
-    write_compare_recording,
 )
+from twolink_mj.experiments.compare.runner import CompareRun, parse_limits, run_comparison, select
+from twolink_mj.experiments.compare.table import table_csv, table_markdown
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.torque_box import limit_label
 from twolink_mj.runs.folder import (
@@ -39,6 +36,8 @@ from twolink_mj.runs.folder import (
 )
 
 COMMAND = "compare"
+# Tables of a --config file that are not options: [maneuvers.NAME] q0 = [..], q_target = [..].
+CONFIG_TABLES = ("maneuvers",)
 ORDER = 40
 HELP = (
     "compare MPC, LQ, computed-torque PD and nonlinear MPC under torque limits (table, plots, .rrd)"
@@ -73,6 +72,7 @@ def _names(text: str) -> list[str]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The compare command's options."""
+    add_config_arguments(parser)
     parser.add_argument(
         "--out",
         type=Path,
@@ -198,10 +198,14 @@ def _progress(k: int, total: int, run: CompareRun) -> None:
 def run(args: argparse.Namespace) -> int:
     """Validate everything, run the comparison, write the outputs."""
     settings = settings_from_args(args)
+    catalog = dict(MANEUVERS)
+    if args.config is not None:
+        tables = load_toml(args.config).get("maneuvers", {})
+        catalog.update(maneuvers_from(tables, source=f"config file {str(args.config)!r}"))
     maneuvers = (
         args.maneuvers
         if args.maneuvers is not None
-        else (["paper"] if args.quick else list(MANEUVERS))
+        else (["paper"] if args.quick else list(catalog))
     )
     limit_args = (
         args.limits
@@ -213,7 +217,7 @@ def run(args: argparse.Namespace) -> int:
         )
     )
     limits = parse_limits(limit_args)
-    maneuvers = list(select(maneuvers, MANEUVERS, "maneuver"))
+    maneuvers = list(select(maneuvers, catalog, "maneuver"))
     controllers = list(select(args.controllers, CONTROLLERS, "controller"))
     base = load_model(
         args.model, gravity=args.gravity, timestep=args.timestep, integrator=args.integrator
@@ -234,6 +238,7 @@ def run(args: argparse.Namespace) -> int:
                 settings=settings,
                 model_path=args.model,
                 progress=_progress,
+                catalog=catalog,
             )
         except Interrupted as exc:
             runs, failure, status = list(exc.trajectory), exc, "interrupted"
@@ -255,7 +260,7 @@ def run(args: argparse.Namespace) -> int:
             runs=len(runs),
             wall_time_s=round(elapsed, 3),
             maneuvers={
-                m: MANEUVERS[m].description for m in dict.fromkeys(r.maneuver.name for r in runs)
+                m: catalog[m].description for m in dict.fromkeys(r.maneuver.name for r in runs)
             },
             limits=[limit_label(lim) for lim in limits],
             controllers=controllers,

@@ -1,224 +1,33 @@
-"""The controller comparison: every controller on every maneuver under every torque limit.
+"""Running the comparison: every controller on every maneuver under every torque limit.
 
 Each run uses the same plant (the MJCF, with the limit set in its actuators by
-:func:`twolink_mj.control.saturation.limited_model`), the same metrics and the same recording, so the
-rows of the table differ only in the controller. The controllers log their own per-call compute
-time and solver status (:mod:`twolink_mj.control.log`); this module reads those logs after each
-run.
-
-Controllers (``CONTROLLERS``):
-
-* ``one_step``: the paper's one-step MPC (w0 = 4 rad/s, ζ = √2/2), torque clipped;
-* ``mpc_n1``: the same one-step problem as a QP with the torque box as constraints;
-* ``mpc``: the N-step MPC with control horizon Nu, box frozen at the current state;
-* ``mpc_pred``: the same, box predicted along the previous plan;
-* ``lq``: LQ on the linearized arm, clipped;
-* ``ct_pd``: computed-torque PD (critically damped), clipped;
-* ``nmpc``: nonlinear MPC on the full dynamics (CasADi + IPOPT), at its own period;
-* ``nmpc_sqp``: the same problem solved by CasADi's SQP method with qrqp.
+:func:`twolink_mj.plant.torque_box.limited_model`), the same metrics and the same recording, so
+the rows of the table differ only in the controller. The controllers log their own per-call
+compute time and solver status (``control_record()``); this module reads those logs after
+each run.
 """
+
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
-import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
 
 import mujoco
 import numpy as np
-import rerun as rr
 
-from twolink_mj.control.baselines import computed_torque_pd, lq_controller, one_step_clipped
-from twolink_mj.control.design import JointDesign
 from twolink_mj.control.log import ControlRecord
-from twolink_mj.control.mpc_problem import MPCSpec
-from twolink_mj.control.mpc_qp import ConstrainedMPC
-from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC
+from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
+from twolink_mj.experiments.compare.maneuvers import MANEUVERS, Maneuver
+from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label, limited_model
-from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
-from twolink_mj.runs.folder import atomic_write
 from twolink_mj.sim.closed_loop import simulate
-from twolink_mj.sim.metrics import BAND_REFERENCES, BandReference, RunMetrics, run_metrics
+from twolink_mj.sim.metrics import RunMetrics, run_metrics
 from twolink_mj.sim.trajectory import InitialState, Trajectory
-from twolink_mj.validate import pair, positive
-from twolink_mj.viz.recording import APPLICATION_ID, TIMELINE, log_trajectory
-
-# The multi-step MPC of the comparison: a 1 s horizon of 50 ms steps, three moves. Tuned so that
-# without limits it is about as fast and uses about as much torque as the paper's design
-# (settles in 0.77 s vs 0.73 s, peak 143 vs 120 N m on the paper's maneuver).
-DEFAULT_MPC = MPCSpec(
-    horizon=20, control_horizon=3, step=0.05, q_e=1.0, q_d=0.02, p_e=1.0, p_d=0.02, r=3e-3
-)
-DEFAULT_LIMITS: tuple[float | None, ...] = (50.0, 100.0, 200.0, None)
-DEFAULT_DURATION = 4.0
-
-
-@dataclasses.dataclass(frozen=True)
-class Maneuver:
-    """A point-to-point move.
-
-    Attributes:
-        name: short name for tables and recordings.
-        q0: initial angles [rad], (2,).
-        q_target: desired angles θd [rad], (2,).
-        description: one line for the README and --help.
-    """
-
-    name: str
-    q0: tuple[float, float]
-    q_target: tuple[float, float]
-    description: str = ""
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "q0", pair("q0", self.q0))
-        object.__setattr__(self, "q_target", pair("q_target", self.q_target))
-        if any(a == b for a, b in zip(self.q0, self.q_target, strict=True)):
-            raise ConfigError(
-                f"maneuver {self.name!r}: each joint must move (q0 = {self.q0}, "
-                f"qd = {self.q_target}); a zero step has no settling time or overshoot"
-            )
-
-
-MANEUVERS: dict[str, Maneuver] = {
-    m.name: m
-    for m in (
-        Maneuver("paper", PAPER_Q0, PAPER_QD, "the paper's (pi/2, -pi/2) -> (-pi/2, pi/2)"),
-        Maneuver(
-            "asymmetric", (0.3, 0.2), (1.2, -0.8), "(0.3, 0.2) -> (1.2, -0.8): rates not mirrored"
-        ),
-        Maneuver(
-            "swing_up", (math.pi, 0.0), (0.2, -0.4), "hanging (pi, 0) -> near upright (0.2, -0.4)"
-        ),
-        Maneuver(
-            "small", (0.2, -0.1), (0.4, 0.1), "(0.2, -0.1) -> (0.4, 0.1): limits never active"
-        ),
-    )
-}
-
-
-@dataclasses.dataclass(frozen=True)
-class CompareSettings:
-    """Tuning shared by the runs of one comparison.
-
-    Attributes:
-        joints: the paper's one-step design of each joint (``one_step``, ``mpc_n1``).
-        mpc: the multi-step MPC (``mpc``, ``mpc_pred``).
-        nmpc: the nonlinear MPC (``nmpc``).
-        duration: simulated time of each run [s].
-        band: settling band, relative.
-        band_reference: what the band is relative to.
-    """
-
-    joints: tuple[JointDesign, JointDesign] = dataclasses.field(default_factory=paper_joints)
-    mpc: MPCSpec = DEFAULT_MPC
-    nmpc: NMPCSpec = dataclasses.field(default_factory=NMPCSpec)
-    duration: float = DEFAULT_DURATION
-    band: float = 0.05
-    band_reference: BandReference = "step"
-
-    def __post_init__(self) -> None:
-        positive("duration", self.duration)
-        positive("band", self.band)
-        if self.band_reference not in BAND_REFERENCES:
-            raise ConfigError(f"band_reference = {self.band_reference!r}; valid: {BAND_REFERENCES}")
-
-    def as_dict(self) -> dict[str, object]:
-        """JSON-ready form."""
-        return {
-            "joints": [j.as_dict() for j in self.joints],
-            "mpc": self.mpc.as_dict(),
-            "nmpc": self.nmpc.as_dict(),
-            "duration_s": self.duration,
-            "band": self.band,
-            "band_reference": self.band_reference,
-        }
-
-
-# A factory returns a controller of the simulation's protocol that also keeps a ``log``.
-ControllerFactory = Callable[[ArmParams, Maneuver, "TorqueLimits | None", CompareSettings], Any]
-
-
-@dataclasses.dataclass(frozen=True)
-class ControllerEntry:
-    """A controller of the comparison.
-
-    Attributes:
-        name: short name.
-        description: one line.
-        build: makes the controller for (params, maneuver, limits, settings).
-        period: its control period [s] given (settings, timestep); None means every step.
-    """
-
-    name: str
-    description: str
-    build: ControllerFactory
-    period: Callable[[CompareSettings], float] | None = None
-
-
-def _nmpc_period(settings: CompareSettings) -> float:
-    return settings.nmpc.period
-
-
-CONTROLLERS: dict[str, ControllerEntry] = {
-    e.name: e
-    for e in (
-        ControllerEntry(
-            "one_step",
-            "paper's one-step MPC, torque clipped",
-            lambda p, m, lim, s: one_step_clipped(p, s.joints, m.q_target, tau_max=lim),
-        ),
-        ControllerEntry(
-            "mpc_n1",
-            "paper's one-step MPC as a QP with the torque box",
-            lambda p, m, lim, s: ConstrainedMPC(
-                p, MPCSpec.paper(s.joints[0]), m.q_target, tau_max=lim
-            ),
-        ),
-        ControllerEntry(
-            "mpc",
-            "N-step MPC, box frozen at the current state",
-            lambda p, m, lim, s: ConstrainedMPC(p, s.mpc, m.q_target, tau_max=lim),
-        ),
-        ControllerEntry(
-            "mpc_pred",
-            "N-step MPC, box along the predicted trajectory",
-            lambda p, m, lim, s: ConstrainedMPC(
-                p, s.mpc, m.q_target, tau_max=lim, constraints="predicted"
-            ),
-        ),
-        ControllerEntry(
-            "lq",
-            "LQ on the linearized arm, clipped",
-            lambda p, m, lim, s: lq_controller(p, m.q_target, tau_max=lim),
-        ),
-        ControllerEntry(
-            "ct_pd",
-            "computed-torque PD (critically damped), clipped",
-            lambda p, m, lim, s: computed_torque_pd(p, m.q_target, tau_max=lim),
-        ),
-        ControllerEntry(
-            "nmpc",
-            "nonlinear MPC, CasADi + IPOPT multiple shooting",
-            lambda p, m, lim, s: NonlinearMPC(p, m.q_target, spec=s.nmpc, tau_max=lim),
-            period=_nmpc_period,
-        ),
-        ControllerEntry(
-            "nmpc_sqp",
-            "nonlinear MPC, CasADi SQP (qrqp) multiple shooting",
-            lambda p, m, lim, s: NonlinearMPC(
-                p, m.q_target, spec=dataclasses.replace(s.nmpc, solver="sqp"), tau_max=lim
-            ),
-            period=_nmpc_period,
-        ),
-    )
-}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -424,13 +233,16 @@ def run_comparison(
     settings: CompareSettings,
     model_path: str | Path | None = None,
     progress: Callable[[int, int, CompareRun], None] | None = None,
+    catalog: Mapping[str, Maneuver] = MANEUVERS,
 ) -> list[CompareRun]:
     """Every controller on every maneuver under every limit, in that nesting.
+
+    ``maneuvers`` are names in ``catalog`` (the built-in ``maneuvers.toml`` by default).
 
     Raises:
         Interrupted: on Ctrl-C; ``trajectory`` holds the runs finished so far.
     """
-    chosen_m = select(maneuvers, MANEUVERS, "maneuver")
+    chosen_m = select(maneuvers, catalog, "maneuver")
     chosen_c = select(controllers, CONTROLLERS, "controller")
     total = len(chosen_m) * len(limits) * len(chosen_c)
     runs: list[CompareRun] = []
@@ -441,7 +253,7 @@ def run_comparison(
                 for c_name in chosen_c:
                     run = run_one(
                         base,
-                        MANEUVERS[m_name],
+                        catalog[m_name],
                         lim,
                         c_name,
                         settings,
@@ -454,159 +266,3 @@ def run_comparison(
     except (KeyboardInterrupt, Interrupted):
         raise Interrupted(f"interrupted after {len(runs)} of {total} runs", runs) from None
     return runs
-
-
-# -- the table ---------------------------------------------------------------------------------
-
-COLUMNS = (
-    ("maneuver", "maneuver", ""),
-    ("limit", "τmax [N·m]", ""),
-    ("controller", "controller", ""),
-    ("status", "status", ""),
-    ("settle1", "settle 1 [s]", ".3f"),
-    ("settle2", "settle 2 [s]", ".3f"),
-    ("overshoot1", "OS 1 [%]", ".2f"),
-    ("overshoot2", "OS 2 [%]", ".2f"),
-    ("peak_tau1", "peak τ1 (abs) [N·m]", ".1f"),
-    ("peak_tau2", "peak τ2 (abs) [N·m]", ".1f"),
-    ("violation_cmd", "viol. cmd [N·m]", ".1e"),
-    ("violation_applied", "viol. applied [N·m]", ".1e"),
-    ("at_limit_pct", "at limit [% calls]", ".1f"),
-    ("failures", "solver failures", "d"),
-    ("compute_median_us", "compute median [µs]", ".1f"),
-    ("compute_p99_us", "compute p99 [µs]", ".1f"),
-    ("period_ms", "period [ms]", "g"),
-    ("final_error", "final error (abs) [rad]", ".1e"),
-)
-
-
-def row_values(s: RunSummary) -> dict[str, object]:
-    """A summary as the flat columns of the table."""
-    return {
-        "maneuver": s.maneuver,
-        "limit": s.limit,
-        "controller": s.controller,
-        "status": s.status,
-        "settle1": s.settling[0],
-        "settle2": s.settling[1],
-        "overshoot1": s.overshoot_pct[0],
-        "overshoot2": s.overshoot_pct[1],
-        "peak_tau1": s.peak_tau[0],
-        "peak_tau2": s.peak_tau[1],
-        "violation_cmd": s.violation_cmd,
-        "violation_applied": s.violation_applied,
-        "at_limit_pct": s.at_limit_pct,
-        "failures": s.failures,
-        "compute_median_us": s.compute_median_us,
-        "compute_p99_us": s.compute_p99_us,
-        "period_ms": s.period_ms,
-        "final_error": s.final_error,
-    }
-
-
-def _fmt(value: object, spec: str) -> str:
-    if isinstance(value, float) and not math.isfinite(value):
-        return "—"
-    return format(value, spec) if spec else str(value)
-
-
-def table_markdown(summaries: Sequence[RunSummary]) -> str:
-    """The comparison as a Markdown table ("—": did not settle, or no limit)."""
-    head = "| " + " | ".join(c[1] for c in COLUMNS) + " |"
-    rule = "|" + "|".join("---" if not c[2] else "---:" for c in COLUMNS) + "|"
-    lines = [head, rule]
-    for s in summaries:
-        vals = row_values(s)
-        lines.append("| " + " | ".join(_fmt(vals[k], f) for k, _, f in COLUMNS) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def table_csv(summaries: Sequence[RunSummary]) -> str:
-    """The comparison as CSV, full precision, empty cells for NaN."""
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow([c[0] for c in COLUMNS])
-    for s in summaries:
-        vals = row_values(s)
-        writer.writerow(
-            [
-                "" if isinstance(v, float) and not math.isfinite(v) else v
-                for v in (vals[c[0]] for c in COLUMNS)
-            ]
-        )
-    return buf.getvalue()
-
-
-# -- the recording -----------------------------------------------------------------------------
-
-
-# The recording keeps one row in this many of each trajectory (10 ms at the MJCF's 1 ms step):
-# 128 runs at full rate make a 130 MB file, and 10 ms still resolves every transient here.
-RECORDING_STRIDE = 10
-
-
-def decimated(traj: Trajectory, stride: int) -> Trajectory:
-    """Every ``stride``-th row of a trajectory, and its last row, for lighter recordings."""
-    if stride <= 1:
-        return traj
-    take = np.arange(0, traj.n, stride)
-    if take[-1] != traj.n - 1:
-        take = np.append(take, traj.n - 1)
-    return Trajectory.from_arrays(
-        {k: v[take] for k, v in traj.arrays().items()},
-        timestep=traj.timestep * stride,
-        control_every=max(1, traj.control_every // stride),
-        complete=traj.complete,
-    )
-
-
-def log_run(rec: rr.RecordingStream, run: CompareRun, *, stride: int = RECORDING_STRIDE) -> None:
-    """Log one run under ``runs/<maneuver>/tau_<limit>/<controller>/``.
-
-    The trajectory's series and the applied torques, one row in ``stride``; the controller's
-    compute time [µs] and its at-limit and fallback flags at every call, since a 1 ms
-    controller's compute-time spikes are what its p99 is made of.
-    """
-    prefix = f"runs/{run.name}/"
-    traj, record = run.trajectory, run.record
-    light = decimated(traj, stride)
-    log_trajectory(rec, light, prefix=prefix)
-    n_calls = min(record.n, (traj.n - 1) // traj.control_every + 1)
-    rows = [rr.TimeColumn(TIMELINE, duration=light.t)]
-    calls = [rr.TimeColumn(TIMELINE, duration=traj.t[:: traj.control_every][:n_calls])]
-    series = [
-        ("plots/tau_applied/joint1", rows, light.tau_applied[:, 0]),
-        ("plots/tau_applied/joint2", rows, light.tau_applied[:, 1]),
-        ("plots/compute_us", calls, 1e6 * record.compute_s[:n_calls]),
-        ("plots/at_limit", calls, np.any(record.at_limit[:n_calls], axis=1).astype(float)),
-        ("plots/fallback", calls, record.fallback[:n_calls].astype(float)),
-    ]
-    for path, index, values in series:
-        rr.send_columns(
-            f"{prefix}{path}",
-            indexes=index,
-            columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)),
-            recording=rec,
-        )
-
-
-def write_compare_recording(
-    path: str | Path, runs: Sequence[CompareRun], *, stride: int = RECORDING_STRIDE
-) -> Path:
-    """All runs in one ``.rrd`` on one timeline, written atomically.
-
-    Args:
-        path: the file.
-        runs: the comparison's runs.
-        stride: trajectory rows kept per logged row (the controller series keep every call).
-    """
-
-    def write(tmp: Path) -> None:
-        rec = rr.RecordingStream(APPLICATION_ID)
-        rec.save(tmp)
-        for run in runs:
-            log_run(rec, run, stride=stride)
-        rec.flush()
-        rec.disconnect()
-
-    return atomic_write(Path(path), write)

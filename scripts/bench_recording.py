@@ -19,11 +19,11 @@ from pathlib import Path
 
 import rerun as rr
 
-from twolink_mj.viz.recording import APPLICATION_ID, RunContent, log_trajectory, write_recording
 from twolink_mj.runs.config import RunConfig
 from twolink_mj.runs.folder import save_trajectory
 from twolink_mj.sim.closed_loop import simulate
 from twolink_mj.sim.trajectory import InitialState
+from twolink_mj.viz.recording import APPLICATION_ID, RunContent, log_trajectory, write_recording
 
 
 def timed(fn: Callable[[], object]) -> float:
@@ -58,7 +58,9 @@ def main() -> None:
 
     cold = timed(full)
     cases: dict[str, Callable[[], object]] = {
-        "simulation": lambda: simulate(model, controller, start, duration=config.duration, target=config.q_target),
+        "simulation": lambda: simulate(
+            model, controller, start, duration=config.duration, target=config.q_target
+        ),
         "recording (full default)": full,
         "  plots only": lambda: bare_rrd(out / "plots.rrd", lambda r: log_trajectory(r, traj)),
         "  empty .rrd + blueprint": lambda: bare_rrd(
@@ -74,8 +76,10 @@ def main() -> None:
     median = {name: statistics.median(v) for name, v in times.items()}
     sim = median["simulation"]
     size = (out / "run.rrd").stat().st_size
-    print(f"{traj.n} rows ({args.duration:g} s simulated), median of {args.repeats}; "
-          f"run.rrd = {size / 1e6:.2f} MB")
+    print(
+        f"{traj.n} rows ({args.duration:g} s simulated), median of {args.repeats}; "
+        f"run.rrd = {size / 1e6:.2f} MB"
+    )
     for name, sec in median.items():
         print(f"  {name:28s} {sec * 1e3:8.2f} ms   / simulation {sec / sim:6.3f}")
     print(f"  {'first recording (cold)':28s} {cold * 1e3:8.2f} ms   / simulation {cold / sim:6.3f}")
@@ -93,14 +97,22 @@ def marginal(config, model, controller, start, out, repeats, short):  # type: ig
     traj = simulate(model, controller, start, duration=long_duration, target=config.q_target)
     sims, recs = [], []
     for _ in range(max(3, repeats // 3)):
-        sims.append(timed(lambda: simulate(model, controller, start, duration=long_duration, target=config.q_target)))
+        sims.append(
+            timed(
+                lambda: simulate(
+                    model, controller, start, duration=long_duration, target=config.q_target
+                )
+            )
+        )
         recs.append(timed(lambda: write_recording(out / "long.rrd", traj, model=model)))
     d_sim = statistics.median(sims) - short["simulation"]
     d_rec = statistics.median(recs) - short["recording (full default)"]
     fixed = short["recording (full default)"] - d_rec / 9
-    print(f"per-row part: {long_duration:g} s run adds {d_rec * 1e3:.1f} ms of recording to "
-          f"{d_sim * 1e3:.1f} ms of simulation: marginal ratio {d_rec / d_sim:.3f}; "
-          f"fixed part about {fixed * 1e3:.1f} ms per file")
+    print(
+        f"per-row part: {long_duration:g} s run adds {d_rec * 1e3:.1f} ms of recording to "
+        f"{d_sim * 1e3:.1f} ms of simulation: marginal ratio {d_rec / d_sim:.3f}; "
+        f"fixed part about {fixed * 1e3:.1f} ms per file"
+    )
 
 
 if __name__ == "__main__":

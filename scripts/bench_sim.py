@@ -36,8 +36,13 @@ def closed_loop(model: mujoco.MjModel, config: RunConfig, hold: Hold) -> float:
     controller = config.controller(model)
     start = time.perf_counter()
     simulate(
-        model, controller, InitialState(config.q0), duration=config.duration,
-        target=config.q_target, hold=hold, linearizing_torque=controller.linearizing_torque,
+        model,
+        controller,
+        InitialState(config.q0),
+        duration=config.duration,
+        target=config.q_target,
+        hold=hold,
+        linearizing_torque=controller.linearizing_torque,
     )
     return time.perf_counter() - start
 

@@ -49,7 +49,9 @@ def test_a_config_file_gives_the_same_run_as_the_flags(tmp_path, capsys):
 def test_flags_override_the_config_file(tmp_path, capsys):
     cfg = tmp_path / "run.toml"
     cfg.write_text(TOML)
-    assert main(["simulate", "--out", str(tmp_path / "a"), "--config", str(cfg), "--seed", "8"]) == 0
+    assert (
+        main(["simulate", "--out", str(tmp_path / "a"), "--config", str(cfg), "--seed", "8"]) == 0
+    )
     info = json.loads((tmp_path / "a" / "manifest.json").read_text())
     assert info["parameters"]["seed"] == 8
     assert info["parameters"]["control_every"] == 5
@@ -117,8 +119,8 @@ def test_compare_takes_maneuvers_limits_and_settings_from_a_config_file(tmp_path
     assert "unknown key 'maneuvers_'" in capsys.readouterr().err
     cfg.write_text(
         'controllers = "one_step,lq"\nlimits = "30,none"\nduration = 1.0\n'
-        'no-recording = true\n'
-        '[maneuvers.reach]\nq0 = [0.1, 0.2]\nq_target = [0.5, -0.3]\n'
+        "no-recording = true\n"
+        "[maneuvers.reach]\nq0 = [0.1, 0.2]\nq_target = [0.5, -0.3]\n"
     )
     out = tmp_path / "c"
     assert main(["compare", "--config", str(cfg), "--maneuvers", "reach", "--out", str(out)]) == 0

@@ -35,7 +35,9 @@ def test_unclipped_one_step_equals_the_papers_controller(params, rng):
     ours = one_step_clipped(params, paper_joints(), PAPER_QD)
     paper = FeedbackLinearizedMPC(params, paper_joints(), PAPER_QD)
     for state in rng.uniform(-3, 3, (50, 4)):
-        assert ours.control(0.0, *state) == pytest.approx(paper.control(0.0, *state), rel=1e-14, abs=1e-12)
+        assert ours.control(0.0, *state) == pytest.approx(
+            paper.control(0.0, *state), rel=1e-14, abs=1e-12
+        )
 
 
 def test_clipping_keeps_the_box_and_reports_the_v_it_realizes(params, rng):

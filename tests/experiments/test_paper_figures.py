@@ -30,8 +30,10 @@ def test_figure_data_is_the_trajectory(traj, figs):
         "fig6": [(traj.t, traj.q[:, 1]), (traj.t, traj.q_target[:, 1])],
         "fig7": [(traj.t, traj.v[:, 0]), (traj.t, traj.v[:, 1])],
         "fig8": [(traj.t, traj.tau[:, 0]), (traj.t, traj.tau[:, 1])],
-        "fig9": [(traj.t, traj.q_target[:, 0] - traj.q[:, 0]),
-                 (traj.t, traj.q_target[:, 1] - traj.q[:, 1])],
+        "fig9": [
+            (traj.t, traj.q_target[:, 0] - traj.q[:, 0]),
+            (traj.t, traj.q_target[:, 1] - traj.q[:, 1]),
+        ],
     }
     for name, curves in expect.items():
         series = figs[name].series

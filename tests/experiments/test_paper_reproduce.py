@@ -15,16 +15,31 @@ from twolink_mj.experiments.paper.table1 import LABELS, TORQUE_KEYS, load_publis
 from twolink_mj.runs.folder import load_trajectory
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "reproducing-the-paper.md"
-FILES = ["table1.md", "table1.csv", "errata.md", *(f"fig{i}.png" for i in range(4, 10)),
-         "chosen-design.rrd", "chosen-design/trajectory.npz", "manifest.json"]
+FILES = [
+    "table1.md",
+    "table1.csv",
+    "errata.md",
+    *(f"fig{i}.png" for i in range(4, 10)),
+    "chosen-design.rrd",
+    "chosen-design/trajectory.npz",
+    "manifest.json",
+]
 
 
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
     folder = tmp_path_factory.mktemp("paper")
     # A tiny video keeps the rendering cheap; the video module's own tests cover its content.
-    argv = ["reproduce-paper", "--out", str(folder), "--video", "--video-fps", "4",
-            "--video-resolution", "64x48"]
+    argv = [
+        "reproduce-paper",
+        "--out",
+        str(folder),
+        "--video",
+        "--video-fps",
+        "4",
+        "--video-resolution",
+        "64x48",
+    ]
     assert main(argv) == 0
     return folder
 
@@ -63,9 +78,11 @@ def test_table_has_every_column_under_both_g(out):
 
 def test_every_torque_miss_is_explained_in_the_errata(out):
     errata = (out / "errata.md").read_text()
-    misses = [r for r in _csv(out)
-              if r["g_m_s2"] == "10" and r["quantity"] in TORQUE_KEYS
-              and r["within_tolerance"] == "false"]
+    misses = [
+        r
+        for r in _csv(out)
+        if r["g_m_s2"] == "10" and r["quantity"] in TORQUE_KEYS and r["within_tolerance"] == "false"
+    ]
     assert len(misses) <= 2
     for r in misses:
         name = f"{LABELS[r['quantity']][0]} at w0 = {r['w0_rad_s']}"
@@ -76,8 +93,13 @@ def test_every_torque_miss_is_explained_in_the_errata(out):
 
 def test_errata_settles_each_claim_with_this_runs_numbers(out):
     errata = (out / "errata.md").read_text()
-    for heading in ("## 1. The double root", "## 2. Which g", "## 3. What the overshoot",
-                    "## 4. Which settling-time", "## 5. The printed Coriolis"):
+    for heading in (
+        "## 1. The double root",
+        "## 2. Which g",
+        "## 3. What the overshoot",
+        "## 4. Which settling-time",
+        "## 5. The printed Coriolis",
+    ):
         assert heading in errata
     assert "**g = 10 m/s².**" in errata
     assert "**100 × the overshoot in rad.**" in errata
@@ -91,7 +113,7 @@ def test_errata_settles_each_claim_with_this_runs_numbers(out):
 def test_docs_page_shows_this_commands_table(out):
     # The docs embed the generated table; it must be what the command writes today.
     md = (out / "table1.md").read_text()
-    ours = md[md.index("## Ours, in the paper's layout"):md.index("## Beside the printed table")]
+    ours = md[md.index("## Ours, in the paper's layout") : md.index("## Beside the printed table")]
     docs = DOCS.read_text()
     for line in ours.splitlines():
         if line.startswith("|"):

@@ -40,7 +40,12 @@ def linear(traj):
     """The ideal linear loop (exact sampled-data solution) on the rows of a run above."""
     ctrl, initial, every = _RUNS[id(traj)]
     return linear_loop_of(
-        ctrl.joints, ctrl.q_target, initial.q, initial.qdot, dt=traj.timestep, n=traj.n,
+        ctrl.joints,
+        ctrl.q_target,
+        initial.q,
+        initial.qdot,
+        dt=traj.timestep,
+        n=traj.n,
         control_every=every,
     )
 

@@ -62,9 +62,20 @@ def headless_viewer(*urls: str) -> Iterator[ViewerClient]:
     """A headless viewer of its own on a free port, opened on ``urls``; killed afterwards."""
     port = free_port()
     viewer = subprocess.Popen(
-        [RERUN, "--headless", "--port", str(port), "--window-size", WINDOW,
-         "--hide-welcome-screen", *urls],
-        env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+        [
+            RERUN,
+            "--headless",
+            "--port",
+            str(port),
+            "--window-size",
+            WINDOW,
+            "--hide-welcome-screen",
+            *urls,
+        ],
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
     )
     try:
         url = f"rerun+http://127.0.0.1:{port}/proxy"
@@ -138,7 +149,10 @@ def paper_run():
 def test_screenshots_show_the_arm_where_the_trajectory_puts_it(tmp_path, paper_run):
     traj, model = paper_run.trajectory, paper_run.model
     rrd = write_recording(
-        tmp_path / "run.rrd", traj, model=model, parameters=paper_run.config.as_dict(),
+        tmp_path / "run.rrd",
+        traj,
+        model=model,
+        parameters=paper_run.config.as_dict(),
         metrics=paper_run.metrics,
     )
     rows = [int(round(t / traj.timestep)) for t in SHOT_TIMES]
@@ -202,10 +216,26 @@ def test_connect_streams_the_run_into_a_running_viewer(tmp_path):
 def test_serve_hosts_the_run_for_viewers_until_ctrl_c(tmp_path):
     grpc_port, web_port = free_port(), free_port()
     server = subprocess.Popen(
-        [sys.executable, "-m", "twolink_mj", "simulate", "--out", str(tmp_path / "run"),
-         "--duration", "1", "--serve", "--headless", "--grpc-port", str(grpc_port),
-         "--web-port", str(web_port)],
-        env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "twolink_mj",
+            "simulate",
+            "--out",
+            str(tmp_path / "run"),
+            "--duration",
+            "1",
+            "--serve",
+            "--headless",
+            "--grpc-port",
+            str(grpc_port),
+            "--web-port",
+            str(web_port),
+        ],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         assert server.stdout is not None

@@ -83,7 +83,10 @@ def repair(broken: Path, repaired: Path) -> Path:
     """The README's repair: ``rerun rrd merge --continue-on-error``; the result must verify."""
     merge = subprocess.run(
         [RERUN, "rrd", "merge", "--continue-on-error", str(broken), "-o", str(repaired)],
-        capture_output=True, text=True, env=ENV, timeout=60,
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=60,
     )
     assert merge.returncode == 0, merge.stderr
     assert verify(repaired).returncode == 0
@@ -106,11 +109,14 @@ def mujoco_poses(model: mujoco.MjModel, q: np.ndarray, *, bodies=(1, 2), site="t
 
 def quat_xyzw_to_matrix(q: np.ndarray) -> np.ndarray:
     x, y, z, w = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
 
 
 def world_from_logged(path: Path, entities: list[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -140,8 +146,11 @@ def paper_run():
 def rrd(tmp_path_factory, paper_run) -> Path:
     path = tmp_path_factory.mktemp("rec") / "run.rrd"
     return write_recording(
-        path, paper_run.trajectory, model=paper_run.model,
-        parameters=paper_run.config.as_dict(), metrics=paper_run.metrics,
+        path,
+        paper_run.trajectory,
+        model=paper_run.model,
+        parameters=paper_run.config.as_dict(),
+        metrics=paper_run.metrics,
         ideal=paper_run.q_linear,
     )
 
@@ -298,7 +307,9 @@ def test_comparison_logs_each_run_under_its_prefix_and_overlays_plots(tmp_path, 
     fast = execute(RunConfig(joints=paper_joints(8.0), duration=1.0))
     runs = {"w0-4": paper_run.trajectory, "w0-8": fast.trajectory}
     path = write_comparison(
-        tmp_path / "compare.rrd", runs, model=paper_run.model,
+        tmp_path / "compare.rrd",
+        runs,
+        model=paper_run.model,
         metrics={"w0-4": paper_run.metrics, "w0-8": fast.metrics},
     )
     assert verify(path).returncode == 0
@@ -372,8 +383,12 @@ def test_bad_rerun_flags_are_refused_before_the_run(tmp_path, capsys, flags, mes
 
 def _twolink(*args: str, **kw) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "twolink_mj", *args], env=ENV, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True, **kw,
+        [sys.executable, "-m", "twolink_mj", *args],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
     )
 
 

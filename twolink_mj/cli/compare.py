@@ -8,10 +8,10 @@ import sys
 import time
 from pathlib import Path
 
+from twolink_mj.cli.config_file import add_config_arguments, load_toml
 from twolink_mj.cli.options import add_metrics, add_plant, number
 from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
-from twolink_mj.cli.config_file import add_config_arguments, load_toml
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS, maneuvers_from
 from twolink_mj.experiments.compare.plots import write_figures
 from twolink_mj.experiments.compare.recording import write_compare_recording

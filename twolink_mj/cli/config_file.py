@@ -167,7 +167,9 @@ def apply_defaults(
     parser.set_defaults(**defaults)
 
 
-def apply_stored(parser: argparse.ArgumentParser, values: Mapping[str, Any], *, source: str) -> None:
+def apply_stored(
+    parser: argparse.ArgumentParser, values: Mapping[str, Any], *, source: str
+) -> None:
     """Set the option values a manifest stored (already converted) as the parser's defaults.
 
     They are what argparse stored for the run, through JSON: floats come back exactly, lists

@@ -27,8 +27,9 @@ VIDEO_NAME = "chosen-design.mp4"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The reproduce-paper command's options."""
-    parser.add_argument("--out", type=Path, default=Path("runs/paper"),
-                        help="output folder [default: runs/paper]")
+    parser.add_argument(
+        "--out", type=Path, default=Path("runs/paper"), help="output folder [default: runs/paper]"
+    )
     add_video_arguments(parser)
 
 
@@ -46,8 +47,10 @@ def run(args: argparse.Namespace) -> int:
         result = reproduce(out, log=_log)
     elapsed = time.perf_counter() - start
     fit = result.findings.fit
-    print(f"reproduced Table I and Figs. 4-9 in {elapsed:.2f} s "
-          f"(g = {fit.gravity:g} m/s² fits {fit.n_within} of {len(fit.cells)} torque cells)")
+    print(
+        f"reproduced Table I and Figs. 4-9 in {elapsed:.2f} s "
+        f"(g = {fit.gravity:g} m/s² fits {fit.n_within} of {len(fit.cells)} torque cells)"
+    )
     print(f"wrote into {out}: " + ", ".join(str(p.relative_to(out)) for p in result.files))
     render_from_args(out / CHOSEN_DIR, args)
     return 0

@@ -29,20 +29,43 @@ def add_rerun_args(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group(
         "recording (rerun); without these flags the .rrd goes into --out and no viewer is started"
     )
-    g.add_argument("--save", type=Path, metavar="FILE.rrd", default=None,
-                   help="write the recording here instead of OUT/run.rrd")
-    g.add_argument("--connect", action="store_true",
-                   help="also stream the run to a running viewer (start one with `rerun`) at --url")
-    g.add_argument("--url", default=DEFAULT_URL,
-                   help=f"viewer for --connect [default: {DEFAULT_URL}]")
-    g.add_argument("--serve", action="store_true",
-                   help="also host the run for viewers (gRPC and a web viewer) until Ctrl-C")
-    g.add_argument("--grpc-port", type=int, default=DEFAULT_GRPC_PORT,
-                   help=f"gRPC port for --serve [default: {DEFAULT_GRPC_PORT}]")
-    g.add_argument("--web-port", type=int, default=DEFAULT_WEB_PORT,
-                   help=f"web viewer port for --serve [default: {DEFAULT_WEB_PORT}]")
-    g.add_argument("--headless", action="store_true",
-                   help="never open a window or a browser (with --serve: only print the address)")
+    g.add_argument(
+        "--save",
+        type=Path,
+        metavar="FILE.rrd",
+        default=None,
+        help="write the recording here instead of OUT/run.rrd",
+    )
+    g.add_argument(
+        "--connect",
+        action="store_true",
+        help="also stream the run to a running viewer (start one with `rerun`) at --url",
+    )
+    g.add_argument(
+        "--url", default=DEFAULT_URL, help=f"viewer for --connect [default: {DEFAULT_URL}]"
+    )
+    g.add_argument(
+        "--serve",
+        action="store_true",
+        help="also host the run for viewers (gRPC and a web viewer) until Ctrl-C",
+    )
+    g.add_argument(
+        "--grpc-port",
+        type=int,
+        default=DEFAULT_GRPC_PORT,
+        help=f"gRPC port for --serve [default: {DEFAULT_GRPC_PORT}]",
+    )
+    g.add_argument(
+        "--web-port",
+        type=int,
+        default=DEFAULT_WEB_PORT,
+        help=f"web viewer port for --serve [default: {DEFAULT_WEB_PORT}]",
+    )
+    g.add_argument(
+        "--headless",
+        action="store_true",
+        help="never open a window or a browser (with --serve: only print the address)",
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,8 +158,11 @@ def publish_live(targets: RecordingTargets, content: RunContent) -> None:
         content, grpc_port=grpc_port, web_port=web_port, open_browser=targets.open_browser
     )
     web = f"http://127.0.0.1:{web_port}/?url={quote(url, safe='')}"
-    print(f"serving the recording: web viewer {web} , native viewer `rerun --connect {url}`; "
-          "Ctrl-C to stop", flush=True)
+    print(
+        f"serving the recording: web viewer {web} , native viewer `rerun --connect {url}`; "
+        "Ctrl-C to stop",
+        flush=True,
+    )
     try:
         while True:
             time.sleep(0.5)

@@ -40,7 +40,9 @@ _PROGRESS_MIN_STEPS = 50_000
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The simulate command's options."""
     parser.add_argument(
-        "--out", type=Path, default=Path("runs/simulate"),
+        "--out",
+        type=Path,
+        default=Path("runs/simulate"),
         help="output folder [default: runs/simulate]",
     )
     add_plant(parser)
@@ -73,13 +75,19 @@ def _wants_video(args: argparse.Namespace) -> bool:
 
 def print_summary(metrics: RunMetrics) -> None:
     """A short per-joint table on stdout."""
-    print(f"{'':8}{'settle [s]':>11}{'overshoot [rad]':>17}{'[%]':>7}"
-          f"{'tau min':>10}{'tau max':>10}{'final err':>11}")
+    print(
+        f"{'':8}{'settle [s]':>11}{'overshoot [rad]':>17}{'[%]':>7}"
+        f"{'tau min':>10}{'tau max':>10}{'final err':>11}"
+    )
     for i, j in enumerate(metrics.joints, start=1):
-        print(f"joint {i}:{j.settling_time:11.3f} {j.overshoot:16.4g} {j.overshoot_pct:6.3g}"
-              f" {j.tau_min:9.5g} {j.tau_max:9.5g} {j.final_error:10.2e}")
-    print(f"(settling band ±{100 * metrics.joints[0].band:g} % of the "
-          f"{metrics.joints[0].band_reference} size)")
+        print(
+            f"joint {i}:{j.settling_time:11.3f} {j.overshoot:16.4g} {j.overshoot_pct:6.3g}"
+            f" {j.tau_min:9.5g} {j.tau_max:9.5g} {j.final_error:10.2e}"
+        )
+    print(
+        f"(settling band ±{100 * metrics.joints[0].band:g} % of the "
+        f"{metrics.joints[0].band_reference} size)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -117,7 +125,11 @@ def run(args: argparse.Namespace) -> int:
 
         def recording(_out: Path) -> Path:
             return write_recording(
-                targets.path, traj, model=model, parameters=config.as_dict(), metrics=metrics,
+                targets.path,
+                traj,
+                model=model,
+                parameters=config.as_dict(),
+                metrics=metrics,
                 ideal=result.q_linear,
             )
 
@@ -126,7 +138,11 @@ def run(args: argparse.Namespace) -> int:
 
         def write(extras: list[Callable[[Path], Path | list[Path]]]) -> list[Path]:
             return write_run(
-                out, result, status=status, elapsed=elapsed, extras=extras,
+                out,
+                result,
+                status=status,
+                elapsed=elapsed,
+                extras=extras,
                 options=replay_options(args),
             )
 
@@ -143,7 +159,10 @@ def run(args: argparse.Namespace) -> int:
         publish_live(
             targets,
             RunContent.of(
-                traj, model=model, parameters=config.as_dict(), metrics=metrics,
+                traj,
+                model=model,
+                parameters=config.as_dict(),
+                metrics=metrics,
                 ideal=result.q_linear,
             ),
         )

@@ -38,6 +38,7 @@ _TOL = 1e-9
 
 
 def arm_bodies(model: mujoco.MjModel) -> tuple[int, int]:
+    """Body ids of link 1 and link 2 (the bodies of the two joints)."""
     b1 = int(model.jnt_bodyid[0])
     b2 = int(model.jnt_bodyid[1])
     return b1, b2

@@ -57,8 +57,6 @@ class ArmParams:
         return cls(m1=float(model.body_mass[b1]), m2=float(model.body_mass[b2]), l1=l1, l2=l2, g=g)
 
 
-
-
 def unmodeled(model: mujoco.MjModel) -> dict[str, list[float]]:
     """What the point-mass model of :class:`ArmParams` leaves out of this plant.
 

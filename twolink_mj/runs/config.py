@@ -141,6 +141,7 @@ class RunConfig:
         d["model_path"] = self.model_path
         return d
 
+
 @dataclasses.dataclass(frozen=True)
 class RunResult:
     """A finished run.
@@ -163,9 +164,7 @@ class RunResult:
     qdot_linear: Array
 
 
-def execute(
-    config: RunConfig, *, progress: Callable[[float], None] | None = None
-) -> RunResult:
+def execute(config: RunConfig, *, progress: Callable[[float], None] | None = None) -> RunResult:
     """Load the plant, build the controller from it, and run the closed loop.
 
     Raises:

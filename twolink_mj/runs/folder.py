@@ -142,6 +142,7 @@ def write_json(path: Path, obj: Any) -> Path:
         raise TypeError(f"cannot serialise {type(o).__name__}")
 
     text = json.dumps(_nan_to_none(obj), indent=2, default=default, allow_nan=False) + "\n"
+
     def write(tmp: Path) -> None:
         tmp.write_text(text)
 

@@ -52,7 +52,9 @@ def _trail_ranges(prefixes: Sequence[str]) -> Mapping[Any, Any]:
 
 
 def recording_blueprint(
-    prefixes: Sequence[str] = ("",), *, scene: ArmScene | None = None,
+    prefixes: Sequence[str] = ("",),
+    *,
+    scene: ArmScene | None = None,
     labels: Sequence[str] | None = None,
 ) -> rrb.Blueprint:
     """The default blueprint for one run (``prefixes=("",)``) or several overlaid.
@@ -72,7 +74,9 @@ def recording_blueprint(
     )
     plots = [
         rrb.TimeSeriesView(
-            origin="/", contents=[entity(p, path) for p in prefixes], name=title,
+            origin="/",
+            contents=[entity(p, path) for p in prefixes],
+            name=title,
             plot_legend=rrb.Corner2D.RightTop,
         )
         for path, title in PLOT_VIEWS.items()

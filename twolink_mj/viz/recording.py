@@ -48,9 +48,19 @@ from twolink_mj.viz.scene_log import (
 )
 
 __all__ = [
-    "APPLICATION_ID", "TIMELINE", "RunContent", "Series", "log_text", "log_trajectory",
-    "markdown_table", "plot_series", "run_prefix", "serve_recording", "stream_recording",
-    "write_comparison", "write_recording",
+    "APPLICATION_ID",
+    "TIMELINE",
+    "RunContent",
+    "Series",
+    "log_text",
+    "log_trajectory",
+    "markdown_table",
+    "plot_series",
+    "run_prefix",
+    "serve_recording",
+    "stream_recording",
+    "write_comparison",
+    "write_recording",
 ]
 
 Array = NDArray[np.float64]
@@ -62,8 +72,16 @@ TARGET_COLOR: Color = (150, 150, 150)
 TIP_COLORS: tuple[Color, Color] = ((44, 160, 44), (148, 103, 189))
 # Runs of a comparison, in order (tab10 without the joint colours).
 RUN_COLORS: tuple[Color, ...] = (
-    (31, 119, 180), (214, 39, 40), (44, 160, 44), (148, 103, 189), (255, 127, 14),
-    (140, 86, 75), (227, 119, 194), (23, 190, 207), (188, 189, 34), (127, 127, 127),
+    (31, 119, 180),
+    (214, 39, 40),
+    (44, 160, 44),
+    (148, 103, 189),
+    (255, 127, 14),
+    (140, 86, 75),
+    (227, 119, 194),
+    (23, 190, 207),
+    (188, 189, 34),
+    (127, 127, 127),
 )
 
 
@@ -90,7 +108,10 @@ def _lighter(color: Color, amount: float) -> Color:
 
 
 def plot_series(
-    traj: Trajectory, *, label: str = "", color: Color | None = None,
+    traj: Trajectory,
+    *,
+    label: str = "",
+    color: Color | None = None,
     ideal: Array | None = None,
 ) -> dict[str, list[Series]]:
     """The series of every plot entity of a run.
@@ -130,9 +151,7 @@ def plot_series(
         for i in range(2)
         for s in (
             Series(f"{tag}τ{i + 1} commanded", joint[i], traj.tau[:, i], 2.0),
-            Series(
-                f"{tag}τ{i + 1} applied", _lighter(joint[i], 0.55), traj.tau_applied[:, i], 1.0
-            ),
+            Series(f"{tag}τ{i + 1} applied", _lighter(joint[i], 0.55), traj.tau_applied[:, i], 1.0),
         )
     ]
     out["plots/tip"] = [
@@ -147,9 +166,14 @@ def _join(prefix: str, path: str) -> str:
 
 
 def log_trajectory(
-    rec: rr.RecordingStream, traj: Trajectory, *, prefix: str = "",
-    model: mujoco.MjModel | ArmScene | None = None, label: str = "",
-    color: Color | None = None, ideal: Array | None = None,
+    rec: rr.RecordingStream,
+    traj: Trajectory,
+    *,
+    prefix: str = "",
+    model: mujoco.MjModel | ArmScene | None = None,
+    label: str = "",
+    color: Color | None = None,
+    ideal: Array | None = None,
 ) -> None:
     """Log one run: the plots and, given a model, the moving arm, its target ghost and trail.
 
@@ -168,14 +192,16 @@ def log_trajectory(
         rec.log(
             name,
             rr.SeriesLines(
-                names=[s.name for s in series], colors=[s.color for s in series],
+                names=[s.name for s in series],
+                colors=[s.color for s in series],
                 widths=[s.width for s in series],
             ),
             static=True,
         )
         values = np.column_stack([s.values for s in series]).astype(float)
         rec.send_columns(
-            name, indexes=[times],
+            name,
+            indexes=[times],
             columns=rr.Scalars.columns(scalars=values.ravel()).partition(
                 np.full(traj.n, values.shape[1])
             ),
@@ -225,7 +251,9 @@ def _flatten(values: Any, key: str = "") -> list[tuple[str, Any]]:
 
 
 def log_text(
-    rec: rr.RecordingStream, *, prefix: str = "",
+    rec: rr.RecordingStream,
+    *,
+    prefix: str = "",
     parameters: Mapping[str, Any] | None = None,
     metrics: RunMetrics | Mapping[str, Any] | None = None,
 ) -> None:
@@ -269,7 +297,10 @@ class RunContent:
 
     @classmethod
     def of(
-        cls, traj: Trajectory, *, model: mujoco.MjModel | None = None,
+        cls,
+        traj: Trajectory,
+        *,
+        model: mujoco.MjModel | None = None,
         parameters: Mapping[str, Any] | None = None,
         metrics: RunMetrics | Mapping[str, Any] | None = None,
         ideal: Array | None = None,
@@ -293,9 +324,7 @@ def _stream() -> rr.RecordingStream:
     return rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
 
 
-def _write(
-    path: Path, blueprint: rrb.Blueprint, log: Callable[[rr.RecordingStream], None]
-) -> Path:
+def _write(path: Path, blueprint: rrb.Blueprint, log: Callable[[rr.RecordingStream], None]) -> Path:
     def write(tmp: Path) -> None:
         rec = _stream()
         rec.save(tmp, default_blueprint=blueprint)
@@ -308,7 +337,10 @@ def _write(
 
 
 def write_recording(
-    path: str | Path, traj: Trajectory, *, model: mujoco.MjModel | None = None,
+    path: str | Path,
+    traj: Trajectory,
+    *,
+    model: mujoco.MjModel | None = None,
     parameters: Mapping[str, Any] | None = None,
     metrics: RunMetrics | Mapping[str, Any] | None = None,
     ideal: Array | None = None,
@@ -326,9 +358,7 @@ def write_recording(
     Returns:
         ``path``.
     """
-    content = RunContent.of(
-        traj, model=model, parameters=parameters, metrics=metrics, ideal=ideal
-    )
+    content = RunContent.of(traj, model=model, parameters=parameters, metrics=metrics, ideal=ideal)
     return _write(Path(path), content.blueprint(), content.log)
 
 
@@ -383,7 +413,10 @@ def run_prefix(name: str) -> str:
 
 
 def write_comparison(
-    path: str | Path, runs: Mapping[str, Trajectory], *, model: mujoco.MjModel | None = None,
+    path: str | Path,
+    runs: Mapping[str, Trajectory],
+    *,
+    model: mujoco.MjModel | None = None,
     parameters: Mapping[str, Mapping[str, Any]] | None = None,
     metrics: Mapping[str, RunMetrics | Mapping[str, Any]] | None = None,
     colors: Sequence[Color] = RUN_COLORS,
@@ -415,7 +448,9 @@ def write_comparison(
             color = colors[i % len(colors)]
             log_trajectory(rec, runs[name], prefix=prefix, model=scene, label=name, color=color)
             log_text(
-                rec, prefix=prefix, parameters=(parameters or {}).get(name),
+                rec,
+                prefix=prefix,
+                parameters=(parameters or {}).get(name),
                 metrics=(metrics or {}).get(name),
             )
 

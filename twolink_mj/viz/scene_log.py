@@ -155,6 +155,7 @@ class ArmScene:
                 pos[:, i] += quat_rotate(body.quat, offset)
         return pos, quat
 
+
 def _name(model: mujoco.MjModel, kind: mujoco.mjtObj, i: int, fallback: str) -> str:
     name = mujoco.mj_id2name(model, kind, i) or f"{fallback}{i}"
     return rr.escape_entity_path_part(name)
@@ -175,8 +176,13 @@ def _body_frame(model: mujoco.MjModel, b: int, path: str) -> BodyFrame:
     j = joints[0]
     adr = int(model.jnt_qposadr[j])
     return BodyFrame(
-        path, pos, quat, adr, np.array(model.jnt_axis[j], dtype=float),
-        np.array(model.jnt_pos[j], dtype=float), float(model.qpos0[adr]),
+        path,
+        pos,
+        quat,
+        adr,
+        np.array(model.jnt_axis[j], dtype=float),
+        np.array(model.jnt_pos[j], dtype=float),
+        float(model.qpos0[adr]),
     )
 
 
@@ -201,15 +207,21 @@ def _geom_shape(model: mujoco.MjModel, g: int, body: int) -> GeomShape:
         m = int(model.geom_dataid[g])
         v0, nv = int(model.mesh_vertadr[m]), int(model.mesh_vertnum[m])
         f0, nf = int(model.mesh_faceadr[m]), int(model.mesh_facenum[m])
-        verts = np.asarray(model.mesh_vert[v0:v0 + nv], dtype=float)
-        mesh = (pos + quat_rotate(quat, verts), np.asarray(model.mesh_face[f0:f0 + nf], np.int32))
+        verts = np.asarray(model.mesh_vert[v0 : v0 + nv], dtype=float)
+        mesh = (pos + quat_rotate(quat, verts), np.asarray(model.mesh_face[f0 : f0 + nf], np.int32))
     elif kind not in _ARCHETYPES:
         raise ModelError(
             f"geom {g} has type {kind!r}; the recording draws {sorted([*_ARCHETYPES, 'mesh'])}"
         )
     return GeomShape(
-        body, _name(model, mujoco.mjtObj.mjOBJ_GEOM, g, "geom"), kind, _rgba(model, g),
-        pos, quat, np.array(model.geom_size[g], dtype=float), mesh,
+        body,
+        _name(model, mujoco.mjtObj.mjOBJ_GEOM, g, "geom"),
+        kind,
+        _rgba(model, g),
+        pos,
+        quat,
+        np.array(model.geom_size[g], dtype=float),
+        mesh,
     )
 
 
@@ -243,12 +255,15 @@ def quat_mul(a: Array, b: Array) -> Array:
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     aw, ax, ay, az = np.moveaxis(a, -1, 0)
     bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ], axis=-1)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
 
 
 def quat_rotate(quat: Array, v: Array) -> Array:
@@ -287,21 +302,32 @@ def _archetype(shape: GeomShape, rgba: tuple[int, int, int, int]) -> rr.AsCompon
         )
     if shape.kind == "ellipsoid":
         return rr.Ellipsoids3D(
-            centers=[shape.pos], half_sizes=[shape.size], quaternions=[_xyzw(shape.quat)],
-            colors=[rgba], fill_mode=solid,
+            centers=[shape.pos],
+            half_sizes=[shape.size],
+            quaternions=[_xyzw(shape.quat)],
+            colors=[rgba],
+            fill_mode=solid,
         )
     if shape.kind == "capsule":
         # rerun's capsule runs from its origin along +z; MuJoCo's is centred on the geom.
         half = float(shape.size[1])
         start = shape.pos - quat_rotate(shape.quat, np.array([0.0, 0.0, half]))
         return rr.Capsules3D(
-            lengths=[2 * half], radii=[r], translations=[start],
-            quaternions=[_xyzw(shape.quat)], colors=[rgba], fill_mode=solid,
+            lengths=[2 * half],
+            radii=[r],
+            translations=[start],
+            quaternions=[_xyzw(shape.quat)],
+            colors=[rgba],
+            fill_mode=solid,
         )
     if shape.kind == "cylinder":
         return rr.Cylinders3D(
-            lengths=[2 * float(shape.size[1])], radii=[r], centers=[shape.pos],
-            quaternions=[_xyzw(shape.quat)], colors=[rgba], fill_mode=solid,
+            lengths=[2 * float(shape.size[1])],
+            radii=[r],
+            centers=[shape.pos],
+            quaternions=[_xyzw(shape.quat)],
+            colors=[rgba],
+            fill_mode=solid,
         )
     if shape.kind in ("box", "plane"):
         # A plane of size 0 is infinite in MuJoCo; draw 5 m of it.
@@ -309,8 +335,11 @@ def _archetype(shape: GeomShape, rgba: tuple[int, int, int, int]) -> rr.AsCompon
         if shape.kind == "plane":
             extent = np.array([extent[0] or 5.0, extent[1] or 5.0, 1e-3])
         return rr.Boxes3D(
-            centers=[shape.pos], half_sizes=[extent], quaternions=[_xyzw(shape.quat)],
-            colors=[rgba], fill_mode=solid,
+            centers=[shape.pos],
+            half_sizes=[extent],
+            quaternions=[_xyzw(shape.quat)],
+            colors=[rgba],
+            fill_mode=solid,
         )
     assert shape.mesh is not None
     verts, faces = shape.mesh
@@ -326,8 +355,12 @@ def _geom_path(scene: ArmScene, root: str, shape: GeomShape) -> str:
 
 
 def log_geoms(
-    rec: rr.RecordingStream, scene: ArmScene, root: str, *,
-    tint: tuple[int, int, int, int] | None = None, moving_only: bool = False,
+    rec: rr.RecordingStream,
+    scene: ArmScene,
+    root: str,
+    *,
+    tint: tuple[int, int, int, int] | None = None,
+    moving_only: bool = False,
 ) -> None:
     """Log every geom of the scene as static shapes under ``root``.
 
@@ -370,13 +403,18 @@ def log_body_motion(
     times = time_column(np.asarray(t)[keep])
     for i, body in enumerate(scene.bodies):
         rec.send_columns(
-            f"{root}/{body.path}", indexes=[times],
+            f"{root}/{body.path}",
+            indexes=[times],
             columns=rr.Transform3D.columns(translation=pos32[:, i], quaternion=quat32[:, i]),
         )
 
 
 def log_trail(
-    rec: rr.RecordingStream, path: str, times: rr.TimeColumn, points: Array, *,
+    rec: rr.RecordingStream,
+    path: str,
+    times: rr.TimeColumn,
+    points: Array,
+    *,
     color: tuple[int, int, int, int] = TRAIL_COLOR,
 ) -> None:
     """Log a trail as one point per row.
@@ -394,6 +432,7 @@ def log_trail(
     """
     rec.log(path, rr.Points3D.from_fields(colors=[color], radii=[TRAIL_RADIUS]), static=True)
     rec.send_columns(
-        path, indexes=[times],
+        path,
+        indexes=[times],
         columns=rr.Points3D.columns(positions=np.asarray(points, dtype=np.float32)),
     )

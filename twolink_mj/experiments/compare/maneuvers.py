@@ -65,7 +65,10 @@ def maneuvers_from(tables: Mapping[str, Any], *, source: str) -> dict[str, Maneu
             )
         try:
             out[name] = Maneuver(
-                name, tuple(table["q0"]), tuple(table["q_target"]), str(table.get("description", ""))
+                name,
+                tuple(table["q0"]),
+                tuple(table["q_target"]),
+                str(table.get("description", "")),
             )
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{source}: maneuver {name!r}: {exc}") from exc

@@ -1,6 +1,5 @@
 """The comparison's recording: every run under ``runs/<maneuver>/tau_<limit>/<controller>/``."""
 
-
 from __future__ import annotations
 
 from collections.abc import Sequence

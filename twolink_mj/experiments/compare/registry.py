@@ -12,8 +12,6 @@ Controllers (``CONTROLLERS``):
 * ``nmpc_sqp``: the same problem solved by CasADi's SQP method with qrqp.
 """
 
-
-
 from __future__ import annotations
 
 import dataclasses
@@ -41,7 +39,6 @@ DEFAULT_MPC = MPCSpec(
 )
 DEFAULT_LIMITS: tuple[float | None, ...] = (50.0, 100.0, 200.0, None)
 DEFAULT_DURATION = 4.0
-
 
 
 @dataclasses.dataclass(frozen=True)

@@ -7,7 +7,6 @@ compute time and solver status (``control_record()``); this module reads those l
 each run.
 """
 
-
 from __future__ import annotations
 
 import dataclasses

@@ -78,8 +78,10 @@ def _esc(cell: str) -> str:
 def _table(header: Sequence[str], rows: Iterable[Sequence[str]], align: str = "") -> list[str]:
     """A markdown table; ``align`` gives 'l' or 'r' per column (default: first l, rest r)."""
     align = align or "l" + "r" * (len(header) - 1)
-    out = ["| " + " | ".join(_esc(h) for h in header) + " |",
-           "|" + "|".join("---" if a == "l" else "---:" for a in align) + "|"]
+    out = [
+        "| " + " | ".join(_esc(h) for h in header) + " |",
+        "|" + "|".join("---" if a == "l" else "---:" for a in align) + "|",
+    ]
     out += ["| " + " | ".join(_esc(c) for c in r) + " |" for r in rows]
     return out + [""]
 
@@ -119,15 +121,32 @@ def _section_horizon(f: Findings) -> list[str]:
         "",
     ]
     rows = [
-        [f"{w0:g}", f"{hz.h[i]:.5f}", f"{hz.h_printed[i]:g}",
-         f"{truncated(hz.h[i], 2):g} {_mark(hz.h_cut_matches[i])}",
-         f"{round(hz.h[i], 2):g} {_mark(hz.h_rounded_matches[i])}",
-         f"{hz.rho[i]:g}", f"{pub[i].rho:.3g}", f"{hz.k1[i]:.4f}", f"{hz.k2[i]:.4f}"]
+        [
+            f"{w0:g}",
+            f"{hz.h[i]:.5f}",
+            f"{hz.h_printed[i]:g}",
+            f"{truncated(hz.h[i], 2):g} {_mark(hz.h_cut_matches[i])}",
+            f"{round(hz.h[i], 2):g} {_mark(hz.h_rounded_matches[i])}",
+            f"{hz.rho[i]:g}",
+            f"{pub[i].rho:.3g}",
+            f"{hz.k1[i]:.4f}",
+            f"{hz.k2[i]:.4f}",
+        ]
         for i, w0 in enumerate(hz.w0s)
     ]
     out += _table(
-        ["w0 [rad/s]", "h = √2/w0 [s]", "h printed", "h cut to 2 decimals",
-         "h rounded to 2 decimals", "ρ (design)", "ρ printed", "k1 [1/s²]", "k2 [1/s]"], rows,
+        [
+            "w0 [rad/s]",
+            "h = √2/w0 [s]",
+            "h printed",
+            "h cut to 2 decimals",
+            "h rounded to 2 decimals",
+            "ρ (design)",
+            "ρ printed",
+            "k1 [1/s²]",
+            "k2 [1/s]",
+        ],
+        rows,
     )
     out += [
         f"The printed h are cut, not rounded: cutting reproduces {sum(hz.h_cut_matches)} of "
@@ -147,15 +166,18 @@ def _section_horizon(f: Findings) -> list[str]:
         "significant digits, as the table prints, is the printed value):",
         "",
     ]
-    rows = [[c.name] + [f"{r:.4g} {_mark(m)}" for r, m in zip(c.rho, c.matches, strict=True)]
-            for c in hz.candidates]
+    rows = [
+        [c.name] + [f"{r:.4g} {_mark(m)}" for r, m in zip(c.rho, c.matches, strict=True)]
+        for c in hz.candidates
+    ]
     rows.append(["**printed**"] + [f"**{p.rho:.3g}**" for p in pub])
     out += _table(["h found by"] + [f"ρ at w0 = {w0:g}" for w0 in hz.w0s], rows)
     full = [c.name for c in hz.candidates if all(c.matches)]
     out += [
         f"- {c.name}: reproduces w0 = "
         f"{_w0s(w for w, m in zip(hz.w0s, c.matches, strict=True) if m)}."
-        for c in hz.candidates if any(c.matches)
+        for c in hz.candidates
+        if any(c.matches)
     ] + [""]
     if full:
         out.append(f"**Reproduced** by: {'; '.join(full)}.")
@@ -204,7 +226,8 @@ def _section_gravity(f: Findings) -> list[str]:
         for i, w0 in enumerate(w0s)
     ]
     out += _table(
-        ["w0 [rad/s]", "min τ1 printed [N·m]"] + [f"τ1(0), g = {x.gravity:g}" for x in f.fits]
+        ["w0 [rad/s]", "min τ1 printed [N·m]"]
+        + [f"τ1(0), g = {x.gravity:g}" for x in f.fits]
         + [f"τ1(0), g = {f.fitting_gravity:g}, h to 4 decimals (✓: cut to 2 decimals = printed)"],
         rows,
     )
@@ -222,10 +245,21 @@ def _section_gravity(f: Findings) -> list[str]:
         "",
     ]
     out += _table(
-        ["g [m/s²]", f"cells within tolerance (of {n})", "RMS relative difference, τ1 cells",
-         "RMS relative difference, τ2 cells"],
-        [[f"{x.gravity:g}", f"{x.n_within}", f"{100 * x.rms_relative(1):.2f} %",
-          f"{100 * x.rms_relative(2):.2f} %"] for x in f.fits],
+        [
+            "g [m/s²]",
+            f"cells within tolerance (of {n})",
+            "RMS relative difference, τ1 cells",
+            "RMS relative difference, τ2 cells",
+        ],
+        [
+            [
+                f"{x.gravity:g}",
+                f"{x.n_within}",
+                f"{100 * x.rms_relative(1):.2f} %",
+                f"{100 * x.rms_relative(2):.2f} %",
+            ]
+            for x in f.fits
+        ],
     )
     if fit.misses:
         out += _gravity_misses(f)
@@ -234,23 +268,33 @@ def _section_gravity(f: Findings) -> list[str]:
 
 def _h4_k1_shift(f: Findings) -> float:
     """Largest relative change of k1 = 2/h² when h is rounded to four decimals."""
-    return max(abs(2 / round(h, 4) ** 2 - k1) / k1 for h, k1 in zip(f.horizon.h, f.horizon.k1,
-                                                                    strict=True))
+    return max(
+        abs(2 / round(h, 4) ** 2 - k1) / k1 for h, k1 in zip(f.horizon.h, f.horizon.k1, strict=True)
+    )
 
 
 def _gravity_misses(f: Findings) -> list[str]:
     fit, ie = f.fit, f.interior
     digital = {(c.key, c.w0): c for c in f.digital_fit.cells}
     tau2_same = all(
-        a.ours == b.ours for x in f.fits for a, b in zip(x.cells, f.fits[0].cells, strict=True)
+        a.ours == b.ours
+        for x in f.fits
+        for a, b in zip(x.cells, f.fits[0].cells, strict=True)
         if a.key.startswith("tau2")
     )
     worst = max(abs(c.relative) for c in fit.misses)
     out = [f"**Cells that miss under g = {fit.gravity:g}**, by how much, and what was tried:", ""]
     out += _table(
         ["cell", "printed [N·m]", "ours [N·m]", "ours − printed"],
-        [[_cell_name(c), f"{c.published:.2f}", f"{c.ours:.2f}",
-          f"{c.difference:+.2f} N·m ({100 * c.relative:+.2f} %)"] for c in fit.misses],
+        [
+            [
+                _cell_name(c),
+                f"{c.published:.2f}",
+                f"{c.ours:.2f}",
+                f"{c.difference:+.2f} N·m ({100 * c.relative:+.2f} %)",
+            ]
+            for c in fit.misses
+        ],
     )
     out += [
         "- g: on this maneuver θ1 + θ2 = 0 throughout, so the tip link stays vertical, G2 = 0, "
@@ -272,12 +316,19 @@ def _gravity_misses(f: Findings) -> list[str]:
         "",
     ]
     out += _table(
-        ["w0 [rad/s]", "ours min τ2/w0²", "ours max τ2/w0²", "printed min τ2/w0²",
-         "printed max τ2/w0²"],
-        [[f"{w0:g}", f"{a[0]:.4f}", f"{a[1]:.4f}", f"{b[0]:.4f}", f"{b[1]:.4f}"]
-         for w0, a, b in zip(
-             f.estimate.w0s, ie.tau2_normalized, ie.tau2_normalized_printed, strict=True
-         )],
+        [
+            "w0 [rad/s]",
+            "ours min τ2/w0²",
+            "ours max τ2/w0²",
+            "printed min τ2/w0²",
+            "printed max τ2/w0²",
+        ],
+        [
+            [f"{w0:g}", f"{a[0]:.4f}", f"{a[1]:.4f}", f"{b[0]:.4f}", f"{b[1]:.4f}"]
+            for w0, a, b in zip(
+                f.estimate.w0s, ie.tau2_normalized, ie.tau2_normalized_printed, strict=True
+            )
+        ],
     )
     out += [
         f"So the misses (at most {100 * worst:.2f} %) look like how the paper read its peaks, "
@@ -291,10 +342,14 @@ def _section_overshoot(f: Findings) -> list[str]:
     frac = ideal_overshoot_fraction()
     r0 = f.overshoot[0]
     step = r0.rad[0] / (r0.pct_step[0] / 100)
-    worst = max(abs(PAPER_OVERSHOOT_SCALE * r.rad[j] - r.printed[j])
-                for r in f.overshoot for j in range(2))
-    worst_digital = max(abs(PAPER_OVERSHOOT_SCALE * r.digital_rad[j] - r.printed[j])
-                        for r in f.overshoot for j in range(2))
+    worst = max(
+        abs(PAPER_OVERSHOOT_SCALE * r.rad[j] - r.printed[j]) for r in f.overshoot for j in range(2)
+    )
+    worst_digital = max(
+        abs(PAPER_OVERSHOOT_SCALE * r.digital_rad[j] - r.printed[j])
+        for r in f.overshoot
+        for j in range(2)
+    )
     out = [
         "## 3. What the overshoot column measures",
         "",
@@ -306,14 +361,31 @@ def _section_overshoot(f: Findings) -> list[str]:
         "",
     ]
     rows = [
-        [f"{r.w0:g}", f"θ{j + 1}", f"{r.printed[j]:.2f}", f"{r.rad[j]:.5f}",
-         f"{PAPER_OVERSHOOT_SCALE * r.rad[j]:.3f}", f"{r.pct_step[j]:.3f}",
-         f"{r.pct_final[j]:.3f}", f"{PAPER_OVERSHOOT_SCALE * r.digital_rad[j]:.3f}"]
-        for r in f.overshoot for j in range(2)
+        [
+            f"{r.w0:g}",
+            f"θ{j + 1}",
+            f"{r.printed[j]:.2f}",
+            f"{r.rad[j]:.5f}",
+            f"{PAPER_OVERSHOOT_SCALE * r.rad[j]:.3f}",
+            f"{r.pct_step[j]:.3f}",
+            f"{r.pct_final[j]:.3f}",
+            f"{PAPER_OVERSHOOT_SCALE * r.digital_rad[j]:.3f}",
+        ]
+        for r in f.overshoot
+        for j in range(2)
     ]
     out += _table(
-        ["w0 [rad/s]", "joint", "printed", "ours [rad]", "ours, 100 × rad", "ours, % of step",
-         "ours, % of final", "τ held 1 ms, 100 × rad"], rows,
+        [
+            "w0 [rad/s]",
+            "joint",
+            "printed",
+            "ours [rad]",
+            "ours, 100 × rad",
+            "ours, % of step",
+            "ours, % of final",
+            "τ held 1 ms, 100 × rad",
+        ],
+        rows,
     )
     out += [
         f"Largest |100 × rad − printed|: {worst:.3f} (tolerance {OVERSHOOT_ATOL:g}). With τ held "
@@ -351,13 +423,18 @@ def _section_settling(f: Findings) -> list[str]:
     rows = [["**printed**", ""] + [f"**{f.published.row(w).settle1:.2f}**" for w in w0s] + ["", ""]]
     for c in cands:
         cells = [
-            _t(a) if (not math.isfinite(a) and not math.isfinite(b)) or abs(a - b) < 5e-4
-            else f"{_t(a)} / {_t(b)}" for a, b in c.times
+            _t(a)
+            if (not math.isfinite(a) and not math.isfinite(b)) or abs(a - b) < 5e-4
+            else f"{_t(a)} / {_t(b)}"
+            for a, b in c.times
         ]
         worst = "∞" if not math.isfinite(c.worst) else f"{c.worst:.3f}"
         rows.append([c.band, c.run] + cells + [worst, _mark(c.reproduces)])
-    out += _table(["band", "run"] + [f"w0 = {w:g}" for w in w0s] + ["worst |Δ| [s]", "reproduces"],
-                  rows, align="ll" + "r" * (len(w0s) + 2))
+    out += _table(
+        ["band", "run"] + [f"w0 = {w:g}" for w in w0s] + ["worst |Δ| [s]", "reproduces"],
+        rows,
+        align="ll" + "r" * (len(w0s) + 2),
+    )
     out += _horizon_sampling(f)
     return out
 
@@ -368,8 +445,12 @@ def _horizon_sampling(f: Findings) -> list[str]:
     for run in f.horizon_sampled:
         d, traj = run.design, run.result.trajectory
         period = traj.timestep * traj.control_every
-        a = np.array([[1 - 0.5 * d.k1 * period**2, period - 0.5 * d.k2 * period**2],
-                      [-d.k1 * period, 1 - d.k2 * period]])
+        a = np.array(
+            [
+                [1 - 0.5 * d.k1 * period**2, period - 0.5 * d.k2 * period**2],
+                [-d.k1 * period, 1 - d.k2 * period],
+            ]
+        )
         eig = np.sort(np.abs(np.linalg.eigvals(a)))
         tail = traj.t >= traj.t[-1] - period
         late = float(np.max(np.abs(traj.q_target[tail, 0] - traj.q[tail, 0])))
@@ -384,8 +465,13 @@ def _horizon_sampling(f: Findings) -> list[str]:
         "",
     ]
     return out + _table(
-        ["w0 [rad/s]", "period [s]", "|eigenvalues| at the instants",
-         "max |θ1d − θ1| over the last period [rad]"], rows,
+        [
+            "w0 [rad/s]",
+            "period [s]",
+            "|eigenvalues| at the instants",
+            "max |θ1d − θ1| over the last period [rad]",
+        ],
+        rows,
     )
 
 
@@ -396,9 +482,15 @@ def _section_coriolis(f: Findings) -> list[str]:
         return f"{x[0]:.2e}, {x[1]:.2e}"
 
     rows = [
-        [label, f"({a.q0[0]:.4g}, {a.q0[1]:.4g}) → ({a.qd[0]:.4g}, {a.qd[1]:.4g})",
-         f"{a.symmetry:.2e}", pair(a.departure), pair(a.tracking_printed),
-         pair(a.tracking_derived), pair(a.torque_departure)]
+        [
+            label,
+            f"({a.q0[0]:.4g}, {a.q0[1]:.4g}) → ({a.qd[0]:.4g}, {a.qd[1]:.4g})",
+            f"{a.symmetry:.2e}",
+            pair(a.departure),
+            pair(a.tracking_printed),
+            pair(a.tracking_derived),
+            pair(a.torque_departure),
+        ]
         for label, a in (("paper's", paper), ("asymmetric", asym))
     ]
     out = [
@@ -417,9 +509,16 @@ def _section_coriolis(f: Findings) -> list[str]:
         "",
     ]
     return out + _table(
-        ["maneuver", "θ0 → θd [rad]", "max |θ̇1 + θ̇2| [rad/s]", "max |θ_printed − θ_derived| [rad]",
-         "tracking error, printed C [rad]", "tracking error, derived C [rad]",
-         "max |τ_printed − τ_derived| [N·m]"], rows,
+        [
+            "maneuver",
+            "θ0 → θd [rad]",
+            "max |θ̇1 + θ̇2| [rad/s]",
+            "max |θ_printed − θ_derived| [rad]",
+            "tracking error, printed C [rad]",
+            "tracking error, derived C [rad]",
+            "max |τ_printed − τ_derived| [N·m]",
+        ],
+        rows,
     )
 
 
@@ -441,18 +540,28 @@ def errata_markdown(f: Findings) -> str:
         "nothing; h is printed cut, not rounded.",
         f"- The table implies g = {f.fitting_gravity:g} m/s² (from min τ1: g = "
         f"{f.estimate.mean:.2f}); {fit.n_within} of {len(fit.cells)} torque cells match "
-        + (f"and {len(fit.misses)} miss by at most "
-           f"{max(abs(c.relative) for c in fit.misses) * 100:.2f} %." if fit.misses else "."),
+        + (
+            f"and {len(fit.misses)} miss by at most "
+            f"{max(abs(c.relative) for c in fit.misses) * 100:.2f} %."
+            if fit.misses
+            else "."
+        ),
         "- The overshoot column is 100 × the overshoot in rad, not a percentage.",
-        ("- The settling column is reproduced by " + settles[0].band + "."
-         if settles else "- No settling-time definition tried reproduces the settling column."),
+        (
+            "- The settling column is reproduced by " + settles[0].band + "."
+            if settles
+            else "- No settling-time definition tried reproduces the settling column."
+        ),
         "- The printed Coriolis vector is wrong but exact on the paper's maneuver; it shows on "
         f"a maneuver without θ̇2 = −θ̇1 ({max(f.coriolis[1].tracking_printed):.1e} rad).",
         "",
     ]
     body = (
-        _section_horizon(f) + _section_gravity(f) + _section_overshoot(f)
-        + _section_settling(f) + _section_coriolis(f)
+        _section_horizon(f)
+        + _section_gravity(f)
+        + _section_overshoot(f)
+        + _section_settling(f)
+        + _section_coriolis(f)
     )
     tail = [
         "## Not checked here",

@@ -46,8 +46,10 @@ class Series:
 
     def __post_init__(self) -> None:
         if self.x.shape != self.y.shape or self.x.ndim != 1:
-            raise ValueError(f"series {self.label!r}: x {self.x.shape} and y {self.y.shape} "
-                             "must be equal 1-D shapes")
+            raise ValueError(
+                f"series {self.label!r}: x {self.x.shape} and y {self.y.shape} "
+                "must be equal 1-D shapes"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,33 +98,63 @@ def figure_data(traj: Trajectory) -> tuple[FigureData, ...]:
     end_x, end_y = _arm(traj.elbow[last], traj.tip[last])
     err = qd - q
     fig4 = FigureData(
-        "fig4", "Fig. 4. The end effector reaches its objective point",
-        "position along X [m]", "position along Y [m]",
+        "fig4",
+        "Fig. 4. The end effector reaches its objective point",
+        "position along X [m]",
+        "position along Y [m]",
         (
             Series("end-effector path", tip[:, 0], tip[:, 1], "-"),
             Series("arm at t = 0", start_x, start_y, "o--"),
             Series(f"arm at t = {t[-1]:g} s", end_x, end_y, "o-"),
             Series("base", np.array([0.0]), np.array([0.0]), "ks"),
         ),
-        xlim=WORKSPACE, ylim=WORKSPACE, equal_aspect=True,
+        xlim=WORKSPACE,
+        ylim=WORKSPACE,
+        equal_aspect=True,
     )
     time = "time [s]"
     return (
         fig4,
-        FigureData("fig5", "Fig. 5. Real and desired orientation of link 1", time,
-                   "θ1 and θ1d [rad]",
-                   (Series("θ1", t, q[:, 0]), Series("θ1d", t, qd[:, 0], "--")), TIME_SPAN),
-        FigureData("fig6", "Fig. 6. Real and desired orientation of link 2", time,
-                   "θ2 and θ2d [rad]",
-                   (Series("θ2", t, q[:, 1]), Series("θ2d", t, qd[:, 1], "--")), TIME_SPAN),
-        FigureData("fig7", "Fig. 7. Synthetic controls", time, "v1 and v2 [rad/s²]",
-                   (Series("v1", t, traj.v[keep, 0]), Series("v2", t, traj.v[keep, 1], "--")),
-                   TIME_SPAN),
-        FigureData("fig8", "Fig. 8. Torques", time, "τ1 and τ2 [N·m]",
-                   (Series("τ1", t, traj.tau[keep, 0]), Series("τ2", t, traj.tau[keep, 1], "--")),
-                   TIME_SPAN),
-        FigureData("fig9", "Fig. 9. Errors in the joint angles", time, "e1 and e2 [rad]",
-                   (Series("e1", t, err[:, 0]), Series("e2", t, err[:, 1], "--")), TIME_SPAN),
+        FigureData(
+            "fig5",
+            "Fig. 5. Real and desired orientation of link 1",
+            time,
+            "θ1 and θ1d [rad]",
+            (Series("θ1", t, q[:, 0]), Series("θ1d", t, qd[:, 0], "--")),
+            TIME_SPAN,
+        ),
+        FigureData(
+            "fig6",
+            "Fig. 6. Real and desired orientation of link 2",
+            time,
+            "θ2 and θ2d [rad]",
+            (Series("θ2", t, q[:, 1]), Series("θ2d", t, qd[:, 1], "--")),
+            TIME_SPAN,
+        ),
+        FigureData(
+            "fig7",
+            "Fig. 7. Synthetic controls",
+            time,
+            "v1 and v2 [rad/s²]",
+            (Series("v1", t, traj.v[keep, 0]), Series("v2", t, traj.v[keep, 1], "--")),
+            TIME_SPAN,
+        ),
+        FigureData(
+            "fig8",
+            "Fig. 8. Torques",
+            time,
+            "τ1 and τ2 [N·m]",
+            (Series("τ1", t, traj.tau[keep, 0]), Series("τ2", t, traj.tau[keep, 1], "--")),
+            TIME_SPAN,
+        ),
+        FigureData(
+            "fig9",
+            "Fig. 9. Errors in the joint angles",
+            time,
+            "e1 and e2 [rad]",
+            (Series("e1", t, err[:, 0]), Series("e2", t, err[:, 1], "--")),
+            TIME_SPAN,
+        ),
     )
 
 

@@ -61,12 +61,14 @@ def overshoot_readings(
         steps = [abs(cfg.q_target[j] - cfg.q0[j]) for j in range(2)]
         finals = [abs(cfg.q_target[j]) for j in range(2)]
         pub = published.row(run.w0)
-        out.append(OvershootReading(
-            w0=run.w0,
-            printed=(pub.overshoot1, pub.overshoot2),
-            rad=rad,
-            pct_step=(100 * rad[0] / steps[0], 100 * rad[1] / steps[1]),
-            pct_final=(100 * rad[0] / finals[0], 100 * rad[1] / finals[1]),
-            digital_rad=_overshoots(dig),
-        ))
+        out.append(
+            OvershootReading(
+                w0=run.w0,
+                printed=(pub.overshoot1, pub.overshoot2),
+                rad=rad,
+                pct_step=(100 * rad[0] / steps[0], 100 * rad[1] / steps[1]),
+                pct_final=(100 * rad[0] / finals[0], 100 * rad[1] / finals[1]),
+                digital_rad=_overshoots(dig),
+            )
+        )
     return tuple(out)

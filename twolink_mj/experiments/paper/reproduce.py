@@ -92,9 +92,9 @@ def _write_text(path: Path, text: str) -> Path:
     return atomic_write(path, write)
 
 
-def study(log: Callable[[str], None] = lambda _: None) -> tuple[
-    PublishedTable, dict[float, tuple[DesignRun, ...]], Findings
-]:
+def study(
+    log: Callable[[str], None] = lambda _: None,
+) -> tuple[PublishedTable, dict[float, tuple[DesignRun, ...]], Findings]:
     """Run the designs under every g and every study of the errata; writes nothing."""
     published = load_published()
     runs = {}
@@ -147,16 +147,27 @@ def reproduce(out: Path, *, log: Callable[[str], None] = lambda _: None) -> Repr
     fig_data = figures.figure_data(chosen.result.trajectory)
     files += [figures.save(d, out) for d in fig_data]
     res = chosen.result
-    files.append(write_recording(
-        out / RECORDING, res.trajectory, model=res.model, parameters=res.config.as_dict(),
-        metrics=res.metrics, ideal=res.q_linear,
-    ))
+    files.append(
+        write_recording(
+            out / RECORDING,
+            res.trajectory,
+            model=res.model,
+            parameters=res.config.as_dict(),
+            metrics=res.metrics,
+            ideal=res.q_linear,
+        )
+    )
     files += _write_chosen_run(out / CHOSEN_DIR, chosen)
     elapsed = time.perf_counter() - start
     info = manifest(
-        {"w0s_rad_s": list(PAPER_W0S), "gravities_m_s2": list(GRAVITIES),
-         "fitting_gravity_m_s2": g, "chosen_w0_rad_s": CHOSEN_W0},
-        wall_time_s=round(elapsed, 3), files=[str(p.relative_to(out)) for p in files],
+        {
+            "w0s_rad_s": list(PAPER_W0S),
+            "gravities_m_s2": list(GRAVITIES),
+            "fitting_gravity_m_s2": g,
+            "chosen_w0_rad_s": CHOSEN_W0,
+        },
+        wall_time_s=round(elapsed, 3),
+        files=[str(p.relative_to(out)) for p in files],
     )
     files.append(write_json(out / MANIFEST, info))
     return Reproduction(

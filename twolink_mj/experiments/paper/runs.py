@@ -32,7 +32,9 @@ def run_duration(w0: float) -> float:
 def paper_config(w0: float, gravity: float, **overrides: object) -> RunConfig:
     """The run of design ``w0`` [rad/s] under ``gravity`` [m/s^2] on the paper's maneuver."""
     fields: dict[str, object] = {
-        "joints": paper_joints(w0), "gravity": gravity, "duration": run_duration(w0),
+        "joints": paper_joints(w0),
+        "gravity": gravity,
+        "duration": run_duration(w0),
         "hold": PAPER_HOLD,
     }
     fields.update(overrides)

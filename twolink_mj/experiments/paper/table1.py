@@ -174,10 +174,17 @@ def row_from_run(design: JointDesign, traj: Trajectory) -> Table1Row:
     tau = traj.tau
     w0 = design.w0 if design.w0 is not None else design.natural_frequency
     return Table1Row(
-        w0=float(w0), h=design.h, rho=design.rho,
-        tau1_min=float(tau[:, 0].min()), tau1_max=float(tau[:, 0].max()),
-        tau2_min=float(tau[:, 1].min()), tau2_max=float(tau[:, 1].max()),
-        settle1=settle[0], settle2=settle[1], overshoot1=over[0], overshoot2=over[1],
+        w0=float(w0),
+        h=design.h,
+        rho=design.rho,
+        tau1_min=float(tau[:, 0].min()),
+        tau1_max=float(tau[:, 0].max()),
+        tau2_min=float(tau[:, 1].min()),
+        tau2_max=float(tau[:, 1].max()),
+        settle1=settle[0],
+        settle2=settle[1],
+        overshoot1=over[0],
+        overshoot2=over[1],
     )
 
 
@@ -314,13 +321,17 @@ def markdown(
     ]
     for key in FIELDS[1:]:
         label, unit, _ = LABELS[key]
-        out.append(f"| {label} [{unit}] | " + " | ".join(_fmt(key, r.value(key)) for r in ours)
-                   + " |")
+        out.append(
+            f"| {label} [{unit}] | " + " | ".join(_fmt(key, r.value(key)) for r in ours) + " |"
+        )
     out += ["", "## As printed", "", header, rule]
     for key in FIELDS[1:]:
         label, unit = PRINTED_LABELS.get(key, LABELS[key][:2])
-        out.append(f"| {label} [{unit}] | "
-                   + " | ".join(_published_fmt(key, r.value(key)) for r in published.rows) + " |")
+        out.append(
+            f"| {label} [{unit}] | "
+            + " | ".join(_published_fmt(key, r.value(key)) for r in published.rows)
+            + " |"
+        )
     out += [
         "",
         "## Beside the printed table",
@@ -331,12 +342,15 @@ def markdown(
         f"overshoots within {OVERSHOOT_ATOL:g}. ρ is 0 by design (errata.md, §1).",
         "",
         "| quantity | w0 [rad/s] | printed | "
-        + " | ".join(f"ours, g = {g:g} | Δ" for g in gs) + " |",
+        + " | ".join(f"ours, g = {g:g} | Δ" for g in gs)
+        + " |",
         "|---|---:|---:|" + "---:|---|" * len(gs),
     ]
     cells = {g: compare(published, rows[g], g) for g in gs}
-    order = sorted(range(len(cells[gs[0]])),
-                   key=lambda i: (FIELDS.index(cells[gs[0]][i].key), cells[gs[0]][i].w0))
+    order = sorted(
+        range(len(cells[gs[0]])),
+        key=lambda i: (FIELDS.index(cells[gs[0]][i].key), cells[gs[0]][i].w0),
+    )
     for i in order:
         first = cells[gs[0]][i]
         label, unit, _ = LABELS[first.key]
@@ -353,9 +367,11 @@ def markdown(
         header,
         rule,
         "| settling, ±5 % of the step [s] | "
-        + " | ".join(_joint_pair(*t[0], ".3f") for t in textbook) + " |",
+        + " | ".join(_joint_pair(*t[0], ".3f") for t in textbook)
+        + " |",
         "| overshoot, % of the step | "
-        + " | ".join(_joint_pair(*t[1], ".3f") for t in textbook) + " |",
+        + " | ".join(_joint_pair(*t[1], ".3f") for t in textbook)
+        + " |",
         "",
     ]
     return "\n".join(out)
@@ -365,16 +381,33 @@ def csv_text(published: PublishedTable, rows: Mapping[float, Sequence[Table1Row]
     """``table1.csv``: one line per (quantity, w0, g) with ours, printed, difference, verdict."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow([
-        "quantity", "unit", "w0_rad_s", "g_m_s2", "published", "ours", "difference",
-        "relative_difference_pct", "within_tolerance",
-    ])
+    w.writerow(
+        [
+            "quantity",
+            "unit",
+            "w0_rad_s",
+            "g_m_s2",
+            "published",
+            "ours",
+            "difference",
+            "relative_difference_pct",
+            "within_tolerance",
+        ]
+    )
     for g in sorted(rows):
         for c in compare(published, rows[g], g):
             rel = "" if not math.isfinite(c.relative) else f"{100 * c.relative:.4f}"
-            w.writerow([
-                c.key, LABELS[c.key][1], f"{c.w0:g}", f"{g:g}", repr(c.published),
-                repr(c.ours), repr(c.difference), rel,
-                "" if c.within is None else str(c.within).lower(),
-            ])
+            w.writerow(
+                [
+                    c.key,
+                    LABELS[c.key][1],
+                    f"{c.w0:g}",
+                    f"{g:g}",
+                    repr(c.published),
+                    repr(c.ours),
+                    repr(c.difference),
+                    rel,
+                    "" if c.within is None else str(c.within).lower(),
+                ]
+            )
     return buf.getvalue()

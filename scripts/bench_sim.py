@@ -11,13 +11,13 @@ exactly at q = 0, whose arithmetic is all on zeros.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import mujoco
 
 from twolink_mj.runs.config import RunConfig
-from twolink_mj.sim.closed_loop import Hold, simulate
-from twolink_mj.sim.trajectory import InitialState
+from twolink_mj.sim.closed_loop import Hold
 
 
 def bare_loop(model: mujoco.MjModel, config: RunConfig, n_steps: int) -> float:
@@ -33,17 +33,9 @@ def bare_loop(model: mujoco.MjModel, config: RunConfig, n_steps: int) -> float:
 
 def closed_loop(model: mujoco.MjModel, config: RunConfig, hold: Hold) -> float:
     """simulate(): controller, physics, per-step recording and the assembled Trajectory."""
-    controller = config.controller(model)
+    run = dataclasses.replace(config, hold=hold)
     start = time.perf_counter()
-    simulate(
-        model,
-        controller,
-        InitialState(config.q0),
-        duration=config.duration,
-        target=config.q_target,
-        hold=hold,
-        linearizing_torque=controller.linearizing_torque,
-    )
+    run.simulate(model)
     return time.perf_counter() - start
 
 

@@ -14,10 +14,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _lint(cwd: Path) -> subprocess.CompletedProcess[str]:
+def _lint(cwd: Path, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     exe = Path(sys.executable).with_name("lint-imports")
     return subprocess.run(
-        [str(exe)], cwd=cwd, capture_output=True, text=True, timeout=120, check=False
+        [str(exe)], cwd=cwd, capture_output=True, text=True, timeout=120, check=False, env=env
     )
 
 
@@ -33,11 +33,6 @@ def test_an_upward_import_breaks_the_contract(tmp_path):
     shutil.copy(ROOT / "pyproject.toml", copy / "pyproject.toml")
     dynamics = copy / "twolink_mj" / "plant" / "dynamics.py"
     dynamics.write_text(dynamics.read_text() + "\nfrom twolink_mj.sim import metrics  # noqa\n")
-    env_path = str(copy)
-    result = subprocess.run(
-        [str(Path(sys.executable).with_name("lint-imports"))],
-        cwd=copy, capture_output=True, text=True, timeout=120, check=False,
-        env={"PYTHONPATH": env_path, "PATH": "/usr/bin:/bin"},
-    )  # fmt: skip
+    result = _lint(copy, env={"PYTHONPATH": str(copy), "PATH": "/usr/bin:/bin"})
     assert result.returncode != 0
     assert "twolink_mj.plant.dynamics -> twolink_mj.sim.metrics" in result.stdout

@@ -80,7 +80,3 @@ class FeedbackLinearizedMPC:
 
     def reset(self, t0: float, q: tuple[float, float], qdot: tuple[float, float]) -> None:
         """Nothing to reset: the law is static."""
-
-    def synthetic(self, q1: float, q2: float, w1: float, w2: float) -> tuple[float, float]:
-        """Eq. 15 on each joint: v [rad/s^2] for angles [rad] and rates [rad/s]."""
-        return self.control(0.0, q1, q2, w1, w2)[2:]

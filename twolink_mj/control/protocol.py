@@ -3,7 +3,7 @@
 A controller is any object with two methods::
 
     reset(t0, q, qdot)                 # once, before the first control call of a run
-    control(t, q1, q2, qd1, qd2)       # once per control instant
+    control(t, q1, q2, w1, w2)         # once per control instant (w = q̇)
 
 ``control`` gets the time t [s] and the *measured* state on plain floats (angles [rad], rates
 [rad/s]) and returns the torques to command, ``(τ1, τ2)`` [N m], or ``(τ1, τ2, v1, v2)`` when

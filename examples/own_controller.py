@@ -57,7 +57,7 @@ class GravityCompensatedPD:
 
     def reset(self, t0: float, q: tuple[float, float], qdot: tuple[float, float]) -> None:
         """Start a run at t0 [s] from q [rad], qdot [rad/s]; forgets the previous run's log."""
-        self.resets.append((t0, tuple(q), tuple(qdot)))
+        self.resets.append((t0, (q[0], q[1]), (qdot[0], qdot[1])))
         self.times.clear()
 
     def control(self, t: float, q1: float, q2: float, w1: float, w2: float) -> tuple[float, float]:

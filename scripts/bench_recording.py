@@ -32,7 +32,7 @@ def timed(fn: Callable[[], object]) -> float:
     return time.perf_counter() - start
 
 
-def bare_rrd(path: Path, log: Callable[[rr.RecordingStream], None], blueprint=None) -> None:  # type: ignore[no-untyped-def]
+def bare_rrd(path: Path, log: Callable[[rr.RecordingStream], None], blueprint=None) -> None:
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=path.name)
     rec.save(path, default_blueprint=blueprint)
     log(rec)
@@ -87,7 +87,7 @@ def main() -> None:
     marginal(config, model, controller, start, out, args.repeats, median)
 
 
-def marginal(config, model, controller, start, out, repeats, short):  # type: ignore[no-untyped-def]
+def marginal(config, model, controller, start, out, repeats, short):
     """The per-step part of the cost: the same run 10x longer, differences of the medians.
 
     A recording has a fixed part (file, blueprint, the arm's geometry, flush) that does not

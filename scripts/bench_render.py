@@ -24,7 +24,7 @@ import mujoco
 from twolink_mj.cli.main import main as twolink
 from twolink_mj.cli.render import resolution
 from twolink_mj.viz.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, OffscreenRenderer
-from twolink_mj.viz.video import VideoOptions, frame_rows, iter_frames, read_run, render_run
+from twolink_mj.viz.video import VideoOptions, frame_rows, iter_frames, load_run, render_run
 
 GOAL_S = 1.5
 
@@ -76,7 +76,7 @@ def main() -> None:
         run_dir = Path(tmp) / "run"
         with contextlib.redirect_stdout(io.StringIO()):
             twolink(["simulate", "--out", str(run_dir)])
-        model, traj, metrics = read_run(run_dir)
+        model, traj, metrics = load_run(run_dir)
         print(f"{width}x{height}, {args.fps:g} fps, the paper's {traj.t[-1]:g} s run, ", end="")
         print(f"best of {args.repeats}; fps = frames per wall-clock second")
         print(f"  {'preset':9}{'bare scene':>11}{'frames':>8}{'ratio':>7}", end="")

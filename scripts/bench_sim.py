@@ -5,7 +5,7 @@ is kept, so the printed ratio is robust to a noisy shared machine. The bare loop
 the run's own initial state: a moving arm costs about 7 % more per step than one resting
 exactly at q = 0, whose arithmetic is all on zeros.
 
-    python scripts/bench_sim.py [--duration 3] [--repeats 7]
+    python scripts/bench_sim.py [--duration 3] [--repeats 11]
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def closed_loop(model: mujoco.MjModel, config: RunConfig, hold: Hold) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=3.0, help="simulated time [s]")
-    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--repeats", type=int, default=11, help="best of this many")
     args = parser.parse_args()
     config = RunConfig(duration=args.duration)
     model = config.load()

@@ -7,7 +7,11 @@ controller. Two changes are by design and checked otherwise:
 * elbow and tip now come from MuJoCo's kinematics of the plant (sensors), not from the
   nominal parameters: equal to the old closed form to 1e-12 m, not to the bit;
 * a controller without a synthetic control (the NMPC) no longer records an all-NaN ``v``,
-  and the compare runs no longer carry the all-NaN ``q_linear``/``qdot_linear``.
+  and the compare runs no longer carry the all-NaN ``q_linear``/``qdot_linear``;
+* under ``--hold synthetic`` the recorded ``tau_applied`` is the force of the step's first
+  RK4 stage (an ``actuatorfrc`` sensor), where it used to be the last stage's, evaluated at
+  RK4's predicted end state; it is now exactly M v + C + G at the row's own state, which is
+  what is checked (a torque-held step applies one force at every stage: unchanged there).
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from twolink_mj.plant.torque_box import limit_label
 
 GOLDEN = json.loads((Path(__file__).parent / "golden" / "trajectories.json").read_text())["cases"]
 FROM_MUJOCO = ("elbow", "tip")
+FIRST_STAGE = {"synthetic": ("tau_applied",)}
 SIMULATE = {
     "default": [],
     "synthetic": ["--hold", "synthetic"],
@@ -47,7 +52,7 @@ def sha(a: np.ndarray) -> str:
 def _check(case: str, arrays: dict[str, np.ndarray], params: ArmParams) -> None:
     golden = GOLDEN[case]
     for name, value in arrays.items():
-        if name in FROM_MUJOCO or name not in golden:
+        if name in FROM_MUJOCO or name in FIRST_STAGE.get(case, ()) or name not in golden:
             continue
         assert sha(value) == golden[name], f"{case}: {name} changed"
     missing = set(golden) - set(arrays)
@@ -66,6 +71,10 @@ def test_simulate_runs_are_unchanged(case, tmp_path, params, capsys):
         arrays = {k: z[k] for k in z.files}
     assert set(arrays) == set(GOLDEN[case])
     _check(case, arrays, params)
+    if case in FIRST_STAGE:
+        # The model is perfect and the torque unlimited, so the force MuJoCo applied at the
+        # first stage of step k is the controller's τ = M v + C + G at row k, to the bit.
+        np.testing.assert_array_equal(arrays["tau_applied"], arrays["tau"])
 
 
 def test_compare_quick_runs_are_unchanged(params):

@@ -43,4 +43,4 @@ def test_bad_controller_inputs(params):
     with pytest.raises(ConfigError, match="q_target"):
         FeedbackLinearizedMPC(params, (d, d), (float("nan"), 0.0))
     with pytest.raises(ConfigError, match="coriolis"):
-        FeedbackLinearizedMPC(params, (d, d), (0.0, 0.0), "wrong")  # type: ignore[arg-type]
+        FeedbackLinearizedMPC(params, (d, d), (0.0, 0.0), "wrong")

@@ -29,7 +29,7 @@ class Recorder:
         self.params = mpc.params
         self.q_target = mpc.q_target
         self.linearizing_torque = mpc.linearizing_torque
-        self.solutions = []
+        self.solutions: list[object] = []
 
     def reset(self, t0, q, qdot):
         self.mpc.reset(t0, q, qdot)
@@ -178,7 +178,7 @@ def test_a_nan_measurement_is_reported_and_does_not_poison_the_next_solve(params
 
 def test_bad_settings_are_refused(params):
     with pytest.raises(ConfigError, match="constraints"):
-        ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints="future")  # type: ignore[arg-type]
+        ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints="future")
     with pytest.raises(ConfigError, match="tau_max"):
         ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=-5.0)
     with pytest.raises(ConfigError, match="qdot_max"):

@@ -82,4 +82,4 @@ def test_bad_specs_are_refused():
     with pytest.raises(ConfigError, match="weight r"):
         NMPCSpec(r=-1.0)
     with pytest.raises(ConfigError, match="solver"):
-        NMPCSpec(solver="acados")  # type: ignore[arg-type]
+        NMPCSpec(solver="acados")

@@ -155,3 +155,24 @@ def test_float_terms_equal_the_batched_functions(params, rng, variant):
     bias = dynamics.coriolis(params, q, qdot, variant) + dynamics.gravity(params, q)
     np.testing.assert_allclose(got[:, 0:3], m[:, [0, 0, 1], [0, 1, 1]], rtol=1e-14, atol=1e-14)
     np.testing.assert_allclose(got[:, 3:5], bias, rtol=1e-13, atol=1e-12)
+
+
+@pytest.mark.parametrize("variant", ["lagrangian", "printed"])
+def test_fused_inverse_dynamics_is_bit_identical_to_m_v_plus_bias(params, rng, variant):
+    # The loop's fused τ = M v + C + G must not move a single bit against the unfused terms
+    # (the golden trajectories depend on it), and must equal the batched M v + C + G.
+    q, qdot = _states(rng)
+    v = rng.uniform(-50.0, 50.0, q.shape)
+    terms = dynamics.float_terms(params, variant)
+    fused = dynamics.float_inverse_dynamics(params, variant)
+    for i in range(len(q)):
+        m11, m12, m22, b1, b2 = terms(*q[i], *qdot[i])
+        v1, v2 = v[i]
+        assert fused(*q[i], *qdot[i], v1, v2) == (
+            m11 * v1 + m12 * v2 + b1,
+            m12 * v1 + m22 * v2 + b2,
+        )
+    m = dynamics.mass_matrix(params, q)
+    bias = dynamics.coriolis(params, q, qdot, variant) + dynamics.gravity(params, q)
+    got = np.array([fused(*q[i], *qdot[i], *v[i]) for i in range(len(q))])
+    np.testing.assert_allclose(got, np.einsum("nij,nj->ni", m, v) + bias, rtol=1e-12, atol=1e-10)

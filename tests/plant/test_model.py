@@ -109,3 +109,35 @@ def test_missing_and_malformed_files(tmp_path):
     bad.write_text("<mujoco><worldbody><body></worldbody>")
     with pytest.raises(ModelError, match="could not load MJCF"):
         load_model(bad)
+
+
+def test_the_readout_block_reads_the_plant_state_force_and_points(tmp_path):
+    # A user's arm with unnamed actuators and a sensor of its own in front still gets the one
+    # contiguous block, and each value is MuJoCo's own quantity.
+    from twolink_mj.plant.mjcf import READOUT_SIZE, _with_readout, plant_spec, readout_sensors
+
+    spec = plant_spec()
+    for actuator in spec.actuators:
+        actuator.name = ""
+    spec.add_sensor(name="mine", type=mujoco.mjtSensor.mjSENS_CLOCK)
+    path = tmp_path / "unnamed.xml"
+    path.write_text(spec.to_xml())
+    model = load_model(path)
+    adr = readout_sensors(model)
+    assert adr == 1 and model.nsensordata == 1 + READOUT_SIZE
+    data = mujoco.MjData(model)
+    data.qpos[:] = (0.4, -1.1)
+    data.qvel[:] = (2.0, -3.0)
+    data.ctrl[:] = (7.0, -5.0)
+    mujoco.mj_forward(model, data)
+    block = data.sensordata[adr : adr + READOUT_SIZE]
+    b2 = int(model.jnt_bodyid[1])
+    expected = np.concatenate(
+        [data.qpos, data.qvel, data.actuator_force, data.xpos[b2], data.xipos[b2]]
+    )
+    np.testing.assert_array_equal(block, expected)
+    np.testing.assert_array_equal(block[4:6], [7.0, -5.0])
+    # A file that already holds the block (saved from a compiled plant) keeps one, not two.
+    again = tmp_path / "again.xml"
+    again.write_text(_with_readout(plant_spec()).to_xml())
+    assert load_model(again).nsensordata == READOUT_SIZE

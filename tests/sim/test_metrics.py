@@ -85,4 +85,4 @@ def test_iae_final_error_and_torque_range():
 def test_unsettled_run_reports_nan():
     assert math.isnan(settling_time(np.arange(3.0), np.array([0, 0, 0.0]), 1.0, 0.1))
     with pytest.raises(ConfigError, match="band reference"):
-        joint_metrics(_trajectory((0, 0), (1, 1), duration=0.1), 0, reference="peak")  # type: ignore[arg-type]
+        joint_metrics(_trajectory((0, 0), (1, 1), duration=0.1), 0, reference="peak")

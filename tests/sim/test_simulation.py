@@ -255,14 +255,14 @@ def test_zero_timestep_is_refused():
         simulate(m, _paper_controller(p), InitialState(PAPER_Q0), duration=1.0)
 
 
-def test_a_model_without_the_point_sensors_gets_the_same_elbow_and_tip(model, params):
-    from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH, point_sensors
+def test_a_model_without_the_readout_sensors_gets_the_same_run(model, params):
+    from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH, readout_sensors
 
     bare = mujoco.MjModel.from_xml_path(str(DEFAULT_MODEL_PATH))
-    assert point_sensors(bare) is None and point_sensors(model) == 0
+    assert readout_sensors(bare) is None and readout_sensors(model) == 0
     ctrl = _paper_controller(params)
     sensed = simulate(model, ctrl, InitialState(PAPER_Q0), duration=0.3)
     computed = simulate(bare, ctrl, InitialState(PAPER_Q0), duration=0.3)
-    np.testing.assert_array_equal(computed.q, sensed.q)
-    np.testing.assert_array_equal(computed.elbow, sensed.elbow)
+    for name in ("q", "qdot", "tau", "tau_applied", "elbow"):
+        np.testing.assert_array_equal(getattr(computed, name), getattr(sensed, name), name)
     np.testing.assert_array_equal(computed.tip, sensed.tip)

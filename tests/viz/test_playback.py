@@ -43,7 +43,7 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def wait_for(what: str, check, timeout: float = 60.0):  # type: ignore[no-untyped-def]
+def wait_for(what: str, check, timeout: float = 60.0):
     deadline = time.monotonic() + timeout
     last: Exception | None = None
     while time.monotonic() < deadline:
@@ -117,7 +117,7 @@ def shot(client: ViewerClient, view: str, t: float) -> np.ndarray:
     return iio.imread(io.BytesIO(client.take_screenshot(view)), extension=".png")[..., :3]
 
 
-def material_mask(image: np.ndarray, rgba) -> np.ndarray:  # type: ignore[no-untyped-def]
+def material_mask(image: np.ndarray, rgba) -> np.ndarray:
     """Pixels of a lit, opaque surface of this material: its hue, at least 35 % of its brightness.
 
     Shading scales a colour, so the direction of the RGB vector survives it; the pale translucent

@@ -121,16 +121,18 @@ def quat_xyzw_to_matrix(q: np.ndarray) -> np.ndarray:
 
 def world_from_logged(path: Path, entities: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """Compose the logged parent-relative transforms down a chain of entities."""
-    pos = rot = None
+    pos: np.ndarray | None = None
+    rot: np.ndarray | None = None
     for e in entities:
         _, t = vectors(path, e, "Transform3D:translation")
         _, q = vectors(path, e, "Transform3D:quaternion")
         r = quat_xyzw_to_matrix(q)
-        if pos is None:
+        if pos is None or rot is None:
             pos, rot = t, r
         else:
             pos = pos + np.einsum("nij,nj->ni", rot, t)
             rot = rot @ r
+    assert pos is not None and rot is not None, "no entities"
     return pos, rot
 
 
@@ -284,7 +286,7 @@ def test_text_lists_parameters_and_metrics(rrd, paper_run):
 
 def _blueprint_values(path: Path, component: str) -> list:
     """Every row's value list of a blueprint component."""
-    out = []
+    out: list[object] = []
     for c in chunks(path, blueprint=True):
         rb = c.to_record_batch()
         if component in rb.schema.names:

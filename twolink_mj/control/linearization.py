@@ -8,21 +8,16 @@ dynamics and against MuJoCo.
 from __future__ import annotations
 
 from twolink_mj.control.protocol import TorqueFn
-from twolink_mj.plant.dynamics import CoriolisVariant, float_terms
+from twolink_mj.plant.dynamics import CoriolisVariant, float_inverse_dynamics, float_terms
 from twolink_mj.plant.params import ArmParams
 
 
 def linearizing_torque_fn(p: ArmParams, variant: CoriolisVariant = "lagrangian") -> TorqueFn:
-    """τ = M(q) v + C(q, q̇) + G(q) on floats (eq. 8), over :func:`dynamics.float_terms`."""
-    terms = float_terms(p, variant)
+    """τ = M(q) v + C(q, q̇) + G(q) on floats (eq. 8): :func:`dynamics.float_inverse_dynamics`.
 
-    def torque(
-        q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
-    ) -> tuple[float, float]:
-        m11, m12, m22, b1, b2 = terms(q1, q2, w1, w2)
-        return m11 * v1 + m12 * v2 + b1, m12 * v1 + m22 * v2 + b2
-
-    return torque
+    Bit-identical to ``M v + bias`` over :func:`dynamics.float_terms` (tested), in one call.
+    """
+    return float_inverse_dynamics(p, variant)
 
 
 class ArmTerms:

@@ -29,6 +29,8 @@ CORIOLIS_VARIANTS: tuple[str, ...] = ("lagrangian", "printed")
 
 Array = NDArray[np.float64]
 TermsFn = Callable[[float, float, float, float], tuple[float, float, float, float, float]]
+# (q1, q2, q̇1, q̇2, v1, v2) -> (τ1, τ2): the same type as control.protocol.TorqueFn.
+InverseDynamicsFn = Callable[[float, float, float, float, float, float], tuple[float, float]]
 
 
 def _split(x: ArrayLike) -> tuple[Array, Array]:
@@ -175,6 +177,16 @@ def forward_kinematics(p: ArmParams, q: ArrayLike) -> tuple[Array, Array]:
     return pos[..., 0:2], pos[..., 2:4]
 
 
+def _float_constants(p: ArmParams) -> tuple[float, float, float, float, float]:
+    """(a, b, d, g1, g2): M11 = a + 2 b cos q2, M12 = d + b cos q2, M22 = d; G from g1, g2."""
+    a = (p.m1 + p.m2) * p.l1**2 + p.m2 * p.l2**2
+    b = p.m2 * p.l1 * p.l2
+    d4 = p.m2 * p.l2**2
+    g1 = (p.m1 + p.m2) * p.g * p.l1
+    g2 = p.m2 * p.g * p.l2
+    return a, b, d4, g1, g2
+
+
 def float_terms(p: ArmParams, variant: CoriolisVariant = "lagrangian") -> TermsFn:
     """The same M and C + G on plain floats, for controllers called once per physics step.
 
@@ -184,11 +196,7 @@ def float_terms(p: ArmParams, variant: CoriolisVariant = "lagrangian") -> TermsF
     """
     if variant not in CORIOLIS_VARIANTS:
         raise ConfigError(f"coriolis variant = {variant!r}; valid: {CORIOLIS_VARIANTS}")
-    a = (p.m1 + p.m2) * p.l1**2 + p.m2 * p.l2**2
-    b = p.m2 * p.l1 * p.l2
-    d4 = p.m2 * p.l2**2
-    g1 = (p.m1 + p.m2) * p.g * p.l1
-    g2 = p.m2 * p.g * p.l2
+    a, b, d4, g1, g2 = _float_constants(p)
     printed = variant == "printed"
     cos, sin = math.cos, math.sin
 
@@ -207,3 +215,47 @@ def float_terms(p: ArmParams, variant: CoriolisVariant = "lagrangian") -> TermsF
         return a + 2.0 * bc, d4 + bc, d4, c_1 - g1 * sin(q1) + g_2, c_2 + g_2
 
     return terms
+
+
+def float_inverse_dynamics(
+    p: ArmParams, variant: CoriolisVariant = "lagrangian"
+) -> InverseDynamicsFn:
+    """τ = M(q) v + C(q, q̇) + G(q) on plain floats, in one call (the hot path of the loop).
+
+    The same floating-point operations, in the same order, as ``M v + bias`` over
+    :func:`float_terms`, so both give bit-identical torques; fused, it saves two Python
+    calls per physics step.
+
+    Returns:
+        (q1, q2, q̇1, q̇2, v1, v2) -> (τ1, τ2) [N m], v being the joint accelerations [rad/s^2].
+    """
+    if variant not in CORIOLIS_VARIANTS:
+        raise ConfigError(f"coriolis variant = {variant!r}; valid: {CORIOLIS_VARIANTS}")
+    a, b, d4, g1, g2 = _float_constants(p)
+    cos, sin = math.cos, math.sin
+
+    def lagrangian(
+        q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
+    ) -> tuple[float, float]:
+        bc = b * cos(q2)
+        h = b * sin(q2)
+        g_2 = -g2 * sin(q1 + q2)
+        m12 = d4 + bc
+        return (
+            (a + 2.0 * bc) * v1 + m12 * v2 + (-h * (2.0 * w1 * w2 + w2 * w2) - g1 * sin(q1) + g_2),
+            m12 * v1 + d4 * v2 + (h * w1 * w1 + g_2),
+        )
+
+    def printed(
+        q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
+    ) -> tuple[float, float]:
+        bc = b * cos(q2)
+        h = b * sin(q2)
+        g_2 = -g2 * sin(q1 + q2)
+        m12 = d4 + bc
+        return (
+            (a + 2.0 * bc) * v1 + m12 * v2 + (-h * (2.0 * w1 * w2 + w1 * w1) - g1 * sin(q1) + g_2),
+            m12 * v1 + d4 * v2 + (-h * w1 * w2 + g_2),
+        )
+
+    return printed if variant == "printed" else lagrangian

@@ -2,8 +2,9 @@
 
 The MJCF in ``models/`` is the one source of the plant's physical parameters: nothing here
 repeats M1, M2, L1, L2 or g as constants. Every plant goes through :class:`mujoco.MjSpec`
-(:func:`plant_spec`, :func:`compile_plant`), which adds two ``framepos`` sensors, the elbow and
-the tip, so that the closed loop records where the plant's arm really is.
+(:func:`plant_spec`, :func:`compile_plant`), which adds a block of sensors (q, q̇, actuator
+force, and ``framepos`` of the elbow and the tip), so that the closed loop records what the
+plant did, as MuJoCo measured it.
 """
 
 from __future__ import annotations
@@ -35,6 +36,12 @@ INTEGRATORS = {
 }
 
 _TOL = 1e-9
+
+
+def _close(a: object, b: object) -> bool:
+    """``np.allclose(a, b, atol=1e-9)`` without its overhead (checked once per run)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return bool(np.all(np.abs(a - b) <= _TOL + 1e-5 * np.abs(b)))
 
 
 def arm_bodies(model: mujoco.MjModel) -> tuple[int, int]:
@@ -69,20 +76,16 @@ def check_arm(model: mujoco.MjModel) -> None:
     if model.nbody != 3:
         raise ModelError(f"expected world + 2 link bodies; found {model.nbody} bodies")
     axes = model.jnt_axis
-    if not (
-        np.allclose(axes[0], [0, 1, 0], atol=_TOL) and np.allclose(axes[1], [0, 1, 0], atol=_TOL)
-    ):
+    if not (_close(axes[0], [0, 1, 0]) and _close(axes[1], [0, 1, 0])):
         raise ModelError(f"both hinge axes must be +y (planar x-z arm); found {axes.tolist()}")
     for b, label in ((b1, "link 1"), (b2, "link 2")):
-        if not np.allclose(model.body_quat[b], [1, 0, 0, 0], atol=_TOL):
+        if not _close(model.body_quat[b], [1, 0, 0, 0]):
             raise ModelError(f"{label} body must not be rotated; found quat {model.body_quat[b]}")
-        if not np.allclose(
-            model.jnt_pos[int(np.flatnonzero(model.jnt_bodyid == b)[0])], 0, atol=_TOL
-        ):
+        if not _close(model.jnt_pos[int(np.flatnonzero(model.jnt_bodyid == b)[0])], 0):
             raise ModelError(f"{label} joint must sit at its body origin")
-    if not np.allclose(model.body_pos[b1], 0, atol=_TOL):
+    if not _close(model.body_pos[b1], 0):
         raise ModelError(f"the shoulder must be at the origin; found {model.body_pos[b1].tolist()}")
-    if not np.allclose(model.body_ipos[b1], model.body_pos[b2], atol=_TOL):
+    if not _close(model.body_ipos[b1], model.body_pos[b2]):
         raise ModelError(
             "link 1's point mass must sit at the elbow: body_ipos of link 1 "
             f"{model.body_ipos[b1].tolist()} != elbow position {model.body_pos[b2].tolist()}"
@@ -91,7 +94,7 @@ def check_arm(model: mujoco.MjModel) -> None:
         p = model.body_ipos[b]
         if abs(p[0]) > _TOL or abs(p[1]) > _TOL or p[2] <= 0:
             raise ModelError(f"{label}'s point mass must lie on +z of its body; found {p.tolist()}")
-    if not np.allclose(model.opt.gravity[:2], 0, atol=_TOL) or model.opt.gravity[2] > 0:
+    if not _close(model.opt.gravity[:2], 0) or model.opt.gravity[2] > 0:
         raise ModelError(f"gravity must point along -z; found {model.opt.gravity.tolist()}")
     if model.nu != 2:
         raise ModelError(f"expected 2 actuators (one per joint); found nu={model.nu}")
@@ -105,6 +108,53 @@ def check_arm(model: mujoco.MjModel) -> None:
 
 ELBOW_SENSOR = "twolink_elbow"
 TIP_SENSOR = "twolink_tip"
+# The readout block, in sensordata order: q (2), q̇ (2), actuator force (2), elbow (x, y, z),
+# tip (x, y, z). One contiguous block, so the loop reads a row with one call.
+READOUT_SENSORS = (
+    "twolink_q1",
+    "twolink_q2",
+    "twolink_qdot1",
+    "twolink_qdot2",
+    "twolink_force1",
+    "twolink_force2",
+    ELBOW_SENSOR,
+    TIP_SENSOR,
+)
+READOUT_SIZE = 12
+
+
+def _with_readout(spec: mujoco.MjSpec) -> mujoco.MjSpec:
+    """``spec`` with the readout block at the end of its sensors (any old copy removed).
+
+    The sensors are MuJoCo's own readings of the plant; ``mj_step`` evaluates them at the
+    state the step starts from and the force at the step's first stage. Joints and actuators
+    without a name get one, as a sensor must name its object.
+    """
+    for sensor in [s for s in spec.sensors if s.name in READOUT_SENSORS]:
+        spec.delete(sensor)
+    bodies = [b for b in spec.bodies if b.name != "world"]
+    if len(bodies) < 2 or len(spec.joints) < 2 or len(spec.actuators) < 2:
+        return spec  # not the arm; check_arm says why after compiling
+    for kind, items in (("joint", spec.joints), ("actuator", spec.actuators)):
+        for i, item in enumerate(items[:2]):
+            if not item.name:
+                item.name = f"twolink_{kind}{i + 1}"
+    sens = mujoco.mjtSensor
+    readings = [
+        (sens.mjSENS_JOINTPOS, mujoco.mjtObj.mjOBJ_JOINT, spec.joints[0].name),
+        (sens.mjSENS_JOINTPOS, mujoco.mjtObj.mjOBJ_JOINT, spec.joints[1].name),
+        (sens.mjSENS_JOINTVEL, mujoco.mjtObj.mjOBJ_JOINT, spec.joints[0].name),
+        (sens.mjSENS_JOINTVEL, mujoco.mjtObj.mjOBJ_JOINT, spec.joints[1].name),
+        (sens.mjSENS_ACTUATORFRC, mujoco.mjtObj.mjOBJ_ACTUATOR, spec.actuators[0].name),
+        (sens.mjSENS_ACTUATORFRC, mujoco.mjtObj.mjOBJ_ACTUATOR, spec.actuators[1].name),
+        # framepos of the second body's frame (xpos, the elbow) and of its inertial frame
+        # (xipos, the point mass at the tip).
+        (sens.mjSENS_FRAMEPOS, mujoco.mjtObj.mjOBJ_XBODY, bodies[1].name),
+        (sens.mjSENS_FRAMEPOS, mujoco.mjtObj.mjOBJ_BODY, bodies[1].name),
+    ]
+    for name, (kind, objtype, objname) in zip(READOUT_SENSORS, readings, strict=True):
+        spec.add_sensor(name=name, type=kind, objtype=objtype, objname=objname)
+    return spec
 
 
 def plant_spec(path: str | Path | None = None) -> mujoco.MjSpec:
@@ -141,22 +191,7 @@ def compile_plant(
         ModelError: if the spec does not compile or is not the two-link arm.
         ConfigError: if an override is out of range.
     """
-    spec = spec.copy()
-    if not any(s.name in (ELBOW_SENSOR, TIP_SENSOR) for s in spec.sensors):
-        bodies = [b for b in spec.bodies if b.name != "world"]
-        if len(bodies) >= 2:
-            # framepos of the second body's frame (xpos, the elbow) and of its inertial
-            # frame (xipos, the point mass at the tip).
-            for name, objtype in (
-                (ELBOW_SENSOR, mujoco.mjtObj.mjOBJ_XBODY),
-                (TIP_SENSOR, mujoco.mjtObj.mjOBJ_BODY),
-            ):
-                spec.add_sensor(
-                    name=name,
-                    type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
-                    objtype=objtype,
-                    objname=bodies[1].name,
-                )
+    spec = _with_readout(spec.copy())
     try:
         model = spec.compile()
     except ValueError as exc:
@@ -200,16 +235,15 @@ def load_model(
     )
 
 
-def point_sensors(model: mujoco.MjModel) -> int | None:
-    """Address in ``sensordata`` of the elbow then tip positions (6 values), or None.
+def readout_sensors(model: mujoco.MjModel) -> int | None:
+    """Address in ``sensordata`` of the readout block (``READOUT_SIZE`` values), or None.
 
-    They are the ``framepos`` sensors :func:`compile_plant` adds; None for a model compiled
-    without them.
+    The block is what :func:`compile_plant` adds: q, q̇, actuator force, elbow, tip. None for a
+    model compiled without it (or with it out of order).
     """
     try:
-        elbow = model.sensor(ELBOW_SENSOR)
-        tip = model.sensor(TIP_SENSOR)
+        adrs = [int(model.sensor(name).adr[0]) for name in READOUT_SENSORS]
     except KeyError:
         return None
-    adr = int(elbow.adr[0])
-    return adr if int(tip.adr[0]) == adr + 3 else None
+    expected = [adrs[0] + i for i in range(6)] + [adrs[0] + 6, adrs[0] + 9]
+    return adrs[0] if adrs == expected else None

@@ -15,17 +15,19 @@ Two holds:
   plant is then an exact double integrator between instants; slower, and meant for
   cross-checks. The controller must report v.
 
-The elbow and the tip come from MuJoCo's kinematics of the plant: two ``framepos`` sensors
-that :func:`twolink_mj.plant.mjcf.load_model` adds, which ``mj_step`` evaluates at the state
-the step starts from, so they cost nothing extra. A model without them gets its positions from
-``mj_kinematics`` after the run.
+Every recorded row is MuJoCo's own reading of the plant: the readout sensors that
+:func:`twolink_mj.plant.mjcf.load_model` adds (q, q̇, the actuator force, and the elbow and
+the tip by ``framepos``), which ``mj_step`` evaluates at the state the step starts from, so
+they cost nothing extra and a row is one read. A model compiled without them gets q, q̇ and
+the force from MjData and the elbow and tip from ``mj_kinematics`` after the run.
 """
 
 from __future__ import annotations
 
 import itertools
+import struct
 from collections.abc import Callable
-from typing import Literal
+from typing import Literal, Protocol
 
 import mujoco
 import numpy as np
@@ -33,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from twolink_mj.control.protocol import Controller, ControlOutput, TorqueFn
 from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
-from twolink_mj.plant.mjcf import point_sensors
+from twolink_mj.plant.mjcf import READOUT_SIZE, readout_sensors
 from twolink_mj.sim.mujoco_warnings import captured_warnings
 from twolink_mj.sim.trajectory import InitialState, Trajectory
 from twolink_mj.validate import non_negative, pair, positive
@@ -43,9 +45,9 @@ Hold = Literal["torque", "synthetic"]
 HOLDS: tuple[str, ...] = ("torque", "synthetic")
 ControlFn = Callable[[float, float, float, float, float], ControlOutput]
 
-# Row layout of the per-step record: q (2), q̇ (2), applied force (2), elbow and tip from the
-# sensors (x, y, z each; 6), then the controller's output (2 or 4).
-_STATE_COLS = 12
+# Column layout of a readout row: q (2), q̇ (2), applied force (2), elbow and tip (x, y, z each).
+_ELBOW, _TIP = slice(6, 9, 2), slice(9, 12, 2)  # (x, z) of MuJoCo's world: the paper's plane
+_ROW = struct.Struct(f"={READOUT_SIZE}d")  # a row as native float64s, as sensordata holds them
 
 
 def simulate(
@@ -111,7 +113,6 @@ def simulate(
         if q_noise_std > 0
         else None
     )
-    rows: list[tuple[float, ...]] = []
     control: ControlFn = controller.control
     if noise is not None:
         control = _with_noise(control, noise, control_every)
@@ -121,16 +122,32 @@ def simulate(
         control = _holding_v(control, linearizing_torque)
     if control_every > 1:
         control = _held(control, control_every)
-    sensors = point_sensors(model)
+    adr = readout_sensors(model)
+    readout: _Readout
+    if adr is None:
+        readout = _Unsensed(data, control)
+        control = readout.control
+    else:
+        whole = data.sensordata
+        # The array itself when the block is all of it: a view costs a little more per step.
+        readout = whole if whole.shape[0] == READOUT_SIZE else whole[adr : adr + READOUT_SIZE]
+    rows: list[bytes] = []
+    outs: list[ControlOutput] = []
     try:
         with captured_warnings() as caught:
             failure, interrupted = _loop(
-                model, data, control, rows, caught, n_steps, progress, sensors=sensors
+                model, data, control, readout, (rows, outs), caught, n_steps, progress
             )
     finally:
         mujoco.set_mjcb_control(previous_cb)
     traj = _assemble(
-        rows, model, q_target, control_every, sensors, complete=not (failure or interrupted)
+        rows,
+        outs,
+        model,
+        q_target,
+        control_every,
+        sensed=adr is not None,
+        complete=not (failure or interrupted),
     )
     if failure is not None:
         raise SimulationDiverged(
@@ -180,7 +197,7 @@ def _holding_v(control: ControlFn, torque_at: TorqueFn) -> ControlFn:
         out = control(t, q1, q2, w1, w2)
         if len(out) != 4:
             raise ConfigError("hold = 'synthetic' needs a controller that returns (τ1, τ2, v1, v2)")
-        held[0], held[1] = out[2], out[3]  # type: ignore[misc]
+        held[0], held[1] = out[2], out[3]
         return out
 
     def stage_control(_m: mujoco.MjModel, d: mujoco.MjData) -> None:
@@ -192,33 +209,56 @@ def _holding_v(control: ControlFn, torque_at: TorqueFn) -> ControlFn:
     return remember
 
 
+class _Readout(Protocol):
+    def tobytes(self) -> bytes: ...
+
+
+class _Unsensed:
+    """The row source of a model without the readout sensors.
+
+    Its ``control`` wraps the loop's and remembers the state it was called on (the state at
+    the start of the step); ``tolist`` then gives that state, MjData's actuator force, and
+    zeros for the elbow and the tip, which :func:`plant_points` fills in after the run; as
+    raw float64 bytes, like the sensors' row.
+    """
+
+    def __init__(self, data: mujoco.MjData, control: ControlFn) -> None:
+        self._force = data.actuator_force
+        self._state = [0.0, 0.0, 0.0, 0.0]
+
+        def seen(t: float, q1: float, q2: float, w1: float, w2: float) -> ControlOutput:
+            self._state = [q1, q2, w1, w2]
+            return control(t, q1, q2, w1, w2)
+
+        self.control: ControlFn = seen
+
+    def tobytes(self) -> bytes:
+        return _ROW.pack(*self._state, *self._force.tolist(), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
 def _loop(
     model: mujoco.MjModel,
     data: mujoco.MjData,
     control: ControlFn,
-    rows: list[tuple[float, ...]],
+    readout: _Readout,
+    record: tuple[list[bytes], list[ControlOutput]],
     caught: list[str],
     n_steps: int,
     progress: Callable[[float], None] | None,
-    *,
-    sensors: int | None,
 ) -> tuple[str | None, bool]:
     """The hot loop: returns (first MuJoCo warning or None, interrupted).
 
     ``control`` is called at every step (a slower control period is a wrapper, see
-    :func:`_held`). Kept lean on purpose, about 1 µs of Python per 6 µs RK4 step: no branch
-    that the common case does not need, progress reported between chunks.
+    :func:`_held`). After each step, ``readout.tobytes()`` is the row of the state the step
+    started from (the sensors' raw float64s: a third of the cost of ``tolist``, and joined in
+    one copy) and the control is its output. Kept lean on purpose, about 1 µs of Python per
+    6 µs RK4 step: no branch that the common case does not need, progress reported between
+    chunks.
     """
     step = mujoco.mj_step
-    qpos, qvel, ctrl, force = data.qpos, data.qvel, data.ctrl, data.actuator_force
-    # Without the point sensors the row still has their six columns (zeros, filled later).
-    if sensors is None:
-        sens = np.zeros(6)
-    elif sensors == 0 and data.sensordata.shape[0] == 6:
-        sens = data.sensordata  # a view costs a little more per step than the array itself
-    else:
-        sens = data.sensordata[sensors : sensors + 6]
-    append = rows.append
+    qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
+    read = readout.tobytes
+    append_row, append_out = record[0].append, record[1].append
     dt = float(model.opt.timestep)
     chunk = max(1, n_steps // 10) if progress is not None else n_steps
     try:
@@ -235,7 +275,8 @@ def _loop(
                 step(model, data)
                 if caught:
                     return caught[0], False
-                append((q1, q2, w1, w2, *force.tolist(), *sens.tolist(), *out))
+                append_row(read())
+                append_out(out)
             start = stop
             if progress is not None:
                 progress(stop / n_steps)
@@ -247,39 +288,41 @@ def _loop(
         mujoco.mj_forward(model, data)
         if caught:
             return caught[0], False
-        append((q1, q2, w1, w2, *force.tolist(), *sens.tolist(), *out))
+        append_row(read())
+        append_out(out)
     except KeyboardInterrupt:
         return None, True
     return None, False
 
 
 def _assemble(
-    rows: list[tuple[float, ...]],
+    rows: list[bytes],
+    outs: list[ControlOutput],
     model: mujoco.MjModel,
     q_target: tuple[float, float],
     control_every: int,
-    sensors: int | None,
     *,
+    sensed: bool,
     complete: bool,
 ) -> Trajectory:
     dt = float(model.opt.timestep)
-    n = len(rows)
-    width = len(rows[0]) if rows else _STATE_COLS + 2
-    if width not in (_STATE_COLS + 2, _STATE_COLS + 4) or sum(map(len, rows)) != n * width:
-        lengths = sorted({len(r) - _STATE_COLS for r in rows})
+    n = len(outs)
+    width = len(outs[0]) if outs else 2
+    if width not in (2, 4) or sum(map(len, outs)) != n * width:
+        lengths = sorted({len(o) for o in outs})
         raise ConfigError(
             f"controller.control returned tuples of length {lengths}; it must return "
             "(τ1, τ2) or (τ1, τ2, v1, v2) at every call"
         )
-    # fromiter over the flattened rows is about 30 % faster than np.asarray(rows).
-    flat = itertools.chain.from_iterable(rows)
-    rec = np.fromiter(flat, dtype=float, count=n * width).reshape(n, width)
+    rec = np.frombuffer(b"".join(rows), dtype=np.float64).reshape(n, READOUT_SIZE).copy()
+    # fromiter over the flattened tuples is about 30 % faster than np.asarray(outs).
+    flat = itertools.chain.from_iterable(outs)
+    out = np.fromiter(flat, dtype=float, count=n * width).reshape(n, width)
     q = rec[:, 0:2]
-    if sensors is not None:
-        elbow, tip = rec[:, 6:9:2], rec[:, 9:12:2]
+    if sensed:
+        elbow, tip = rec[:, _ELBOW], rec[:, _TIP]
     else:
         elbow, tip = plant_points(model, q)
-    out = rec[:, _STATE_COLS:]
     return Trajectory(
         t=np.arange(n, dtype=float) * dt,
         q=q,
@@ -289,7 +332,7 @@ def _assemble(
         q_target=np.tile(np.asarray(q_target, dtype=float), (n, 1)),
         elbow=elbow,
         tip=tip,
-        v=out[:, 2:4] if width == _STATE_COLS + 4 else None,
+        v=out[:, 2:4] if width == 4 else None,
         timestep=dt,
         control_every=control_every,
         complete=complete,

@@ -26,7 +26,8 @@ class Trajectory:
         q: joint angles [rad], (n, 2).
         qdot: joint rates [rad/s], (n, 2).
         tau: commanded torques [N m], (n, 2).
-        tau_applied: torques MuJoCo applied over the step that starts at row k [N m], (n, 2).
+        tau_applied: torques MuJoCo applied at the start (first stage) of the step that starts
+            at row k [N m], (n, 2).
         q_target: desired angles [rad], (n, 2).
         elbow: elbow position (x, y) in the paper's plane [m], (n, 2).
         tip: tip position (x, y) in the paper's plane [m], (n, 2).

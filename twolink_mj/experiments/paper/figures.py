@@ -15,6 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from twolink_mj.errors import ConfigError
 from twolink_mj.runs.config import PAPER_DURATION
 from twolink_mj.runs.folder import atomic_write
 from twolink_mj.sim.trajectory import Trajectory
@@ -89,6 +90,9 @@ def figure_data(traj: Trajectory) -> tuple[FigureData, ...]:
         Six figures: the end-effector path with the arm at start and end (4), θ1 and θ1d (5),
         θ2 and θ2d (6), v (7), τ (8) and the errors e = θd - θ (9).
     """
+    if traj.v is None:
+        raise ConfigError("the paper's figures need a run that records v (the paper's controller)")
+    v = traj.v
     keep = traj.t <= TIME_SPAN[1] + 0.5 * traj.timestep
     t = traj.t[keep]
     q, qd = traj.q[keep], traj.q_target[keep]
@@ -136,7 +140,7 @@ def figure_data(traj: Trajectory) -> tuple[FigureData, ...]:
             "Fig. 7. Synthetic controls",
             time,
             "v1 and v2 [rad/s²]",
-            (Series("v1", t, traj.v[keep, 0]), Series("v2", t, traj.v[keep, 1], "--")),
+            (Series("v1", t, v[keep, 0]), Series("v2", t, v[keep, 1], "--")),
             TIME_SPAN,
         ),
         FigureData(

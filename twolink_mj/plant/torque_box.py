@@ -76,7 +76,23 @@ def limited_model(
     """
     if limits is None:
         return base
-    spec = plant_spec(path)
+    spec = box_spec(plant_spec(path), limits)
+    model = compile_plant(spec)
+    model.opt.gravity[:] = base.opt.gravity
+    model.opt.timestep = base.opt.timestep
+    model.opt.integrator = base.opt.integrator
+    return model
+
+
+def box_spec(spec: mujoco.MjSpec, limits: TorqueLimits | None) -> mujoco.MjSpec:
+    """A copy of ``spec`` whose two motors clamp ctrl to ±tau_max/gear and force to ±tau_max.
+
+    Raises:
+        ConfigError: if the spec does not have the arm's two actuators with gear > 0.
+    """
+    spec = spec.copy()
+    if limits is None:
+        return spec
     if len(spec.actuators) != 2:
         raise ConfigError(f"torque limits need the arm's 2 actuators; found {len(spec.actuators)}")
     for act, t in zip(spec.actuators, limits.tau_max, strict=True):
@@ -89,8 +105,4 @@ def limited_model(
         act.ctrlrange = [-t / gear, t / gear]
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.forcerange = [-t, t]
-    model = compile_plant(spec)
-    model.opt.gravity[:] = base.opt.gravity
-    model.opt.timestep = base.opt.timestep
-    model.opt.integrator = base.opt.integrator
-    return model
+    return spec

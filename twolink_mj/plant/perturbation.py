@@ -1,0 +1,235 @@
+"""Plant perturbations: the MJCF edited through :class:`mujoco.MjSpec`, the controller unchanged.
+
+A :class:`PlantPerturbation` is a set of ``KEY=value`` edits of the plant. The MJCF stays the one
+source of the plant: every edit is made on its spec, and the controller keeps the nominal model
+it read from the unedited file. The keys (``PLANT_KEYS``), with their units and valid ranges:
+
+* ``mass1``, ``mass2`` [kg]: the point mass at the elbow, at the tip;
+* ``payload`` [kg]: a point mass added at the tip (on link 2's point mass, so the arm stays the
+  point-mass arm: ``payload=0.5`` is the same plant as ``mass2=1.5``);
+* ``length1``, ``length2`` [m]: link lengths; the elbow, the point masses, the geoms and the
+  sites along each link move with it;
+* ``damping1/2`` [N m s/rad], ``friction1/2`` (Coulomb, MuJoCo's ``frictionloss``) [N m],
+  ``armature1/2`` [kg m^2]: per joint;
+* ``gain1/2``: relative actuator gain error; the motor applies (1 + gain) × its command, and its
+  force limit scales with it;
+* ``gravity`` [m/s^2]: the plant's g (down), whatever the controller believes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Mapping
+
+import mujoco
+import numpy as np
+
+from twolink_mj.errors import ConfigError
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantKey:
+    """One perturbation key.
+
+    Attributes:
+        name: the key.
+        unit: its unit, as ``--help`` prints it.
+        low: smallest valid value.
+        high: largest valid value.
+        low_open: True if ``low`` itself is not valid (a mass or length must be > 0).
+        meaning: one line.
+    """
+
+    name: str
+    unit: str
+    low: float
+    high: float
+    low_open: bool
+    meaning: str
+
+    def check(self, value: float) -> float:
+        """``value`` as a float if it is in range, else a ConfigError saying what is valid."""
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"plant key {self.name} = {value!r} is not a number") from None
+        below = x <= self.low if self.low_open else x < self.low
+        if not math.isfinite(x) or below or x > self.high:
+            raise ConfigError(
+                f"plant key {self.name} = {value!r} is out of range: valid is "
+                f"{self.range_text()} [{self.unit}] ({self.meaning})"
+            )
+        return x
+
+    def range_text(self) -> str:
+        """``(0, 100]`` or ``[0, 1000]``."""
+        return f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}]"
+
+
+def _keys() -> dict[str, PlantKey]:
+    keys = [
+        PlantKey("payload", "kg", 0.0, 100.0, False, "point mass added at the tip"),
+        PlantKey("gravity", "m/s^2", 0.0, 100.0, False, "the plant's g, pointing down"),
+    ]
+    for j, where in ((1, "elbow"), (2, "tip")):
+        keys.append(PlantKey(f"mass{j}", "kg", 0.0, 100.0, True, f"point mass at the {where}"))
+    for j in (1, 2):
+        keys += [
+            PlantKey(f"length{j}", "m", 0.0, 10.0, True, f"length of link {j}"),
+            PlantKey(f"damping{j}", "N m s/rad", 0.0, 1e3, False, f"viscous damping of joint {j}"),
+            PlantKey(f"friction{j}", "N m", 0.0, 1e3, False, f"Coulomb friction of joint {j}"),
+            PlantKey(f"armature{j}", "kg m^2", 0.0, 100.0, False, f"rotor inertia of joint {j}"),
+            PlantKey(
+                f"gain{j}", "relative", -0.99, 10.0, False, f"actuator {j} applies (1 + gain) τ"
+            ),
+        ]
+    order = ["mass1", "mass2", "payload", "length1", "length2"]
+    order += [f"{k}{j}" for k in ("damping", "friction", "armature", "gain") for j in (1, 2)]
+    order.append("gravity")
+    by_name = {k.name: k for k in keys}
+    return {name: by_name[name] for name in order}
+
+
+PLANT_KEYS: dict[str, PlantKey] = _keys()
+
+
+def keys_help() -> str:
+    """The keys with unit and range, one per line, for ``--help``."""
+    return "\n".join(
+        f"  {k.name:10s} {k.range_text():14s} [{k.unit}]  {k.meaning}" for k in PLANT_KEYS.values()
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantPerturbation:
+    """Edits of the plant, by key (see the module docstring); empty means the MJCF as it is.
+
+    Attributes:
+        values: (key, value) pairs in ``PLANT_KEYS`` order, each checked.
+    """
+
+    values: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        seen: dict[str, float] = {}
+        for key, value in self.values:
+            if key not in PLANT_KEYS:
+                raise ConfigError(f"unknown plant key {key!r}; valid keys: {', '.join(PLANT_KEYS)}")
+            if key in seen:
+                raise ConfigError(f"plant key {key} is given twice")
+            seen[key] = PLANT_KEYS[key].check(value)
+        ordered = tuple((k, seen[k]) for k in PLANT_KEYS if k in seen)
+        object.__setattr__(self, "values", ordered)
+
+    @classmethod
+    def of(cls, values: Mapping[str, float] | Iterable[tuple[str, float]]) -> PlantPerturbation:
+        """From a mapping or (key, value) pairs."""
+        items = values.items() if isinstance(values, Mapping) else values
+        return cls(tuple((str(k), v) for k, v in items))
+
+    @classmethod
+    def parse(cls, text: str) -> PlantPerturbation:
+        """From ``"mass2=1.5,friction1=0.5"`` (the CLI's ``--plant``); empty text: no edit."""
+        pairs = []
+        for item in (p.strip() for p in text.split(",")):
+            if not item:
+                continue
+            key, sep, value = item.partition("=")
+            if not sep or not key.strip() or not value.strip():
+                raise ConfigError(
+                    f"plant edit {item!r} must be KEY=VALUE, e.g. mass2=1.5; "
+                    f"valid keys: {', '.join(PLANT_KEYS)}"
+                )
+            try:
+                number = float(value)
+            except ValueError:
+                raise ConfigError(
+                    f"plant key {key.strip()} = {value.strip()!r} is not a number"
+                ) from None
+            pairs.append((key.strip(), number))
+        return cls(tuple(pairs))
+
+    def as_dict(self) -> dict[str, float]:
+        """{key: value}, JSON-ready."""
+        return dict(self.values)
+
+    def get(self, key: str) -> float | None:
+        """The value of ``key``, or None if it is not edited."""
+        return dict(self.values).get(key)
+
+    def __bool__(self) -> bool:
+        return bool(self.values)
+
+    def text(self) -> str:
+        """``mass2=1.5,friction1=0.5``: the form :meth:`parse` reads."""
+        return ",".join(f"{k}={v:g}" for k, v in self.values)
+
+    def apply(self, spec: mujoco.MjSpec) -> mujoco.MjSpec:
+        """A copy of the plant's spec with the edits made (``gravity`` included).
+
+        Raises:
+            ConfigError: if the spec is not the two-link arm these keys edit.
+        """
+        spec = spec.copy()
+        if not self.values:
+            return spec
+        values = dict(self.values)
+        links = [b for b in spec.bodies if b.name != "world"]
+        if len(links) != 2 or len(spec.joints) != 2 or len(spec.actuators) != 2:
+            raise ConfigError(
+                "plant perturbations need the two-link arm (2 bodies, joints, motors)"
+            )
+        for j, link in enumerate(links, start=1):
+            length = values.get(f"length{j}")
+            if length is not None:
+                _stretch(link, links[j] if j == 1 else None, length)
+            mass = values.get(f"mass{j}")
+            if mass is not None:
+                link.mass = mass
+        if "payload" in values:
+            links[1].mass = links[1].mass + values["payload"]
+        for j, joint in enumerate(spec.joints, start=1):
+            if f"damping{j}" in values:
+                joint.damping = [values[f"damping{j}"], 0.0, 0.0]
+            if f"friction{j}" in values:
+                joint.frictionloss = values[f"friction{j}"]
+            if f"armature{j}" in values:
+                joint.armature = values[f"armature{j}"]
+        for j, act in enumerate(spec.actuators, start=1):
+            gain = values.get(f"gain{j}")
+            if gain is not None:
+                factor = 1.0 + gain
+                gear = np.array(act.gear, dtype=float)
+                gear[0] *= factor
+                act.gear = gear.tolist()
+                auto = act.forcelimited == mujoco.mjtLimited.mjLIMITED_AUTO
+                if act.forcelimited == mujoco.mjtLimited.mjLIMITED_TRUE or (
+                    auto and act.forcerange[0] < act.forcerange[1]
+                ):
+                    act.forcerange = (np.asarray(act.forcerange) * factor).tolist()
+        if "gravity" in values:
+            spec.option.gravity = [0.0, 0.0, -values["gravity"]]
+        return spec
+
+
+def _stretch(link: mujoco.MjsBody, child: mujoco.MjsBody | None, length: float) -> None:
+    """Scale everything along ``link``'s axis (its point mass, geoms, sites, child) to ``length``.
+
+    The link's length is the distance to its point mass (``ipos``), as :class:`ArmParams` reads
+    it; every z along the link is scaled by the same factor.
+    """
+    old = float(np.linalg.norm(link.ipos))
+    if old <= 0:
+        raise ConfigError(f"link {link.name!r} has its point mass at its joint; cannot stretch it")
+    k = length / old
+    link.ipos = (np.asarray(link.ipos) * k).tolist()
+    if child is not None:
+        child.pos = (np.asarray(child.pos) * k).tolist()
+    for geom in link.geoms:
+        geom.pos = (np.asarray(geom.pos) * k).tolist()
+        fromto = np.asarray(geom.fromto, dtype=float)
+        if np.all(np.isfinite(fromto)):
+            geom.fromto = (fromto * k).tolist()
+    for site in link.sites:
+        site.pos = (np.asarray(site.pos) * k).tolist()

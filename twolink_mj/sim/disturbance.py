@@ -1,0 +1,133 @@
+"""What happens between the plant and the controller: noise, quantization, delay, a push.
+
+A :class:`Disturbances` holds everything of a run that is neither the plant (the MJCF, see
+:mod:`twolink_mj.plant.perturbation`) nor the controller. The semantics, which the scalar loop
+(:func:`twolink_mj.sim.closed_loop.simulate`) and the batch engine share to the bit:
+
+* **Measurement** at control instant k (physics step k × ``control_every``):
+  θ_meas = quantize(θ + n_θ[s]), θ̇_meas = θ̇ + n_θ̇[s], s the physics step. n_θ is row s of
+  ``rng.normal(0, q_noise, (n_steps + 1, 2))`` and n_θ̇ row s of a second draw
+  ``rng.normal(0, qdot_noise, (n_steps + 1, 2))`` from the same ``rng =
+  np.random.default_rng(seed)``, each drawn only when its std is > 0. ``quantize(x) = Δ ·
+  round(x / Δ)`` (an encoder of resolution Δ = ``quantization``), identity for Δ = 0.
+* **Delay** of d = ``delay`` whole control periods: the output the controller computes at
+  instant k is applied from instant k + d; before instant d, the first output is applied (the
+  arm was held by it before t = 0). The trajectory's ``tau`` and ``v`` are what is applied.
+* **External torque** (:class:`TorqueDisturbance`): ``qfrc_applied`` = τ_ext on the physics
+  steps whose start time t lies in [start, start + duration) (a step: duration = ∞), 0
+  elsewhere.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from twolink_mj.errors import ConfigError
+from twolink_mj.validate import non_negative, pair
+
+
+@dataclasses.dataclass(frozen=True)
+class TorqueDisturbance:
+    """An external joint torque, a step or a pulse.
+
+    Attributes:
+        tau: torque on joint 1 and joint 2 [N m].
+        start: when it begins [s], >= 0.
+        duration: how long it lasts [s], > 0; ``math.inf`` for a step.
+    """
+
+    tau: tuple[float, float]
+    start: float = 0.0
+    duration: float = math.inf
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "tau", pair("disturbance torque", self.tau))
+        non_negative("disturbance start", self.start)
+        if not (self.duration > 0):
+            raise ConfigError(f"disturbance duration = {self.duration!r} must be > 0 [s]")
+
+    @classmethod
+    def parse(cls, text: str) -> TorqueDisturbance:
+        """``step:TAU1,TAU2@START`` or ``pulse:TAU1,TAU2@START+DURATION`` [N m, s].
+
+        Examples: ``step:5,0@1`` (5 N m on the shoulder from t = 1 s), ``pulse:0,-20@0.5+0.1``.
+        """
+        usage = (
+            f"disturbance {text!r} must be step:TAU1,TAU2@START or "
+            "pulse:TAU1,TAU2@START+DURATION [N m, s], e.g. step:5,0@1 or pulse:0,-20@0.5+0.1"
+        )
+        kind, sep, rest = text.partition(":")
+        torque, at, when = rest.partition("@")
+        if not sep or not at or kind not in ("step", "pulse"):
+            raise ConfigError(usage)
+        try:
+            tau = tuple(float(x) for x in torque.split(","))
+            if kind == "step":
+                start, duration = float(when), math.inf
+            else:
+                s, plus, d = when.partition("+")
+                if not plus:
+                    raise ValueError
+                start, duration = float(s), float(d)
+        except ValueError:
+            raise ConfigError(usage) from None
+        if len(tau) != 2:
+            raise ConfigError(usage)
+        return cls((tau[0], tau[1]), start, duration)
+
+    def text(self) -> str:
+        """The form :meth:`parse` reads."""
+        tau = f"{self.tau[0]:g},{self.tau[1]:g}@{self.start:g}"
+        return f"step:{tau}" if math.isinf(self.duration) else f"pulse:{tau}+{self.duration:g}"
+
+    def active(self, t: float) -> bool:
+        """True on a physics step that starts at ``t`` [s]."""
+        return self.start <= t < self.start + self.duration
+
+
+@dataclasses.dataclass(frozen=True)
+class Disturbances:
+    """Noise, quantization, delay and an external torque (semantics: module docstring).
+
+    Attributes:
+        q_noise: std of the noise on the measured angles [rad].
+        qdot_noise: std of the noise on the measured rates [rad/s].
+        quantization: encoder resolution of the measured angles [rad]; 0 = none.
+        delay: whole control periods between measuring and applying, >= 0.
+        torque: an external joint torque, or None.
+    """
+
+    q_noise: float = 0.0
+    qdot_noise: float = 0.0
+    quantization: float = 0.0
+    delay: int = 0
+    torque: TorqueDisturbance | None = None
+
+    def __post_init__(self) -> None:
+        non_negative("q_noise", self.q_noise)
+        non_negative("qdot_noise", self.qdot_noise)
+        non_negative("quantization", self.quantization)
+        if int(self.delay) != self.delay or self.delay < 0:
+            raise ConfigError(f"delay = {self.delay!r} must be a whole number of periods >= 0")
+        object.__setattr__(self, "delay", int(self.delay))
+
+    def __bool__(self) -> bool:
+        return bool(
+            self.q_noise or self.qdot_noise or self.quantization or self.delay or self.torque
+        )
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready form."""
+        return {
+            "q_noise_rad": self.q_noise,
+            "qdot_noise_rad_s": self.qdot_noise,
+            "quantization_rad": self.quantization,
+            "delay_periods": self.delay,
+            "torque": None if self.torque is None else self.torque.text(),
+        }
+
+
+def quantize(x: float, step: float) -> float:
+    """``step · round(x / step)``; x itself for step = 0."""
+    return step * round(x / step) if step > 0 else x

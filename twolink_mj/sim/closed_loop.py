@@ -15,6 +15,13 @@ Two holds:
   plant is then an exact double integrator between instants; slower, and meant for
   cross-checks. The controller must report v.
 
+What lies between the plant and the controller (measurement noise, quantization, a delay of
+whole control periods, an external torque) is a :class:`~twolink_mj.sim.disturbance.Disturbances`,
+with the semantics of :mod:`twolink_mj.sim.disturbance`; each is a wrapper of the control
+function installed only when it is present, so a plain run pays nothing for them. A run is
+diverged (:class:`~twolink_mj.errors.SimulationDiverged`) when MuJoCo warns or when the
+plant's true rate of a joint leaves ±``DIVERGENCE_RATE`` (NaN included).
+
 Every recorded row is MuJoCo's own reading of the plant: the readout sensors that
 :func:`twolink_mj.plant.mjcf.load_model` adds (q, q̇, the actuator force, and the elbow and
 the tip by ``framepos``), which ``mj_step`` evaluates at the state the step starts from, so
@@ -24,6 +31,7 @@ the force from MjData and the elbow and tip from ``mj_kinematics`` after the run
 
 from __future__ import annotations
 
+import collections
 import itertools
 import struct
 from collections.abc import Callable
@@ -36,6 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from twolink_mj.control.protocol import Controller, ControlOutput, TorqueFn
 from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
 from twolink_mj.plant.mjcf import READOUT_SIZE, readout_sensors
+from twolink_mj.sim.disturbance import DIVERGENCE_RATE, Disturbances, TorqueDisturbance, quantize
 from twolink_mj.sim.mujoco_warnings import captured_warnings
 from twolink_mj.sim.trajectory import InitialState, Trajectory
 from twolink_mj.validate import non_negative, pair, positive
@@ -62,6 +71,7 @@ def simulate(
     linearizing_torque: TorqueFn | None = None,
     q_noise_std: float = 0.0,
     seed: int = 0,
+    disturbances: Disturbances | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> Trajectory:
     """Run the closed loop for ``duration`` seconds.
@@ -77,15 +87,20 @@ def simulate(
         hold: ``"torque"`` or ``"synthetic"`` (see the module docstring).
         linearizing_torque: (q1, q2, q̇1, q̇2, v1, v2) -> (τ1, τ2) [N m]; required by
             ``hold="synthetic"``, unused otherwise.
-        q_noise_std: standard deviation of Gaussian noise on the measured angles [rad].
+        q_noise_std: standard deviation of Gaussian noise on the measured angles [rad]; the
+            same as ``disturbances=Disturbances(q_noise=q_noise_std)``, and refused with
+            ``disturbances`` (give the noise there).
         seed: seed of the measurement noise.
+        disturbances: noise, quantization, delay and an external torque, with the semantics
+            of :mod:`twolink_mj.sim.disturbance`; None or empty for none.
         progress: called with the fraction done, about every 10 %.
 
     Returns:
         The trajectory, n = round(duration / timestep) + 1 rows.
 
     Raises:
-        SimulationDiverged: MuJoCo warned (bad state, bad control); holds the partial run.
+        SimulationDiverged: MuJoCo warned (bad state, bad control), or a joint's true rate
+            |q̇i| exceeded ``DIVERGENCE_RATE`` [rad/s] or is NaN; holds the rows before it.
         Interrupted: KeyboardInterrupt during the run; holds the partial run.
         ConfigError: a parameter is out of range.
     """
@@ -102,26 +117,32 @@ def simulate(
         )
     q_target = pair("target", tuple(np.asarray(target, dtype=float).tolist()))
     q_noise_std = non_negative("q_noise_std", q_noise_std)
+    if disturbances is not None and not isinstance(disturbances, Disturbances):
+        raise ConfigError(f"disturbances = {disturbances!r} must be a Disturbances or None")
+    if q_noise_std > 0 and disturbances:
+        raise ConfigError(
+            f"q_noise_std = {q_noise_std:g} and disturbances = {disturbances!r} both given: "
+            "give the angle noise once, as Disturbances(q_noise=...)"
+        )
+    dist = disturbances if disturbances else Disturbances(q_noise=q_noise_std)
     n_steps = max(1, round(duration / dt))
 
     data = mujoco.MjData(model)
     data.qpos[:] = initial.q
     data.qvel[:] = initial.qdot
     controller.reset(0.0, initial.q, initial.qdot)
-    noise = (
-        np.random.default_rng(seed).normal(0.0, q_noise_std, (n_steps + 1, 2)).tolist()
-        if q_noise_std > 0
-        else None
-    )
     control: ControlFn = controller.control
-    if noise is not None:
-        control = _with_noise(control, noise, control_every)
+    control = _measuring(control, dist, seed=seed, n_steps=n_steps, every=control_every)
+    if dist.delay > 0:
+        control = _delayed(control, dist.delay)
     previous_cb = mujoco.get_mjcb_control()
     if hold == "synthetic":
         assert linearizing_torque is not None
         control = _holding_v(control, linearizing_torque)
     if control_every > 1:
         control = _held(control, control_every)
+    if dist.torque is not None:
+        control = _pushed(control, dist.torque, data)
     adr = readout_sensors(model)
     readout: _Readout
     if adr is None:
@@ -151,8 +172,7 @@ def simulate(
     )
     if failure is not None:
         raise SimulationDiverged(
-            f"MuJoCo flagged the run at t = {traj.n * dt:.6g} s: {failure.strip()}; "
-            f"kept the {traj.n} rows before it",
+            f"{failure.strip()} at t = {traj.n * dt:.6g} s; kept the {traj.n} rows before it",
             traj,
         )
     if interrupted:
@@ -160,15 +180,100 @@ def simulate(
     return traj
 
 
-def _with_noise(control: ControlFn, noise: list[list[float]], every: int) -> ControlFn:
-    """Wrap ``control`` so that it sees noisy angles, noise row k at step k."""
-    rows = iter(noise[::every])
+def _measuring(
+    control: ControlFn, dist: Disturbances, *, seed: int, n_steps: int, every: int
+) -> ControlFn:
+    """``control`` on the measured state: noise, then quantization; or ``control`` itself.
+
+    The semantics are those of :mod:`twolink_mj.sim.disturbance`.
+
+    The noise rows are drawn here, once, from ``np.random.default_rng(seed)``: the angles'
+    (n_steps + 1, 2) first, then the rates', each only when its std is > 0. The wrapper is
+    called at the control instants only, so it takes every ``every``-th row: row s at
+    physics step s.
+    """
+    rng = np.random.default_rng(seed)
+    q_rows = (
+        rng.normal(0.0, dist.q_noise, (n_steps + 1, 2))[::every].tolist()
+        if dist.q_noise > 0
+        else None
+    )
+    w_rows = (
+        rng.normal(0.0, dist.qdot_noise, (n_steps + 1, 2))[::every].tolist()
+        if dist.qdot_noise > 0
+        else None
+    )
+    step = dist.quantization
+    if q_rows is not None and w_rows is None and step == 0:
+        return _with_noise(control, q_rows)
+    if q_rows is None and w_rows is None and step == 0:
+        return control
+    q_noise = iter(q_rows) if q_rows is not None else itertools.repeat((0.0, 0.0))
+    w_noise = iter(w_rows) if w_rows is not None else itertools.repeat((0.0, 0.0))
+    # Noise of std 0 is not added at all, so that a rate without noise is the plant's to the bit
+    # (x + 0.0 is x anyway, except -0.0 + 0.0).
+    add_q, add_w = q_rows is not None, w_rows is not None
+
+    def measured(t: float, q1: float, q2: float, w1: float, w2: float) -> ControlOutput:
+        if add_q:
+            n1, n2 = next(q_noise)
+            q1, q2 = q1 + n1, q2 + n2
+        if add_w:
+            m1, m2 = next(w_noise)
+            w1, w2 = w1 + m1, w2 + m2
+        return control(t, quantize(q1, step), quantize(q2, step), w1, w2)
+
+    return measured
+
+
+def _with_noise(control: ControlFn, rows: list[list[float]]) -> ControlFn:
+    """Wrap ``control`` so that it sees noisy angles, one noise row per call."""
+    noise = iter(rows)
 
     def noisy(t: float, q1: float, q2: float, w1: float, w2: float) -> ControlOutput:
-        n1, n2 = next(rows)
+        n1, n2 = next(noise)
         return control(t, q1 + n1, q2 + n2, w1, w2)
 
     return noisy
+
+
+def _delayed(control: ControlFn, delay: int) -> ControlFn:
+    """Wrap ``control`` (called once per control instant) to return an older output.
+
+    At instant k it returns the output of instant k - ``delay``; the first output before
+    instant ``delay``.
+    """
+    line: collections.deque[ControlOutput] = collections.deque()
+
+    def delayed(t: float, q1: float, q2: float, w1: float, w2: float) -> ControlOutput:
+        out = control(t, q1, q2, w1, w2)
+        if not line:  # instant 0: the arm was held by this output before t = 0
+            line.extend([out] * delay)
+        line.append(out)
+        return line.popleft()
+
+    return delayed
+
+
+def _pushed(control: ControlFn, torque: TorqueDisturbance, data: mujoco.MjData) -> ControlFn:
+    """Wrap ``control`` (called once per physics step, at its start t) to push the arm.
+
+    ``qfrc_applied`` is the disturbance torque on the steps with start <= t < start +
+    duration and 0 elsewhere; it is written only when that changes.
+    """
+    qfrc = data.qfrc_applied
+    tau = list(torque.tau)
+    start, end = torque.start, torque.start + torque.duration
+    on = [False]
+
+    def pushed(t: float, q1: float, q2: float, w1: float, w2: float) -> ControlOutput:
+        now = start <= t < end
+        if now is not on[0]:
+            qfrc[:] = tau if now else (0.0, 0.0)
+            on[0] = now
+        return control(t, q1, q2, w1, w2)
+
+    return pushed
 
 
 def _held(control: ControlFn, every: int) -> ControlFn:
@@ -246,7 +351,11 @@ def _loop(
     n_steps: int,
     progress: Callable[[float], None] | None,
 ) -> tuple[str | None, bool]:
-    """The hot loop: returns (first MuJoCo warning or None, interrupted).
+    """The hot loop: returns (why the run diverged or None, interrupted).
+
+    Diverged: MuJoCo warned during a step (the row the step started from is not kept), or the
+    true rate of a joint at a row is outside ±``DIVERGENCE_RATE`` or NaN (that row is not
+    kept, and the controller is not called on it): one comparison chain per step.
 
     ``control`` is called at every step (a slower control period is a wrapper, see
     :func:`_held`). After each step, ``readout.tobytes()`` is the row of the state the step
@@ -261,6 +370,7 @@ def _loop(
     append_row, append_out = record[0].append, record[1].append
     dt = float(model.opt.timestep)
     chunk = max(1, n_steps // 10) if progress is not None else n_steps
+    rate = DIVERGENCE_RATE
     try:
         start = 0
         while start < n_steps:
@@ -269,12 +379,14 @@ def _loop(
             for t in (np.arange(start, stop) * dt).tolist():
                 q1, q2 = qpos.tolist()
                 w1, w2 = qvel.tolist()
+                if not abs(w1) <= rate >= abs(w2):  # False for NaN too
+                    return _too_fast(w1, w2), False
                 out = control(t, q1, q2, w1, w2)
                 ctrl[0] = out[0]
                 ctrl[1] = out[1]
                 step(model, data)
                 if caught:
-                    return caught[0], False
+                    return f"MuJoCo flagged the run: {caught[0].strip()}", False
                 append_row(read())
                 append_out(out)
             start = stop
@@ -283,16 +395,25 @@ def _loop(
         # The last row: the state reached, and what the controller would apply from it.
         q1, q2 = qpos.tolist()
         w1, w2 = qvel.tolist()
+        if not abs(w1) <= rate >= abs(w2):
+            return _too_fast(w1, w2), False
         out = control(float(np.float64(n_steps) * dt), q1, q2, w1, w2)
         ctrl[:] = out[:2]
         mujoco.mj_forward(model, data)
         if caught:
-            return caught[0], False
+            return f"MuJoCo flagged the run: {caught[0].strip()}", False
         append_row(read())
         append_out(out)
     except KeyboardInterrupt:
         return None, True
     return None, False
+
+
+def _too_fast(w1: float, w2: float) -> str:
+    return (
+        f"the plant's rates (q̇1, q̇2) = ({w1:.6g}, {w2:.6g}) rad/s left "
+        f"±DIVERGENCE_RATE = ±{DIVERGENCE_RATE:g} rad/s"
+    )
 
 
 def _assemble(

@@ -15,7 +15,22 @@ A :class:`Disturbances` holds everything of a run that is neither the plant (the
   arm was held by it before t = 0). The trajectory's ``tau`` and ``v`` are what is applied.
 * **External torque** (:class:`TorqueDisturbance`): ``qfrc_applied`` = τ_ext on the physics
   steps whose start time t lies in [start, start + duration) (a step: duration = ∞), 0
-  elsewhere.
+  elsewhere. t is the float ``k * timestep`` of step k (``Trajectory.t``), compared as is.
+* **Divergence**: a run is diverged at the first row k whose *true* rate (the plant's, before
+  noise) has |q̇i| > ``DIVERGENCE_RATE`` or NaN for a joint i, and the rows before k are kept
+  (the controller is not called at row k); or when MuJoCo warns during the step from row k,
+  and then too the rows before k are kept. The final row is checked like the others.
+
+Choices where the above could be read two ways (the batch engine follows them):
+
+* θ is quantized after the noise is added; θ̇ is never quantized. A std of 0 adds nothing
+  (not even 0.0), so a measured rate without noise is the plant's to the bit.
+* The noise rows are drawn for every physics step (n_steps + 1 rows) even when the
+  controller runs every N steps; the controller sees rows 0, N, 2N, ... .
+* The delay counts control instants, not physics steps, so d periods are d × ``control_every``
+  steps; the final row's instant (t = duration) counts as an instant when n_steps is a
+  multiple of ``control_every``, as the controller is then called there.
+* With ``hold="synthetic"`` the delayed v is what is held and linearized at each stage.
 """
 
 from __future__ import annotations
@@ -25,6 +40,15 @@ import math
 
 from twolink_mj.errors import ConfigError
 from twolink_mj.validate import non_negative, pair
+
+DIVERGENCE_RATE = 1e4
+"""The largest true joint rate |q̇i| [rad/s] of a run that has not diverged.
+
+10^4 rad/s is about 1600 turns a second: three orders of magnitude above anything the arm
+reaches under its own controller (a few rad/s on the paper's maneuver, tens on a hard swing),
+and far below MuJoCo's own warning (``mjMAXVAL`` = 1e10 on qacc), so an unstable loop (too
+much delay, a gain error) is stopped while the state is still finite and meaningful.
+"""
 
 
 @dataclasses.dataclass(frozen=True)

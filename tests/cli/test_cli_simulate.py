@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -34,12 +35,16 @@ def test_default_run_writes_every_output(tmp_path, capsys):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["joint1"]["band_reference"] == "step"
     assert abs(metrics["joint1"]["final_error"]) < 1e-3
+    assert metrics["joint1"]["settled"] is True and abs(metrics["joint1"]["offset"]) < 1e-3
+    assert metrics["diverged"] is False
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "complete"
     assert manifest["parameters"]["joints"][0]["w0"] == 4.0
     assert manifest["parameters"]["joints"][0]["rho"] == 0.0
     assert "mujoco" in manifest["versions"] and manifest["command"][0]
-    assert "settle" in capsys.readouterr().out
+    head = next(line for line in capsys.readouterr().out.splitlines() if "settle [s]" in line)
+    # The offset column follows the settling time directly.
+    assert re.split(r"\s{2,}", head.strip())[:2] == ["settle [s]", "offset [rad]"]
 
 
 def test_options_reach_the_run(tmp_path):
@@ -137,14 +142,16 @@ def test_argparse_rejects_non_numbers(capsys):
 
 def test_diverging_run_exits_3_and_keeps_its_rows(tmp_path, capsys):
     out = tmp_path / "run"
-    # A digital loop far too fast for its 1 ms period grows until MuJoCo flags it.
+    # A digital loop far too fast for its 1 ms period grows until a rate passes 1e4 rad/s
+    # (DIVERGENCE_RATE), long before MuJoCo's own warning at 1e10.
     assert main(["simulate", "--out", str(out), "--w0", "1500", "--q0=-1.5707,1.5707"]) == 3
-    assert "MuJoCo flagged the run" in capsys.readouterr().err
+    assert "DIVERGENCE_RATE = ±10000 rad/s" in capsys.readouterr().err
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "diverged"
     with np.load(out / "trajectory.npz") as z:
         assert 10 < z["t"].shape[0] < 3001
         assert np.all(np.isfinite(z["q"]))
+        assert np.abs(z["qdot"]).max() <= 1e4  # every kept row is below the limit
 
 
 def test_module_entry_point_and_help(tmp_path):

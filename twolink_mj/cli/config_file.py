@@ -1,10 +1,11 @@
 """Options from a TOML file (``--config``) and from a saved run's manifest (``--replay``).
 
 A config file holds the command's options by name, long-option spelling with ``-`` or ``_``
-(``q0 = [0.3, 0.2]``, ``control-every = 5``, ``hold = "synthetic"``); command-line flags
-override it. Every value goes through the same conversion as on the command line, so a file
-and the same flags give the same run. A manifest stores the options a run was made with
-(:func:`replay_options`); ``--replay`` reads them back the same way.
+(``q0 = [0.3, 0.2]``, ``control-every = 5``, ``hold = "synthetic"``, ``plant = "mass2=1.5"``
+or a table ``[plant]`` of numbers, ``delay = 2``, ``disturbance = "step:5,0@1"``);
+command-line flags override it. Every value goes through the same conversion as on the
+command line, so a file and the same flags give the same run. A manifest stores the options
+a run was made with (:func:`replay_options`); ``--replay`` reads them back the same way.
 """
 
 from __future__ import annotations
@@ -103,6 +104,11 @@ def _text(value: Any) -> str:
         isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
     ):
         return ",".join(_text(v) for v in value)
+    if isinstance(value, dict) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value.values()
+    ):
+        # A table of numbers, as --plant takes it: {mass2 = 1.5} is "mass2=1.5".
+        return ",".join(f"{k}={_text(v)}" for k, v in value.items())
     raise TypeError(f"a {type(value).__name__}")
 
 

@@ -17,8 +17,10 @@ from twolink_mj.control.design import (
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS
 from twolink_mj.plant.mjcf import INTEGRATORS
+from twolink_mj.plant.perturbation import PlantPerturbation, keys_help
 from twolink_mj.runs.config import PAPER_DURATION, PAPER_Q0, PAPER_QD, PAPER_W0, RunConfig
 from twolink_mj.sim.closed_loop import HOLDS
+from twolink_mj.sim.disturbance import Disturbances, TorqueDisturbance
 from twolink_mj.sim.metrics import BAND_REFERENCES
 
 _EXPR = re.compile(r"^[0-9eE.+\-*/() pi]+$")
@@ -48,6 +50,124 @@ def numbers(text: str) -> tuple[float, ...]:
     if len(parts) not in (1, 2) or any(not p.strip() for p in parts):
         raise argparse.ArgumentTypeError(f"{text!r}: give one value, or two separated by a comma")
     return tuple(number(p) for p in parts)
+
+
+def plant_edits(text: str) -> str:
+    """``--plant``: KEY=VALUE edits, checked (:meth:`PlantPerturbation.parse`), kept as text."""
+    try:
+        PlantPerturbation.parse(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text.strip()  # as given: the values round-trip exactly through a manifest
+
+
+def torque_disturbance(text: str) -> str:
+    """``--disturbance``: ``step:TAU1,TAU2@START`` or ``pulse:...@START+DURATION``, checked."""
+    try:
+        TorqueDisturbance.parse(text.strip())
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text.strip()
+
+
+def non_negative_number(text: str) -> float:
+    """A number (or expression of pi) >= 0, finite."""
+    x = number(text)
+    if not (math.isfinite(x) and x >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number >= 0")
+    return x
+
+
+def periods(text: str) -> int:
+    """A whole number of control periods >= 0."""
+    try:
+        n = int(text.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a whole number of control periods (0, 1, 2, ...)"
+        ) from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0 control periods")
+    return n
+
+
+class KeepLinesFormatter(argparse.HelpFormatter):
+    """Help that wraps one-line descriptions but keeps a multi-line epilog's lines."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        if "\n" in text:
+            return "".join(indent + line for line in text.splitlines(keepends=True))
+        return super()._fill_text(text, width, indent)
+
+
+PLANT_EPILOG = (
+    "plant keys of --plant KEY=VALUE,... (the plant changes; the controller keeps the\n"
+    "nominal model of the MJCF), with their valid range and unit:\n" + keys_help() + "\n"
+)
+
+
+def add_disturbances(parser: argparse.ArgumentParser) -> None:
+    """--plant, --qdot-noise, --quantization, --delay, --disturbance (with --q-noise)."""
+    g = parser.add_argument_group(
+        "plant != model, and disturbances (semantics: twolink_mj/sim/disturbance.py)"
+    )
+    g.add_argument(
+        "--plant",
+        type=plant_edits,
+        default="",
+        metavar="KEY=VALUE,...",
+        help="change the plant, not the controller's model, e.g. mass2=1.5,friction1=0.5 "
+        "(keys, units and ranges below) [default: none]",
+    )
+    g.add_argument(
+        "--qdot-noise",
+        type=non_negative_number,
+        metavar="RAD_S",
+        default=0.0,
+        help="std of Gaussian noise on measured rates [rad/s] [default: 0]",
+    )
+    g.add_argument(
+        "--quantization",
+        type=non_negative_number,
+        metavar="RAD",
+        default=0.0,
+        help="encoder resolution of measured angles [rad], after the noise [default: 0, none]",
+    )
+    g.add_argument(
+        "--delay",
+        type=periods,
+        metavar="PERIODS",
+        default=0,
+        help="delay between measuring and applying, in whole control periods "
+        "(--control-every steps each) [default: 0]",
+    )
+    g.add_argument(
+        "--disturbance",
+        type=torque_disturbance,
+        default=None,
+        metavar="KIND:T1,T2@START[+DUR]",
+        help="external joint torque [N m] from START [s]: KIND step (for ever) or pulse "
+        "(for DUR [s]), e.g. step:5,0@1 or pulse:0,-20@0.5+0.1 [default: none]",
+    )
+    parser.epilog = PLANT_EPILOG
+    parser.formatter_class = KeepLinesFormatter
+
+
+def disturbances_from_args(args: argparse.Namespace) -> tuple[PlantPerturbation, Disturbances]:
+    """The plant perturbation and the disturbances (without --q-noise) the arguments ask for.
+
+    Raises:
+        ConfigError: a value is out of range.
+    """
+    plant = PlantPerturbation.parse(getattr(args, "plant", "") or "")
+    torque = getattr(args, "disturbance", None)
+    dist = Disturbances(
+        qdot_noise=getattr(args, "qdot_noise", 0.0),
+        quantization=getattr(args, "quantization", 0.0),
+        delay=getattr(args, "delay", 0),
+        torque=None if torque is None else TorqueDisturbance.parse(torque),
+    )
+    return plant, dist
 
 
 def _fmt(pair: tuple[float, float]) -> str:
@@ -227,7 +347,8 @@ def joints_from_args(args: argparse.Namespace) -> tuple[JointDesign, JointDesign
 
 
 def run_config_from_args(args: argparse.Namespace) -> RunConfig:
-    """A :class:`RunConfig` from the plant, maneuver, design and extras groups."""
+    """A :class:`RunConfig` from the plant, maneuver, design, disturbance and extras groups."""
+    plant, disturbances = disturbances_from_args(args)
     return RunConfig(
         joints=joints_from_args(args),
         q0=args.q0,
@@ -245,4 +366,6 @@ def run_config_from_args(args: argparse.Namespace) -> RunConfig:
         seed=args.seed,
         band=args.band,
         band_reference=args.band_reference,
+        plant=plant,
+        disturbances=disturbances,
     )

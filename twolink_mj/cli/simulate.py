@@ -11,6 +11,7 @@ from pathlib import Path
 from twolink_mj.cli.config_file import add_config_arguments, replay_options
 from twolink_mj.cli.options import (
     add_design,
+    add_disturbances,
     add_maneuver,
     add_plant,
     add_run_extras,
@@ -49,6 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_maneuver(parser)
     add_design(parser)
     add_run_extras(parser)
+    add_disturbances(parser)
     add_video_arguments(parser)
     add_rerun_args(parser)
     add_config_arguments(parser, replay=True)
@@ -74,14 +76,19 @@ def _wants_video(args: argparse.Namespace) -> bool:
 
 
 def print_summary(metrics: RunMetrics) -> None:
-    """A short per-joint table on stdout."""
+    """A short per-joint table on stdout; the offset sits beside the settling time.
+
+    A band wider than the steady-state error still counts as settled, so the table shows
+    both; "—" marks a joint that never settles.
+    """
     print(
-        f"{'':8}{'settle [s]':>11}{'overshoot [rad]':>17}{'[%]':>7}"
+        f"{'':8}{'settle [s]':>11}{'offset [rad]':>14}{'overshoot [rad]':>17}{'[%]':>7}"
         f"{'tau min':>10}{'tau max':>10}{'final err':>11}"
     )
     for i, j in enumerate(metrics.joints, start=1):
+        settle = f"{j.settling_time:11.3f}" if j.settled else f"{'—':>11}"
         print(
-            f"joint {i}:{j.settling_time:11.3f} {j.overshoot:16.4g} {j.overshoot_pct:6.3g}"
+            f"joint {i}:{settle} {j.offset:13.2e} {j.overshoot:16.4g} {j.overshoot_pct:6.3g}"
             f" {j.tau_min:9.5g} {j.tau_max:9.5g} {j.final_error:10.2e}"
         )
     print(

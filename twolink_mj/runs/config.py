@@ -1,8 +1,11 @@
 """One closed-loop run, described by a frozen config and executed from it.
 
-A :class:`RunConfig` carries every parameter of a run; :func:`execute` loads the plant, builds
-the controller from the plant's own parameters and simulates. The command line, the paper
-reproduction and the sweeps all go through here, so a run's manifest always means the same.
+A :class:`RunConfig` carries every parameter of a run; :func:`execute` builds the plant (the
+MJCF with the run's perturbations, :func:`~twolink_mj.plant.builder.build_plant`), builds the
+controller on the *nominal* model (the unperturbed MJCF,
+:func:`~twolink_mj.plant.builder.nominal_params`) and simulates with the run's disturbances.
+The command line, the paper reproduction and the sweeps all go through here, so a run's
+manifest always means the same.
 """
 
 from __future__ import annotations
@@ -18,10 +21,12 @@ from numpy.typing import NDArray
 from twolink_mj.control.design import ZETA_PAPER, JointDesign, design_from_spec
 from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant.builder import build_plant, nominal_params
 from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS, CoriolisVariant
-from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.params import ArmParams
+from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.sim.closed_loop import HOLDS, Hold, simulate
+from twolink_mj.sim.disturbance import Disturbances
 from twolink_mj.sim.linear_reference import linear_loop_of
 from twolink_mj.sim.metrics import BAND_REFERENCES, BandReference, RunMetrics, run_metrics
 from twolink_mj.sim.trajectory import InitialState, Trajectory
@@ -52,16 +57,20 @@ class RunConfig:
         q_target: desired angles θd [rad], (2,).
         duration: simulated time [s].
         model_path: MJCF file, or None for ``models/twolink.xml``.
-        gravity: g [m/s^2] for the plant and hence the controller's model; None keeps the MJCF's.
+        gravity: g [m/s^2] of the controller's model and of the plant (unless ``plant``
+            changes the plant's); None keeps the MJCF's.
         timestep: physics timestep [s]; None keeps the MJCF's.
         integrator: MuJoCo integrator name; None keeps the MJCF's.
         control_every: control period in physics steps.
         hold: what is held between control instants (``"torque"`` or ``"synthetic"``).
         coriolis: C vector used by the controller (``"lagrangian"`` or ``"printed"``).
-        q_noise_std: measurement noise on the angles [rad].
+        q_noise_std: measurement noise on the angles [rad] (kept for compatibility: the same
+            as ``disturbances.q_noise``; give it one way only).
         seed: seed of all randomness in the run.
         band: settling band, relative (0.05 = ±5 %).
         band_reference: what the band is relative to (``"step"`` or ``"final"``).
+        plant: edits of the plant that the controller does not know; empty: none.
+        disturbances: noise, quantization, delay, external torque; empty: none.
     """
 
     joints: tuple[JointDesign, JointDesign] = dataclasses.field(default_factory=paper_joints)
@@ -80,6 +89,8 @@ class RunConfig:
     seed: int = 0
     band: float = 0.05
     band_reference: BandReference = "step"
+    plant: PlantPerturbation = dataclasses.field(default_factory=PlantPerturbation)
+    disturbances: Disturbances = dataclasses.field(default_factory=Disturbances)
 
     def __post_init__(self) -> None:
         if len(self.joints) != 2 or not all(isinstance(j, JointDesign) for j in self.joints):
@@ -99,27 +110,52 @@ class RunConfig:
             raise ConfigError(f"coriolis = {self.coriolis!r}; valid: {CORIOLIS_VARIANTS}")
         if self.band_reference not in BAND_REFERENCES:
             raise ConfigError(f"band_reference = {self.band_reference!r}; valid: {BAND_REFERENCES}")
+        if not isinstance(self.plant, PlantPerturbation):
+            raise ConfigError(f"plant = {self.plant!r} must be a PlantPerturbation")
+        if not isinstance(self.disturbances, Disturbances):
+            raise ConfigError(f"disturbances = {self.disturbances!r} must be a Disturbances")
+        if self.q_noise_std > 0 and self.disturbances.q_noise > 0:
+            raise ConfigError(
+                f"q_noise_std = {self.q_noise_std:g} and disturbances.q_noise = "
+                f"{self.disturbances.q_noise:g} both given: give the angle noise once"
+            )
+
+    @property
+    def measurement(self) -> Disturbances:
+        """The run's disturbances with ``q_noise_std`` folded in (what :func:`simulate` gets)."""
+        if self.q_noise_std > 0:
+            return dataclasses.replace(self.disturbances, q_noise=self.q_noise_std)
+        return self.disturbances
 
     def load(self) -> mujoco.MjModel:
-        """The plant for this run (MJCF with this run's overrides), checked."""
-        return load_model(
+        """The plant for this run: the MJCF with its perturbations and overrides, checked."""
+        return build_plant(
             self.model_path,
+            perturbation=self.plant,
             gravity=self.gravity,
             timestep=self.timestep,
             integrator=self.integrator,
         )
 
-    def controller(self, model: mujoco.MjModel) -> FeedbackLinearizedMPC:
-        """The paper's controller, its nominal model read from ``model``."""
-        return FeedbackLinearizedMPC(
-            ArmParams.from_model(model), self.joints, self.q_target, self.coriolis
-        )
+    def nominal(self) -> ArmParams:
+        """The controller's model: the unperturbed MJCF under the run's nominal g."""
+        return nominal_params(self.model_path, gravity=self.gravity)
+
+    def controller(self, model: mujoco.MjModel | None = None) -> FeedbackLinearizedMPC:
+        """The paper's controller on the nominal model (:meth:`nominal`).
+
+        Args:
+            model: the plant; not read (the controller does not know a perturbed plant), and
+                accepted so that callers that pass it keep working.
+        """
+        del model
+        return FeedbackLinearizedMPC(self.nominal(), self.joints, self.q_target, self.coriolis)
 
     def simulate(
         self, model: mujoco.MjModel, *, progress: Callable[[float], None] | None = None
     ) -> Trajectory:
         """Run this config's closed loop on ``model`` (see :func:`simulate`)."""
-        controller = self.controller(model)
+        controller = self.controller()
         return simulate(
             model,
             controller,
@@ -129,8 +165,8 @@ class RunConfig:
             control_every=self.control_every,
             hold=self.hold,
             linearizing_torque=controller.linearizing_torque,
-            q_noise_std=self.q_noise_std,
             seed=self.seed,
+            disturbances=self.measurement,
             progress=progress,
         )
 
@@ -139,6 +175,8 @@ class RunConfig:
         d = dataclasses.asdict(self)
         d["joints"] = [j.as_dict() for j in self.joints]
         d["model_path"] = self.model_path
+        d["plant"] = self.plant.as_dict()
+        d["disturbances"] = self.disturbances.as_dict()
         return d
 
 
@@ -165,7 +203,7 @@ class RunResult:
 
 
 def execute(config: RunConfig, *, progress: Callable[[float], None] | None = None) -> RunResult:
-    """Load the plant, build the controller from it, and run the closed loop.
+    """Build the plant, the controller on the nominal model, and run the closed loop.
 
     Raises:
         ModelError, ConfigError, SimulationDiverged, Interrupted: see :func:`simulate`.

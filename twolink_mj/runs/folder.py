@@ -252,8 +252,10 @@ def write_run(
         plant={
             "model_path": str(model_path),
             "model_sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
+            "perturbation": result.config.plant.as_dict(),
             "unmodeled": unmodeled(result.model),
         },
+        disturbances=result.config.measurement.as_dict(),
         **({} if options is None else {"options": dict(options)}),
     )
     return [*files, write_json(out / MANIFEST, info)]

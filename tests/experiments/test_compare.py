@@ -42,6 +42,10 @@ def test_summaries_agree_with_the_trajectories(runs):
         traj = run.trajectory
         metrics = run_metrics(traj)
         assert s.settling == tuple(j.settling_time for j in metrics.joints)
+        assert s.offset == tuple(j.offset for j in metrics.joints)
+        # offset: the mean of θd - θ over the last 10 % of the rows, from the arrays.
+        k = -(-traj.n // 10)
+        assert s.offset == pytest.approx(tuple(np.mean(traj.q_target[-k:] - traj.q[-k:], axis=0)))
         assert s.peak_tau == pytest.approx(tuple(np.abs(traj.tau_applied).max(axis=0)))
         assert s.period_ms == pytest.approx(1.0)
         if run.limits is None:
@@ -60,12 +64,17 @@ def test_tables_hold_every_run(runs):
     summaries = [r.summary() for r in runs]
     md = table_markdown(summaries).splitlines()
     assert len(md) == 2 + len(runs)
+    head = [c.strip() for c in md[0].strip("|").split("|")]
+    # Each joint's offset sits beside its settling time.
+    assert head[head.index("settle 1 [s]") + 1] == "offset 1 [rad]"
+    assert head[head.index("settle 2 [s]") + 1] == "offset 2 [rad]"
     rows = list(csv.DictReader(table_csv(summaries).splitlines()))
     assert [(r["maneuver"], r["limit"], r["controller"]) for r in rows] == [
         (s.maneuver, s.limit, s.controller) for s in summaries
     ]
     for row, s in zip(rows, summaries, strict=True):
         assert float(row["settle1"]) == s.settling[0]
+        assert float(row["offset2"]) == s.offset[1]
         assert (row["violation_cmd"] == "") == (s.limit == "none")
 
 

@@ -1,4 +1,4 @@
-"""Metrics against closed-form second-order step responses."""
+"""Metrics against closed-form step responses (second-order, exponential, constant offset)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,10 @@ import pytest
 from scipy.optimize import brentq
 
 from twolink_mj.control.design import design_from_spec
+from twolink_mj.control.saturation import AT_LIMIT_TOL
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.runs.config import RunConfig
 from twolink_mj.sim.linear_reference import continuous_response
 from twolink_mj.sim.metrics import joint_metrics, run_metrics, settling_time
 from twolink_mj.sim.trajectory import Trajectory
@@ -86,3 +89,129 @@ def test_unsettled_run_reports_nan():
     assert math.isnan(settling_time(np.arange(3.0), np.array([0, 0, 0.0]), 1.0, 0.1))
     with pytest.raises(ConfigError, match="band reference"):
         joint_metrics(_trajectory((0, 0), (1, 1), duration=0.1), 0, reference="peak")
+
+
+def _synthetic(t, q, qd, tau=None, complete=True):
+    """A trajectory with the given angles (n, 2), target (2,) and applied torque (n, 2)."""
+    z = np.zeros_like(q)
+    tau = z if tau is None else tau
+    return Trajectory(
+        t=t,
+        q=q,
+        qdot=z,
+        v=None,
+        tau=tau,
+        tau_applied=tau,
+        q_target=np.tile(qd, (len(t), 1)),
+        elbow=z,
+        tip=z,
+        timestep=float(t[1] - t[0]),
+        complete=complete,
+    )
+
+
+DT = 1e-3
+T_GRID = np.arange(10001) * DT  # 10 s, 10001 rows: the last 10 % is the last 1001 rows
+
+
+def test_exponential_approach_settles_at_t_ln20_with_the_geometric_mean_offset():
+    # θ = θd - A e^{-t/T}: |e| <= 0.05 A from t = T ln 20 on.
+    a, tc, qd = 2.0, 0.5, 1.0
+    y = qd - a * np.exp(-T_GRID / tc)
+    traj = _synthetic(T_GRID, np.column_stack([y, y]), (qd, qd))
+    j = joint_metrics(traj, 0)
+    assert j.settled and j.band_halfwidth == pytest.approx(0.05 * a)
+    # The first sample at or after T ln 20 (np.exp rounding can move it by one sample).
+    assert j.settling_time == pytest.approx(tc * math.log(20), abs=DT)
+    # offset: mean of A e^{-t_k/T} over the last k = 1001 rows, a geometric series.
+    k, r = 1001, math.exp(-DT / tc)
+    t_first = T_GRID[-k]
+    expected = a * math.exp(-t_first / tc) * (1 - r**k) / (k * (1 - r))
+    assert j.offset == pytest.approx(expected, rel=1e-9)
+    assert j.final_error == pytest.approx(a * math.exp(-10.0 / tc), rel=1e-9)
+
+
+def test_constant_offset_inside_the_band_is_settled_and_reported():
+    # A step of π with ±5 % of the step (0.157 rad): θ stops 0.15 rad short and "settles".
+    tc, off, qd = 0.1, 0.15, math.pi
+    e = off + (qd - off) * np.exp(-T_GRID / tc)
+    y = qd - e
+    traj = _synthetic(T_GRID, np.column_stack([y, y]), (qd, qd))
+    j = joint_metrics(traj, 1)
+    assert j.band_halfwidth == pytest.approx(0.05 * math.pi) and j.band_halfwidth > off
+    assert j.settled
+    assert j.settling_time == pytest.approx(
+        tc * math.log((qd - off) / (0.05 * math.pi - off)), abs=DT
+    )
+    # e^{-90} is far below one ulp of 0.15 over the last 10 %.
+    assert j.offset == pytest.approx(off, abs=1e-15)
+    assert j.final_error == pytest.approx(off, abs=1e-15)
+
+
+def test_response_that_leaves_the_band_at_the_end_is_not_settled():
+    # Inside the band (e = 0.01) until t = 9.5 s, then a ramp to e = 0.01 + 0.2 at 10 s.
+    qd = 1.0
+    e = np.where(T_GRID < 9.5, 0.01, 0.01 + 0.4 * (T_GRID - 9.5))
+    y = qd - e
+    traj = _synthetic(T_GRID, np.column_stack([y, y]), (qd, qd))
+    j = joint_metrics(traj, 0)
+    assert not j.settled and math.isnan(j.settling_time)
+    # Last 1001 rows: t = 9.0 ... 10.0; 500 rows at 0.01, then 0.01 + 0.4 (t - 9.5) for 501.
+    ramp = 0.4 * DT * np.arange(1, 501).sum()
+    assert j.offset == pytest.approx(0.01 + ramp / 1001, rel=1e-9)
+
+
+def test_time_at_limit_and_peak_tau_against_the_rows_at_the_limit():
+    # τ1 = +100 from t = 2 s to 3 s, -100 from 5 s to 5.5 s, 60 elsewhere; τ2 = 50 - 1e-10
+    # (at its limit of 50 within the tolerance) from 1 s to 1.25 s, 49.999 otherwise.
+    limits = TorqueLimits((100.0, 50.0))
+    tau = np.column_stack([np.full(T_GRID.shape, 60.0), np.full(T_GRID.shape, 49.999)])
+    tau[2000:3000, 0] = 100.0
+    tau[5000:5500, 0] = -100.0
+    tau[1000:1250, 1] = 50.0 - 0.1 * AT_LIMIT_TOL
+    tau[-1, 0] = 100.0  # the last row starts no step: it counts no time
+    q = np.zeros((len(T_GRID), 2))
+    traj = _synthetic(T_GRID, q, (1.0, 1.0), tau=tau)
+    m = run_metrics(traj, limits=limits)
+    j1, j2 = m.joints
+    assert j1.time_at_limit == pytest.approx(1.0 + 0.5, abs=1e-12)
+    assert j2.time_at_limit == pytest.approx(0.25, abs=1e-12)
+    assert j1.peak_tau == 100.0 and j2.peak_tau == 50.0 - 0.1 * AT_LIMIT_TOL
+    # Without a limit there is no time at it; the peak stays.
+    free = run_metrics(traj)
+    assert free.joints[0].time_at_limit == 0.0 and free.joints[0].peak_tau == 100.0
+    # A torque 1e-6 N m short of the limit is not at it.
+    tau[:, 1] = 50.0 - 1e-6
+    short = run_metrics(_synthetic(T_GRID, q, (1.0, 1.0), tau=tau), limits=limits)
+    assert short.joints[1].time_at_limit == 0.0
+
+
+def test_diverged_is_stated_by_the_caller_and_reaches_the_json():
+    y = np.linspace(0.0, 1.0, 101)
+    t = np.arange(101) * 0.01
+    cut = _synthetic(t, np.column_stack([y, y]), (1.0, 1.0), complete=False)
+    m = run_metrics(cut, diverged=True)
+    assert m.diverged and not m.complete
+    assert not run_metrics(cut).diverged  # e.g. an interrupt
+    d = m.as_dict()
+    assert d["diverged"] is True and d["complete"] is False
+    assert d["joint1"]["settled"] is True and isinstance(d["joint1"]["offset"], float)
+    assert d["joint1"]["time_at_limit"] == 0.0 and d["joint1"]["peak_tau"] == 0.0
+    with pytest.raises(ConfigError, match="diverged"):
+        run_metrics(_synthetic(t, np.column_stack([y, y]), (1.0, 1.0)), diverged=True)
+
+
+def test_unsettled_run_has_none_in_json():
+    e = np.full(T_GRID.shape, 0.5)
+    traj = _synthetic(T_GRID, np.column_stack([1.0 - e, 1.0 - e]), (1.0, 1.0))
+    d = run_metrics(traj).as_dict()
+    assert d["joint2"]["settling_time"] is None and d["joint2"]["settled"] is False
+    assert d["joint2"]["offset"] == pytest.approx(0.5)
+
+
+def test_default_run_ends_without_offset(model):
+    traj = RunConfig().simulate(model)
+    for i, j in enumerate(run_metrics(traj).joints):
+        assert j.settled
+        assert abs(j.offset) < 1e-3 and abs(j.final_error) < 1e-3
+        assert j.peak_tau == np.abs(traj.tau_applied[:, i]).max()

@@ -1,10 +1,15 @@
-"""Per-joint step-response metrics of a run: settling, overshoot, torque range, errors.
+"""Per-joint step-response metrics of a run: settling, offset, overshoot, torque use, errors.
 
 The ±band settling test needs a reference size. Two are common and they differ by 2x on the
 paper's maneuver (θd = ∓π/2, a step of π), so the reference is always stated:
 
 * ``"step"``: half-width = band x |θd - θ(0)|, the step size (control-textbook definition);
 * ``"final"``: half-width = band x |θd|, the final value (what "5 % of the final value" means).
+
+A band wide enough can hide a steady-state error: ±5 % of the paper's step π is 0.157 rad, so a
+run that stops 0.15 rad short "settles". The steady-state ``offset`` is reported beside the
+settling time for that reason, and the torque a run spends to get there (``peak_tau``,
+``time_at_limit``) beside both.
 """
 
 from __future__ import annotations
@@ -15,7 +20,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from twolink_mj.control.saturation import AT_LIMIT_TOL
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.sim.trajectory import Trajectory
 from twolink_mj.validate import positive
 
@@ -23,6 +30,9 @@ BandReference = Literal["step", "final"]
 BAND_REFERENCES: tuple[str, ...] = ("step", "final")
 
 Array = NDArray[np.float64]
+
+# The steady-state offset is the mean error over this last fraction of the rows.
+OFFSET_FRACTION = 0.1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +51,15 @@ class JointMetrics:
         tau_max: largest commanded torque [N m].
         final_error: θd - θ at the last row [rad].
         iae: integral of |θd - θ| over the run [rad s].
+        settled: True only if θ enters the band and stays in it to the last row (then
+            ``settling_time`` is finite).
+        offset: steady-state offset, the mean of θd - θ over the last 10 % of the rows (at
+            least one) [rad]; read it beside ``settling_time``, since the band can be wider.
+        peak_tau: largest |applied torque| (``Trajectory.tau_applied``) [N m].
+        time_at_limit: time during which |applied torque| is at the torque limit, within
+            :data:`~twolink_mj.control.saturation.AT_LIMIT_TOL` [s]: each row at the limit
+            counts one timestep (the step that row starts; the last row starts none). 0.0
+            without a limit.
     """
 
     settling_time: float
@@ -53,6 +72,10 @@ class JointMetrics:
     tau_max: float
     final_error: float
     iae: float
+    settled: bool = False
+    offset: float = float("nan")
+    peak_tau: float = float("nan")
+    time_at_limit: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,14 +86,16 @@ class RunMetrics:
         joints: metrics of joint 1 and joint 2.
         duration: simulated time [s].
         complete: False if the run stopped early.
+        diverged: True if it stopped early because it diverged (not, e.g., an interrupt).
     """
 
     joints: tuple[JointMetrics, JointMetrics]
     duration: float
     complete: bool
+    diverged: bool = False
 
     def as_dict(self) -> dict[str, object]:
-        """JSON-ready form (NaN becomes None)."""
+        """JSON-ready form (NaN becomes None; bools stay bools)."""
 
         def clean(d: dict[str, object]) -> dict[str, object]:
             return {
@@ -81,6 +106,7 @@ class RunMetrics:
         return {
             "duration_s": self.duration,
             "complete": self.complete,
+            "diverged": self.diverged,
             "joint1": clean(dataclasses.asdict(self.joints[0])),
             "joint2": clean(dataclasses.asdict(self.joints[1])),
         }
@@ -113,13 +139,55 @@ def overshoot(y: Array, start: float, target: float) -> float:
     return float(max(0.0, np.max(direction * (np.asarray(y) - target))))
 
 
+def steady_offset(err: Array, fraction: float = OFFSET_FRACTION) -> float:
+    """Mean of err over its last ``fraction`` of the rows, at least one row; NaN if empty.
+
+    Args:
+        err: tracking error θd - θ [rad], (n,).
+        fraction: the share of the rows at the end, in (0, 1].
+    """
+    n = len(err)
+    if n == 0:
+        return float("nan")
+    k = min(n, max(1, int(np.ceil(fraction * n - 1e-9))))
+    return float(np.mean(err[n - k :]))
+
+
+def time_at_limit(tau_applied: Array, limit: float, timestep: float) -> float:
+    """Time during which |τ| is at the limit (within ``AT_LIMIT_TOL``) [s].
+
+    Args:
+        tau_applied: applied torque of one joint at each row [N m], (n,); row k is applied
+            over the step from row k to row k + 1, so the last row counts no time.
+        limit: the torque limit [N m], > 0.
+        timestep: physics timestep [s].
+    """
+    held = np.abs(np.asarray(tau_applied)[:-1]) >= limit - AT_LIMIT_TOL
+    return float(np.count_nonzero(held)) * timestep
+
+
 def joint_metrics(
-    traj: Trajectory, joint: int, *, band: float = 0.05, reference: BandReference = "step"
+    traj: Trajectory,
+    joint: int,
+    *,
+    band: float = 0.05,
+    reference: BandReference = "step",
+    limit: float | None = None,
 ) -> JointMetrics:
-    """Metrics of one joint (0 or 1) of a trajectory; see :class:`JointMetrics`."""
+    """Metrics of one joint (0 or 1) of a trajectory; see :class:`JointMetrics`.
+
+    Args:
+        traj: the run.
+        joint: 0 or 1.
+        band: relative band half-width, > 0 (0.05 for ±5 %).
+        reference: what the band is relative to, ``"step"`` or ``"final"``.
+        limit: this joint's torque limit [N m], > 0, or None (``time_at_limit`` is 0.0).
+    """
     band = positive("band", band)
     if reference not in BAND_REFERENCES:
         raise ConfigError(f"band reference = {reference!r}; valid: {BAND_REFERENCES}")
+    if limit is not None:
+        limit = positive("limit", limit)
     if traj.n == 0:
         nan = float("nan")
         return JointMetrics(nan, band, reference, nan, nan, nan, nan, nan, nan, nan)
@@ -145,18 +213,48 @@ def joint_metrics(
         tau_max=float(np.max(traj.tau[:, joint])),
         final_error=float(err[-1]),
         iae=iae,
+        settled=bool(np.isfinite(ts)),
+        offset=steady_offset(err),
+        peak_tau=float(np.max(np.abs(traj.tau_applied[:, joint]))),
+        time_at_limit=(
+            0.0
+            if limit is None
+            else time_at_limit(traj.tau_applied[:, joint], limit, traj.timestep)
+        ),
     )
 
 
 def run_metrics(
-    traj: Trajectory, *, band: float = 0.05, reference: BandReference = "step"
+    traj: Trajectory,
+    *,
+    band: float = 0.05,
+    reference: BandReference = "step",
+    limits: TorqueLimits | None = None,
+    diverged: bool = False,
 ) -> RunMetrics:
-    """Metrics of both joints of a trajectory."""
+    """Metrics of both joints of a trajectory.
+
+    Args:
+        traj: the run.
+        band: relative band half-width, > 0 (0.05 for ±5 %).
+        reference: what the band is relative to, ``"step"`` or ``"final"``.
+        limits: the torque box the plant ran under, or None (``time_at_limit`` is 0.0).
+        diverged: whether the run stopped because it diverged. Only the caller knows (an
+            incomplete trajectory may also be an interrupted one), so it says so; it needs
+            ``traj.complete`` to be False.
+
+    Raises:
+        ConfigError: on a bad band or reference, or ``diverged`` for a complete run.
+    """
+    if diverged and traj.complete:
+        raise ConfigError("diverged = True for a complete trajectory; a diverged run is cut short")
+    tau_max = (None, None) if limits is None else limits.tau_max
     return RunMetrics(
         joints=(
-            joint_metrics(traj, 0, band=band, reference=reference),
-            joint_metrics(traj, 1, band=band, reference=reference),
+            joint_metrics(traj, 0, band=band, reference=reference, limit=tau_max[0]),
+            joint_metrics(traj, 1, band=band, reference=reference, limit=tau_max[1]),
         ),
         duration=float(traj.t[-1]) if traj.n else 0.0,
         complete=traj.complete,
+        diverged=bool(diverged),
     )

@@ -73,6 +73,8 @@ class RunSummary:
         controller: controller name.
         status: run status.
         settling: settling time of joint 1 and joint 2 [s] (NaN: did not settle).
+        offset: steady-state offset θd - θ of each joint, the mean over the last 10 % of
+            the run [rad]; the band can be wider than it, so read it beside ``settling``.
         overshoot_pct: overshoot of each joint [% of the step].
         peak_tau: largest applied |τ| of each joint [N m].
         violation_cmd: largest commanded |τ| past the limit [N m] (0 if none; NaN without).
@@ -90,6 +92,7 @@ class RunSummary:
     controller: str
     status: str
     settling: tuple[float, float]
+    offset: tuple[float, float]
     overshoot_pct: tuple[float, float]
     peak_tau: tuple[float, float]
     violation_cmd: float
@@ -126,8 +129,9 @@ def summarize(run: CompareRun) -> RunSummary:
         controller=run.controller,
         status=run.status,
         settling=(m1.settling_time, m2.settling_time),
+        offset=(m1.offset, m2.offset),
         overshoot_pct=(m1.overshoot_pct, m2.overshoot_pct),
-        peak_tau=tuple(float(x) for x in np.max(np.abs(traj.tau_applied), axis=0)),  # type: ignore[arg-type]
+        peak_tau=(m1.peak_tau, m2.peak_tau),
         violation_cmd=v_cmd,
         violation_applied=v_app,
         at_limit_pct=at_limit,

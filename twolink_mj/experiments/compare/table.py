@@ -1,4 +1,4 @@
-"""The comparison's table: one row per run, as markdown and CSV."""
+"""The comparison's table: one row per run, as markdown and CSV (offsets beside settling)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,9 @@ COLUMNS = (
     ("controller", "controller", ""),
     ("status", "status", ""),
     ("settle1", "settle 1 [s]", ".3f"),
+    ("offset1", "offset 1 [rad]", ".1e"),
     ("settle2", "settle 2 [s]", ".3f"),
+    ("offset2", "offset 2 [rad]", ".1e"),
     ("overshoot1", "OS 1 [%]", ".2f"),
     ("overshoot2", "OS 2 [%]", ".2f"),
     ("peak_tau1", "peak τ1 (abs) [N·m]", ".1f"),
@@ -40,6 +42,8 @@ def row_values(s: RunSummary) -> dict[str, object]:
         "status": s.status,
         "settle1": s.settling[0],
         "settle2": s.settling[1],
+        "offset1": s.offset[0],
+        "offset2": s.offset[1],
         "overshoot1": s.overshoot_pct[0],
         "overshoot2": s.overshoot_pct[1],
         "peak_tau1": s.peak_tau[0],
@@ -62,7 +66,11 @@ def _fmt(value: object, spec: str) -> str:
 
 
 def table_markdown(summaries: Sequence[RunSummary]) -> str:
-    """The comparison as a Markdown table ("—": did not settle, or no limit)."""
+    """The comparison as a Markdown table ("—": did not settle, or no limit).
+
+    Each joint's steady-state offset sits beside its settling time: a ±5 % band can be wider
+    than the offset a run stops at.
+    """
     head = "| " + " | ".join(c[1] for c in COLUMNS) + " |"
     rule = "|" + "|".join("---" if not c[2] else "---:" for c in COLUMNS) + "|"
     lines = [head, rule]

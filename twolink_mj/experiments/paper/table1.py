@@ -254,10 +254,22 @@ def compare(
     return tuple(cells)
 
 
-def textbook_metrics(traj: Trajectory) -> tuple[tuple[float, float], tuple[float, float]]:
-    """((settling θ1, θ2) with ±5 % of the step [s], (overshoot θ1, θ2) in % of the step)."""
+Textbook = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+
+
+def textbook_metrics(traj: Trajectory) -> Textbook:
+    """The textbook step-response quantities of a run, per joint (θ1, θ2).
+
+    Returns:
+        (settling time with ±5 % of the step [s], overshoot [% of the step], steady-state
+        offset [rad], which the band is wide enough to hide).
+    """
     m = run_metrics(traj, band=0.05, reference="step").joints
-    return (m[0].settling_time, m[1].settling_time), (m[0].overshoot_pct, m[1].overshoot_pct)
+    return (
+        (m[0].settling_time, m[1].settling_time),
+        (m[0].overshoot_pct, m[1].overshoot_pct),
+        (m[0].offset, m[1].offset),
+    )
 
 
 def _fmt(key: str, x: float) -> str:
@@ -293,7 +305,7 @@ def _joint_pair(a: float, b: float, fmt: str) -> str:
 def markdown(
     published: PublishedTable,
     rows: Mapping[float, Sequence[Table1Row]],
-    textbook: Sequence[tuple[tuple[float, float], tuple[float, float]]],
+    textbook: Sequence[Textbook],
     *,
     chosen_gravity: float,
 ) -> str:
@@ -368,6 +380,9 @@ def markdown(
         rule,
         "| settling, ±5 % of the step [s] | "
         + " | ".join(_joint_pair(*t[0], ".3f") for t in textbook)
+        + " |",
+        "| steady-state offset θd − θ, mean of the last 10 % [rad] | "
+        + " | ".join(_joint_pair(*t[2], ".1e") for t in textbook)
         + " |",
         "| overshoot, % of the step | "
         + " | ".join(_joint_pair(*t[1], ".3f") for t in textbook)

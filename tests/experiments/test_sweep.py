@@ -1,0 +1,240 @@
+"""``twolink sweep``: axes and samples, rows equal to single runs, executors, resume, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from twolink_mj.cli.main import main
+from twolink_mj.errors import ConfigError
+from twolink_mj.experiments.compare.maneuvers import MANEUVERS
+from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.sweep.runner import SweepSpec, plan_tasks, run_sweep
+from twolink_mj.experiments.sweep.space import parse_axis, sample_table
+from twolink_mj.experiments.sweep.task import SweepSettings, sample_seed
+from twolink_mj.plant.builder import build_plant, nominal_params
+from twolink_mj.plant.perturbation import PlantPerturbation
+from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.sim.closed_loop import simulate
+from twolink_mj.sim.disturbance import Disturbances
+from twolink_mj.sim.metrics import run_metrics
+from twolink_mj.sim.trajectory import InitialState
+
+SHORT = CompareSettings(duration=0.6)
+
+
+def _settings(**kw) -> SweepSettings:
+    return SweepSettings(maneuver=MANEUVERS["paper"], compare=SHORT, **kw)
+
+
+def test_axes_parse_grids_lists_and_distributions():
+    assert parse_axis("mass2=0.5:1.5:3").values == (0.5, 1.0, 1.5)
+    assert parse_axis("delay=0:3:4").values == (0.0, 1.0, 2.0, 3.0)
+    assert parse_axis("tau_max=50,100").values == (50.0, 100.0)
+    u = parse_axis("payload=uniform(0, 1)")
+    assert (u.kind, u.values) == ("uniform", (0.0, 1.0))
+    assert parse_axis(u.text()) == u
+    assert parse_axis("gravity=normal(9.81,0.5)").kind == "normal"
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("mass3=1:2:3", "unknown key 'mass3'; valid keys: mass1, mass2"),
+        ("mass2=0:1:3", r"mass2 = 0 is out of range: valid is \(0, 100\] \[kg\]"),
+        ("mass2=1:2:1", "n = 1 must be >= 2"),
+        ("mass2=1:2:x", "n = 'x' must be a whole number"),
+        ("mass2=uniform(2,1)", "needs a < b"),
+        ("mass2=normal(1,0)", "sigma > 0"),
+        ("mass2", "must be KEY=a:b:n"),
+        ("delay=0.5,1.5", "delay = 0.5 must be a whole number"),
+        ("delay=0:3:3", "delay = 1.5 must be a whole number"),
+        ("mass2=1,1", "the values repeat"),
+        ("friction1=-1,1", r"friction1 = -1 is out of range: valid is \[0, 1000\]"),
+    ],
+)
+def test_bad_axes_say_what_is_valid(text, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_axis(text)
+
+
+def test_sample_table_is_the_grid_product_times_the_draws():
+    axes = [
+        parse_axis("mass2=1,1.5"),
+        parse_axis("delay=0:2:3"),
+        parse_axis("payload=uniform(0,1)"),
+    ]
+    keys, table = sample_table(axes, samples=4, seed=7)
+    assert keys == ("mass2", "delay", "payload") and table.shape == (2 * 3 * 4, 3)
+    # Every grid point appears with 4 independent draws, reproducible from the seed.
+    pts = {tuple(r) for r in table[:, :2]}
+    assert len(pts) == 6 and all(np.sum(np.all(table[:, :2] == p, axis=1)) == 4 for p in pts)
+    rng = np.random.default_rng(7)
+    np.testing.assert_array_equal(table[:, 2], rng.uniform(0, 1, 24))
+    _, again = sample_table(axes, samples=4, seed=7)
+    _, other = sample_table(axes, samples=4, seed=8)
+    np.testing.assert_array_equal(again, table)
+    assert not np.array_equal(other[:, 2], table[:, 2])
+    _, delays = sample_table([parse_axis("delay=uniform(0,3)")], samples=200, seed=1)
+    assert set(delays[:, 0]) == {0.0, 1.0, 2.0, 3.0}
+
+
+def test_each_row_is_the_single_run_of_its_sample(tmp_path):
+    # The sweep's row equals a run built by hand from the same values: the plant edited through
+    # MjSpec, the controller on the nominal model, the metrics of that run.
+    spec = SweepSpec(
+        axes=(parse_axis("mass2=1.5,0.7"), parse_axis("qdot_noise=0,0.05")),
+        controllers=("mpc_n1", "one_step"),
+        limits=(TorqueLimits((80.0, 80.0)),),
+        samples=1,
+        settings=_settings(),
+    )
+    outcome = run_sweep(spec, tmp_path, executor="local")
+    assert outcome.complete and outcome.table.num_rows == 2 * 4
+    rows = {(r["controller"], r["sample"]): r for r in outcome.table.to_pylist()}
+    nominal = nominal_params()
+    for name in ("mpc_n1", "one_step"):
+        for sample, (m2, qdn) in enumerate([(1.5, 0.0), (1.5, 0.05), (0.7, 0.0), (0.7, 0.05)]):
+            lim = TorqueLimits((80.0, 80.0))
+            plant = build_plant(perturbation=PlantPerturbation.of({"mass2": m2}), limits=lim)
+            ctrl = CONTROLLERS[name].build(nominal, MANEUVERS["paper"], lim, SHORT)
+            traj = simulate(
+                plant,
+                ctrl,
+                InitialState(MANEUVERS["paper"].q0),
+                duration=SHORT.duration,
+                target=MANEUVERS["paper"].q_target,
+                disturbances=Disturbances(qdot_noise=qdn),
+                seed=sample_seed(0, sample),
+            )
+            m = run_metrics(traj, limits=lim)
+            row = rows[(name, sample)]
+            assert (row["mass2"], row["qdot_noise"]) == (m2, qdn)
+            for j, joint in enumerate(m.joints, start=1):
+                assert row[f"iae_{j}"] == pytest.approx(joint.iae, rel=1e-9, abs=1e-12)
+                assert row[f"offset_{j}"] == pytest.approx(joint.offset, rel=1e-9, abs=1e-12)
+                assert row[f"peak_tau_{j}"] == pytest.approx(joint.peak_tau, rel=1e-12)
+                assert row[f"time_at_limit_{j}"] == pytest.approx(joint.time_at_limit, abs=1e-12)
+
+
+def _sweep_args(out: Path, *extra: str) -> list[str]:
+    return [
+        "sweep", "--out", str(out), "--vary", "mass2=uniform(0.7,1.3)", "--vary", "delay=0,1",
+        "--samples", "3", "--seed", "5", "--controllers", "one_step,lq,mpc_n1",
+        "--limits", "60,none", "--duration", "0.4", "--batch-samples", "2", "--worst", "0",
+        "--no-plots", *extra,
+    ]  # fmt: skip
+
+
+def _results(out: Path):
+    return pq.read_table(out / "results.parquet")
+
+
+def _assert_same(a, b) -> None:
+    """Same columns, types and values, bit for bit (NaN equal to NaN)."""
+    assert a.schema == b.schema and a.num_rows == b.num_rows
+    for name in a.column_names:
+        x, y = a.column(name).to_numpy(), b.column(name).to_numpy()
+        if x.dtype.kind == "f":
+            np.testing.assert_array_equal(x.view(np.int64), y.view(np.int64), name)
+        else:
+            assert x.tolist() == y.tolist(), name
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "local"
+    assert main(_sweep_args(out, "--executor", "local")) == 0
+    return out
+
+
+def test_a_sweep_writes_results_summary_and_manifest(reference):
+    table = _results(reference)
+    assert table.num_rows == 6 * 3 * 2
+    info = json.loads((reference / "manifest.json").read_text())
+    assert info["status"] == "complete" and info["runs"] == 36
+    assert info["tasks"]["done"] == info["tasks"]["total"]
+    summary = (reference / "summary.md").read_text()
+    for name in ("one_step", "lq", "mpc_n1"):
+        assert f"| {name} | 60 | 6 |" in summary
+    assert "max |offset|" in summary
+
+
+def test_processes_give_the_same_results(reference, tmp_path):
+    out = tmp_path / "pool"
+    assert main(_sweep_args(out, "--executor", "processes", "--workers", "2")) == 0
+    _assert_same(_results(out), _results(reference))
+
+
+def test_dask_on_a_local_cluster_gives_the_same_results(reference, tmp_path):
+    pytest.importorskip("dask.distributed", reason="needs the [dask] extra (dask[distributed])")
+    out = tmp_path / "dask"
+    assert main(_sweep_args(out, "--executor", "dask", "--workers", "2")) == 0
+    _assert_same(_results(out), _results(reference))
+
+
+def test_a_killed_sweep_resumes_to_the_same_results(reference, tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "twolink_mj.cli.main", *_sweep_args(out, "--executor", "local")]
+    env = {**os.environ, "RERUN_ANALYTICS": "0"}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            parts = list((out / "parts").glob("task-*.parquet")) if (out / "parts").is_dir() else []
+            if len(parts) >= 3:
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, "the sweep finished before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    n_parts = len(list((out / "parts").glob("task-*.parquet")))
+    total = len(plan_tasks(_spec_of(out))[2])
+    assert 3 <= n_parts < total
+    assert main(_sweep_args(out, "--executor", "local")) == 0
+    assert json.loads((out / "manifest.json").read_text())["tasks"]["resumed"] >= 3
+    _assert_same(_results(out), _results(reference))
+
+
+def _spec_of(out: Path) -> SweepSpec:
+    from twolink_mj.cli.main import build_parser
+    from twolink_mj.cli.sweep import spec_from_args
+
+    return spec_from_args(build_parser("sweep").parse_args(_sweep_args(out)))
+
+
+def test_another_sweep_into_the_same_folder_is_refused_untouched(reference, capsys):
+    before = {p: p.read_bytes() for p in reference.rglob("*") if p.is_file()}
+    args = _sweep_args(reference, "--executor", "local")
+    args[args.index("--seed") + 1] = "6"
+    assert main(args) == 2
+    assert "holds another sweep (its seed differ)" in capsys.readouterr().err
+    after = {p: p.read_bytes() for p in reference.rglob("*") if p.is_file()}
+    assert after == before
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        (["--vary", "mass9=1,2"], "unknown key 'mass9'"),
+        (["--vary", "payload=-1,1"], "payload = -1 is out of range"),
+        (["--controllers", "pid"], "unknown"),
+        (["--limits", "-5"], "tau_max"),
+        (["--executor", "local", "--scheduler", "tcp://x:1"], "--scheduler needs --executor dask"),
+    ],
+)
+def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, extra, match):
+    out = tmp_path / "never"
+    assert main([*_sweep_args(out), *extra]) == 2
+    assert match in capsys.readouterr().err
+    assert not out.exists() or not any(out.iterdir())

@@ -1,0 +1,280 @@
+"""``twolink sweep``: grids and Monte Carlo over plant errors, disturbances, designs and limits."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from twolink_mj.cli.compare import _names, write_text
+from twolink_mj.cli.config_file import add_config_arguments
+from twolink_mj.cli.options import (
+    KeepLinesFormatter,
+    add_disturbances,
+    add_plant,
+    add_run_extras,
+    disturbances_from_args,
+    number,
+)
+from twolink_mj.errors import ConfigError
+from twolink_mj.experiments.compare.maneuvers import MANEUVERS
+from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.compare.runner import parse_limits
+from twolink_mj.experiments.sweep.executors import EXECUTORS, check_executor
+from twolink_mj.experiments.sweep.plots import write_plots
+from twolink_mj.experiments.sweep.runner import (
+    BATCH_SAMPLES,
+    SCALAR_SAMPLES,
+    SweepOutcome,
+    SweepSpec,
+    plan_tasks,
+    run_sweep,
+)
+from twolink_mj.experiments.sweep.space import keys_help, parse_axis
+from twolink_mj.experiments.sweep.store import PLAN, RESULTS, check_plan
+from twolink_mj.experiments.sweep.summary import summary_markdown
+from twolink_mj.experiments.sweep.task import SweepSettings
+from twolink_mj.experiments.sweep.worst import WORST, write_worst
+from twolink_mj.runs.folder import MANIFEST, manifest, output_lock, prepare_output_dir, write_json
+
+COMMAND = "sweep"
+ORDER = 45
+HELP = "robustness sweep: grid or Monte Carlo over plant errors, disturbances, designs, limits"
+DESCRIPTION = (
+    "Run the chosen controllers on many perturbed plants (the controllers keep the nominal "
+    "model of the MJCF) and write results.parquet (one row per sample and controller), "
+    "summary.md, plots/, worst.rrd and manifest.json. The closed-form controllers (one_step, "
+    "lq, ct_pd) run in the batch engine; the others one sample at a time. An interrupted "
+    "sweep keeps its finished samples; the same command resumes it."
+)
+SUMMARY = "summary.md"
+DEFAULT_CONTROLLERS = ("one_step", "lq", "ct_pd")
+EPILOG = (
+    "--vary KEY=SPEC, SPEC one of: a:b:n (grid of n values), v1,v2,... (listed values),\n"
+    "uniform(a,b) or normal(mu,sigma) (Monte Carlo: --samples draws per grid point, --seed).\n"
+    "Keys:\n" + keys_help() + "\n\nexample:\n"
+    "  twolink sweep --vary payload=0:1:5 --vary delay=0:3:4 --limits 50,none --out runs/sweep\n"
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The sweep command's options."""
+    add_config_arguments(parser)
+    parser.add_argument(
+        "--out", type=Path, default=Path("runs/sweep"), help="output folder [default: runs/sweep]"
+    )
+    parser.add_argument(
+        "--vary",
+        action="append",
+        default=None,
+        metavar="KEY=SPEC",
+        help="a varied key (repeat for several; keys and SPEC forms below)",
+    )
+    parser.add_argument(
+        "--samples",
+        type=int,
+        default=100,
+        help="Monte Carlo draws per grid point (with uniform/normal keys) [default: 100]",
+    )
+    parser.add_argument(
+        "--controllers",
+        type=_names,
+        default=list(DEFAULT_CONTROLLERS),
+        help=f"comma-separated, from {','.join(CONTROLLERS)} "
+        f"[default: {','.join(DEFAULT_CONTROLLERS)}]",
+    )
+    parser.add_argument(
+        "--limits",
+        type=_names,
+        default=["none"],
+        help="torque limits [N m] of both joints, comma-separated, 'none' for no limit; each "
+        "is a separate set of runs [default: none]",
+    )
+    parser.add_argument(
+        "--maneuver",
+        choices=sorted(MANEUVERS),
+        default="paper",
+        help="the move (a sample's q0_*/qd_* keys override it) [default: paper]",
+    )
+    parser.add_argument(
+        "--duration", type=number, default=3.0, help="simulated time per run [s] [default: 3]"
+    )
+    g = parser.add_argument_group("execution")
+    g.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default="processes",
+        help="local: this process; processes: a process pool; dask: dask.distributed "
+        "(pip install -e '.[dask]') [default: processes]",
+    )
+    g.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes (processes, or a Dask LocalCluster) [default: one per core]",
+    )
+    g.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (--executor dask) "
+        "[default: a LocalCluster]",
+    )
+    g.add_argument(
+        "--batch-samples",
+        type=int,
+        default=BATCH_SAMPLES,
+        help="samples per task of a closed-form controller (one batch-engine call; the "
+        f"others take {SCALAR_SAMPLES} per task) [default: {BATCH_SAMPLES}]",
+    )
+    g = parser.add_argument_group("outputs")
+    g.add_argument(
+        "--worst", type=int, default=5, help="runs replayed into worst.rrd [default: 5; 0: none]"
+    )
+    g.add_argument("--no-plots", action="store_true", help="skip plots/")
+    add_plant(parser)
+    add_disturbances(parser)
+    add_run_extras(parser)
+    parser.epilog = EPILOG
+    parser.formatter_class = KeepLinesFormatter
+
+
+def spec_from_args(args: argparse.Namespace) -> SweepSpec:
+    """The sweep the arguments describe, every value checked.
+
+    Raises:
+        ConfigError: naming the option and what would be valid.
+    """
+    if not args.vary:
+        raise ConfigError("give at least one --vary KEY=SPEC (see twolink sweep --help)")
+    axes = tuple(parse_axis(text) for text in args.vary)
+    if args.worst < 0:
+        raise ConfigError(f"--worst = {args.worst} must be >= 0")
+    plant, dist = disturbances_from_args(args)
+    if args.q_noise:
+        import dataclasses
+
+        dist = dataclasses.replace(dist, q_noise=args.q_noise)
+    settings = SweepSettings(
+        maneuver=MANEUVERS[args.maneuver],
+        compare=CompareSettings(
+            duration=args.duration, band=args.band, band_reference=args.band_reference
+        ),
+        model_path=None if args.model is None else str(args.model),
+        gravity=args.gravity,
+        timestep=args.timestep,
+        integrator=args.integrator,
+        plant=plant,
+        disturbances=dist,
+        seed=args.seed,
+    )
+    return SweepSpec(
+        axes=axes,
+        controllers=tuple(args.controllers),
+        limits=parse_limits(args.limits),
+        samples=args.samples,
+        settings=settings,
+        batch_samples=args.batch_samples,
+    )
+
+
+class _Progress:
+    """Runs done, rate and time left on stderr.
+
+    One updating line on a terminal; elsewhere (a log file, CI) a line every 10 %.
+    """
+
+    def __init__(self) -> None:
+        self.tty = sys.stderr.isatty()
+        self.last = -1
+        self.first: int | None = None
+
+    def __call__(self, done: int, total: int, elapsed: float) -> None:
+        if self.first is None:
+            self.first = done
+        new = done - self.first
+        rate = new / elapsed if elapsed > 0 else 0.0
+        left = (total - done) / rate if rate > 0 else float("nan")
+        eta = f"{left:.0f} s left" if left == left else "…"
+        text = (
+            f"  sweep: {done}/{total} runs ({100 * done / total:5.1f} %), {rate:.0f} runs/s, {eta}"
+        )
+        decile = int(10 * done / total)
+        if self.tty:
+            print("\r" + text, end="\n" if done == total else "", file=sys.stderr, flush=True)
+        elif decile != self.last or done == total:
+            print(text, file=sys.stderr, flush=True)
+        self.last = decile
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate everything, run (or resume) the sweep, write the outputs."""
+    spec = spec_from_args(args)
+    check_executor(args.executor, args.workers, args.scheduler)
+    plan_tasks(spec)  # refuse bad samples before the folder is made
+    out = prepare_output_dir(args.out)
+    with output_lock(out):
+        check_plan(out, spec.plan())  # another sweep's folder is refused untouched
+        start = time.perf_counter()
+        outcome: SweepOutcome | None = None
+        try:
+            outcome = run_sweep(
+                spec, out, executor=args.executor, workers=args.workers, scheduler=args.scheduler,
+                progress=_Progress(),
+            )  # fmt: skip
+        finally:
+            # An interrupt still leaves a folder that says what it holds.
+            _write_outputs(out, spec, outcome, args, time.perf_counter() - start)
+    assert outcome is not None
+    print(
+        f"{outcome.table.num_rows} runs of {outcome.n_samples} samples in {outcome.wall_s:.1f} s"
+        + (f" ({outcome.resumed} tasks resumed)" if outcome.resumed else "")
+        + f"; wrote {out / RESULTS}, {out / SUMMARY}, {out / MANIFEST}"
+    )
+    return 0
+
+
+def _write_outputs(
+    out: Path,
+    spec: SweepSpec,
+    outcome: SweepOutcome | None,
+    args: argparse.Namespace,
+    elapsed: float,
+) -> None:
+    files: list[Path] = []
+    status = "complete" if outcome is not None and outcome.complete else "interrupted"
+    if outcome is not None and outcome.table.num_rows:
+        title = f"Sweep: {', '.join(a.text() for a in spec.axes)}"
+        if status != "complete":
+            title += f" (interrupted: {outcome.tasks_done}/{outcome.tasks_total} tasks)"
+        files.append(
+            write_text(out / SUMMARY, summary_markdown(outcome.table, outcome.keys, title=title))
+        )
+        if not args.no_plots:
+            files += write_plots(out, outcome.table, outcome.keys)
+        if args.worst and status == "complete":
+            worst = write_worst(
+                out / WORST, outcome.table, outcome.keys, spec.settings, spec.limits, k=args.worst
+            )
+            if worst is not None:
+                files.append(worst)
+    info = manifest(
+        spec.plan(),
+        status=status,
+        runs=0 if outcome is None else outcome.table.num_rows,
+        samples=None if outcome is None else outcome.n_samples,
+        tasks={
+            "total": None if outcome is None else outcome.tasks_total,
+            "done": None if outcome is None else outcome.tasks_done,
+            "resumed": None if outcome is None else outcome.resumed,
+        },
+        executor=args.executor,
+        wall_time_s=round(elapsed, 3),
+        files=[PLAN, *(RESULTS,) * (outcome is not None and outcome.table.num_rows > 0)]
+        + [str(p.relative_to(out)) for p in files],
+        resume="run the same command again to finish the remaining tasks"
+        if status != "complete"
+        else None,
+    )
+    write_json(out / MANIFEST, info)

@@ -1,0 +1,1 @@
+"""``twolink sweep``: robustness sweeps over plants, disturbances, designs and limits."""

@@ -1,0 +1,296 @@
+"""One unit of a sweep's work: a batch of samples for one controller under one torque limit.
+
+A :class:`SweepTask` is small and picklable, so that any executor (this process, a process
+pool, a Dask cluster) can run it with :func:`run_task`. Each sample becomes a plant (the MJCF
+through :func:`~twolink_mj.plant.builder.build_plant`, perturbed), a controller built on the
+NOMINAL model (the unedited MJCF) by the comparison's registry, and a closed-loop run; its row
+holds every varied value, the status and every metric. The closed-form controllers
+(``one_step``, ``lq``, ``ct_pd``) run their whole batch at once in the batch engine; the others
+run one sample after another in the scalar loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping, Sequence
+from functools import lru_cache
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from twolink_mj.control.nmpc import NMPCSpec
+from twolink_mj.errors import SimulationDiverged, TwolinkError
+from twolink_mj.experiments.compare.maneuvers import Maneuver
+from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
+from twolink_mj.plant.builder import build_plant
+from twolink_mj.plant.mjcf import plant_spec
+from twolink_mj.plant.params import ArmParams
+from twolink_mj.plant.perturbation import PLANT_KEYS, PlantPerturbation
+from twolink_mj.plant.torque_box import TorqueLimits, limit_label
+from twolink_mj.runs.config import paper_joints
+from twolink_mj.sim.closed_loop import simulate
+from twolink_mj.sim.disturbance import Disturbances
+from twolink_mj.sim.metrics import RunMetrics, run_metrics
+from twolink_mj.sim.trajectory import InitialState, Trajectory
+
+# The metrics of each joint that go into a row, as ``<name>_<joint>``.
+JOINT_METRICS = (
+    "settled",
+    "settling_time",
+    "offset",
+    "final_error",
+    "iae",
+    "overshoot",
+    "peak_tau",
+    "time_at_limit",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSettings:
+    """What every sample of a sweep shares.
+
+    Attributes:
+        maneuver: the move (a sample's q0_*/qd_* override it).
+        compare: duration, band, and the controllers' tuning (w0/zeta/mpc_* override it).
+        model_path: the MJCF; None for ``models/twolink.xml``.
+        gravity: nominal g [m/s^2] of plant and controller; None keeps the MJCF's.
+        timestep: physics timestep [s]; None keeps the MJCF's.
+        integrator: integrator name; None keeps the MJCF's.
+        plant: fixed plant edits of every sample (a sample's plant keys override them).
+        disturbances: fixed disturbances of every sample (a sample's keys override them).
+        seed: the sweep's seed; each sample's noise seed derives from it and the sample id.
+    """
+
+    maneuver: Maneuver
+    compare: CompareSettings = dataclasses.field(default_factory=CompareSettings)
+    model_path: str | None = None
+    gravity: float | None = None
+    timestep: float | None = None
+    integrator: str | None = None
+    plant: PlantPerturbation = PlantPerturbation()
+    disturbances: Disturbances = Disturbances()
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepTask:
+    """A batch of samples for one controller and one torque limit.
+
+    Attributes:
+        index: the task's number in the sweep (its part file).
+        controller: a name in ``CONTROLLERS``.
+        limits: the torque box, or None (a sample's ``tau_max`` overrides it).
+        keys: the varied keys.
+        samples: the sample ids, (m,).
+        values: the varied values, (m, len(keys)).
+        settings: what the samples share.
+    """
+
+    index: int
+    controller: str
+    limits: TorqueLimits | None
+    keys: tuple[str, ...]
+    samples: tuple[int, ...]
+    values: tuple[tuple[float, ...], ...]
+    settings: SweepSettings
+
+
+@dataclasses.dataclass(frozen=True)
+class SampleSetup:
+    """Everything one sample's run needs, resolved from the settings and its values."""
+
+    plant: mujoco.MjModel
+    controller: Any
+    initial: InitialState
+    target: tuple[float, float]
+    limits: TorqueLimits | None
+    disturbances: Disturbances
+    control_every: int
+    seed: int
+
+
+def sample_seed(seed: int, sample: int) -> int:
+    """The noise seed of one sample: independent of the executor and of the batch."""
+    return int(np.random.SeedSequence([int(seed), int(sample)]).generate_state(1)[0])
+
+
+@lru_cache(maxsize=4)
+def _spec(path: str | None) -> mujoco.MjSpec:
+    return plant_spec(path)
+
+
+@lru_cache(maxsize=16)
+def _nominal(path: str | None, gravity: float | None) -> ArmParams:
+    from twolink_mj.plant.builder import nominal_params
+
+    return nominal_params(spec=_spec(path), gravity=gravity)
+
+
+def setup(
+    settings: SweepSettings,
+    controller: str,
+    limits: TorqueLimits | None,
+    values: Mapping[str, float],
+    sample: int,
+) -> SampleSetup:
+    """Resolve one sample: its plant, its controller (on the nominal model), its run options.
+
+    Raises:
+        ConfigError, ModelError: a value the plant or the controller refuses.
+    """
+    plant_values = dict(settings.plant.values)
+    plant_values.update({k: v for k, v in values.items() if k in PLANT_KEYS})
+    perturbation = PlantPerturbation.of(plant_values)
+    if "tau_max" in values:
+        limits = TorqueLimits((values["tau_max"], values["tau_max"]))
+    d = settings.disturbances
+    disturbances = Disturbances(
+        q_noise=values.get("q_noise", d.q_noise),
+        qdot_noise=values.get("qdot_noise", d.qdot_noise),
+        quantization=values.get("quantization", d.quantization),
+        delay=int(values.get("delay", d.delay)),
+        torque=d.torque,
+    )
+    m = settings.maneuver
+    q0 = (values.get("q0_1", m.q0[0]), values.get("q0_2", m.q0[1]))
+    qd = (values.get("qd_1", m.q_target[0]), values.get("qd_2", m.q_target[1]))
+    maneuver = Maneuver(m.name, q0, qd, m.description)
+    compare = settings.compare
+    if "w0" in values or "zeta" in values:
+        design = compare.joints[0]
+        w0 = values.get("w0", design.w0)
+        zeta = values.get("zeta", design.zeta)
+        compare = dataclasses.replace(compare, joints=paper_joints(w0, zeta))  # type: ignore[arg-type]
+    if any(k in values for k in ("mpc_q_e", "mpc_q_d", "mpc_r")):
+        mpc = compare.mpc
+        mpc = dataclasses.replace(
+            mpc,
+            q_e=values.get("mpc_q_e", mpc.q_e),
+            q_d=values.get("mpc_q_d", mpc.q_d),
+            r=values.get("mpc_r", mpc.r),
+        )
+        compare = dataclasses.replace(compare, mpc=mpc)
+    plant = build_plant(
+        spec=_spec(settings.model_path),
+        perturbation=perturbation,
+        limits=limits,
+        gravity=settings.gravity,
+        timestep=settings.timestep,
+        integrator=settings.integrator,
+    )
+    nominal = _nominal(settings.model_path, settings.gravity)
+    entry = CONTROLLERS[controller]
+    ctrl = entry.build(nominal, maneuver, limits, compare)
+    every = 1
+    if entry.period is not None:
+        every = NMPCSpec(period=entry.period(compare)).control_every(plant.opt.timestep)
+    return SampleSetup(
+        plant=plant,
+        controller=ctrl,
+        initial=InitialState(q0),
+        target=qd,
+        limits=limits,
+        disturbances=disturbances,
+        control_every=every,
+        seed=sample_seed(settings.seed, sample),
+    )
+
+
+def run_sample(settings: SweepSettings, s: SampleSetup) -> tuple[Trajectory, str]:
+    """The scalar closed loop of one resolved sample: (trajectory, status)."""
+    try:
+        traj = simulate(
+            s.plant,
+            s.controller,
+            s.initial,
+            duration=settings.compare.duration,
+            target=s.target,
+            control_every=s.control_every,
+            disturbances=s.disturbances,
+            seed=s.seed,
+        )
+        return traj, "complete"
+    except SimulationDiverged as exc:
+        return exc.trajectory, "diverged"
+
+
+def metrics_row(
+    settings: SweepSettings,
+    traj: Trajectory,
+    status: str,
+    limits: TorqueLimits | None,
+) -> dict[str, Any]:
+    """The status and metric columns of a row."""
+    m: RunMetrics = run_metrics(
+        traj,
+        band=settings.compare.band,
+        reference=settings.compare.band_reference,
+        limits=limits,
+        diverged=status == "diverged",
+    )
+    row: dict[str, Any] = {"status": status, "diverged": bool(m.diverged), "error": ""}
+    for j, joint in enumerate(m.joints, start=1):
+        for name in JOINT_METRICS:
+            value = getattr(joint, name)
+            row[f"{name}_{j}"] = bool(value) if name == "settled" else float(value)
+    row["settled"] = bool(row["settled_1"] and row["settled_2"] and status == "complete")
+    row["iae"] = row["iae_1"] + row["iae_2"]
+    row["max_offset"] = max(abs(row["offset_1"]), abs(row["offset_2"]))
+    row["peak_tau"] = max(row["peak_tau_1"], row["peak_tau_2"])
+    return row
+
+
+def failed_row(message: str) -> dict[str, Any]:
+    """The row of a sample that could not run (a value its plant or controller refused)."""
+    row: dict[str, Any] = {"status": "error", "diverged": False, "error": message}
+    for j in (1, 2):
+        for name in JOINT_METRICS:
+            row[f"{name}_{j}"] = False if name == "settled" else math.nan
+    row.update(settled=False, iae=math.nan, max_offset=math.nan, peak_tau=math.nan)
+    return row
+
+
+BatchRunner = Callable[[SweepSettings, Sequence[SampleSetup]], list[tuple[Trajectory, str]]]
+
+
+def _batch_runner() -> BatchRunner | None:
+    """The batch engine's entry, or None where it cannot run these controllers."""
+    try:
+        from twolink_mj.experiments.sweep.batched import run_batched
+    except ImportError:  # pragma: no cover - the engine ships with the package
+        return None
+    return run_batched
+
+
+BATCHED_CONTROLLERS = frozenset({"one_step", "lq", "ct_pd"})
+
+
+def run_task(task: SweepTask) -> list[dict[str, Any]]:
+    """Run a task's samples; one row per sample, in the task's order."""
+    settings = task.settings
+    head = {"controller": task.controller, "limit": limit_label(task.limits)}
+    rows: list[dict[str, Any] | None] = [None] * len(task.samples)
+    setups: list[tuple[int, SampleSetup]] = []
+    for i, (sample, vals) in enumerate(zip(task.samples, task.values, strict=True)):
+        values = dict(zip(task.keys, vals, strict=True))
+        try:
+            setups.append((i, setup(settings, task.controller, task.limits, values, sample)))
+        except TwolinkError as exc:
+            rows[i] = failed_row(str(exc))
+    runner = _batch_runner() if task.controller in BATCHED_CONTROLLERS else None
+    if runner is not None and setups:
+        results = runner(settings, [s for _, s in setups])
+    else:
+        results = [run_sample(settings, s) for _, s in setups]
+    for (i, s), (traj, status) in zip(setups, results, strict=True):
+        rows[i] = metrics_row(settings, traj, status, s.limits)
+    out = []
+    for sample, vals, row in zip(task.samples, task.values, rows, strict=True):
+        assert row is not None
+        out.append(
+            {"sample": int(sample), **head, **dict(zip(task.keys, vals, strict=True)), **row}
+        )
+    return out

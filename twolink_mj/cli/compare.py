@@ -187,8 +187,10 @@ def settings_from_args(args: argparse.Namespace) -> CompareSettings:
 def _progress(k: int, total: int, run: CompareRun) -> None:
     s = run.summary()
     settle = f"{s.settle:6.3f} s" if s.settle == s.settle else "  not settled"
+    offset = max(abs(x) for x in s.offset)
     print(
-        f"[{k:3d}/{total}] {run.name:<36} settle {settle}  peak {max(s.peak_tau):7.1f} N·m  "
+        f"[{k:3d}/{total}] {run.name:<36} settle {settle}  offset {offset:8.2e} rad  "
+        f"peak {max(s.peak_tau):7.1f} N·m  "
         f"median {s.compute_median_us:8.1f} µs  ({run.wall_s:.2f} s)",
         file=sys.stderr,
         flush=True,

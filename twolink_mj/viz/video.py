@@ -251,12 +251,13 @@ def metrics_text(metrics: Mapping[str, Any]) -> TextOverlay | None:
             "-" if j["settling_time"] is None else f"{j['settling_time']:.3f}" for j in joints
         )
         over = ", ".join(f"{j['overshoot_pct']:.2f}" for j in joints)
+        offset = ", ".join("-" if j.get("offset") is None else f"{j['offset']:.3g}" for j in joints)
         band = f"{100 * joints[0]['band']:g} % {joints[0]['band_reference']}"
     except (KeyError, TypeError, ValueError):
         return None
     return TextOverlay(
-        f"settling [s] ({band})\novershoot [%]",
-        f"{settle}\n{over}",
+        f"settling [s] ({band})\noffset [rad]\novershoot [%]",
+        f"{settle}\n{offset}\n{over}",
         int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT),
     )
 

@@ -188,7 +188,13 @@ def run_one(
         traj, status = exc.trajectory, "diverged"
     wall = time.perf_counter() - start
     record = ctrl.control_record()
-    metrics = run_metrics(traj, band=settings.band, reference=settings.band_reference)
+    metrics = run_metrics(
+        traj,
+        band=settings.band,
+        reference=settings.band_reference,
+        limits=limits,
+        diverged=status == "diverged",
+    )
     return CompareRun(maneuver, limits, controller, traj, record, metrics, status, wall)
 
 

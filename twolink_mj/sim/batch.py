@@ -1,0 +1,362 @@
+"""The batch engine: a closed-form controller on N perturbed plants at once, at MuJoCo's speed.
+
+:func:`simulate_batch` runs what :func:`twolink_mj.sim.closed_loop.simulate` runs, sample by
+sample, but steps all the samples together: their plants sit side by side in one MuJoCo model
+(:mod:`~twolink_mj.sim.arm_bank`), and their controllers are one numpy law
+(:class:`~twolink_mj.control.vector_law.VectorLaw`). Each sample's :class:`Trajectory` equals
+the scalar loop's on the same compiled plant, controller, initial state and
+:class:`~twolink_mj.sim.disturbance.Disturbances` (row k = the plant's state at t_k = k dt, read
+from MuJoCo's readout sensors, and the control applied from there; tested to round-off).
+
+A sample diverges when MuJoCo flags its state or control, or when its rate |θ̇| exceeds
+:data:`DIVERGENCE_RATE`; its trajectory then holds the rows before that one, with
+``complete=False``, as the scalar loop's :class:`~twolink_mj.errors.SimulationDiverged` does.
+MuJoCo resets a whole model when one arm goes bad, so the engine keeps a copy of the state
+before every step: when MuJoCo warns, it restores the copy, freezes the arm MuJoCo named (zero
+rate, zero torque, out of the record) and redoes the step. The other samples go on unchanged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from twolink_mj.control.vector_law import VectorLaw
+from twolink_mj.errors import ConfigError
+from twolink_mj.plant.mjcf import READOUT_SIZE
+from twolink_mj.sim.arm_bank import ArmBank, bank_of, group_plants
+from twolink_mj.sim.disturbance import Disturbances
+from twolink_mj.sim.mujoco_warnings import captured_warnings
+from twolink_mj.sim.trajectory import InitialState, Trajectory
+
+Array = NDArray[np.float64]
+
+DIVERGENCE_RATE = 1e4  # rad/s: a measured |θ̇| above this is a diverged run
+
+_ELBOW, _TIP = slice(6, 9, 2), slice(9, 12, 2)  # (x, z) of MuJoCo's world: the paper's plane
+_W = mujoco.mjtWarning
+# MuJoCo's warnings that name a bad arm, and how many of their indices one arm has.
+_BAD = {int(_W.mjWARN_BADQPOS): 2, int(_W.mjWARN_BADQVEL): 2, int(_W.mjWARN_BADQACC): 2}
+_BAD[int(_W.mjWARN_BADCTRL)] = 2
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchResult:
+    """What :func:`simulate_batch` recorded, one entry per sample.
+
+    Attributes:
+        trajectories: sample i's trajectory; ``complete=False`` if it diverged.
+        diverged: whether each sample diverged, (N,).
+        messages: why each diverged sample stopped ("" for the others).
+    """
+
+    trajectories: tuple[Trajectory, ...]
+    diverged: NDArray[np.bool_]
+    messages: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.trajectories)
+
+    def __getitem__(self, i: int) -> Trajectory:
+        return self.trajectories[i]
+
+
+def simulate_batch(
+    plants: Sequence[mujoco.MjModel],
+    controllers: Sequence[object],
+    initial: InitialState | Sequence[InitialState],
+    *,
+    duration: float,
+    target: ArrayLike | None = None,
+    control_every: int = 1,
+    disturbances: Disturbances | Sequence[Disturbances | None] | None = None,
+    seeds: int | Sequence[int] | None = None,
+    spec: mujoco.MjSpec | None = None,
+) -> BatchResult:
+    """Run sample i = (plants[i], controllers[i], initial[i]) for ``duration`` seconds, all at once.
+
+    Args:
+        plants: compiled plants (:func:`~twolink_mj.plant.builder.build_plant`), N of them.
+        controllers: closed-form controllers (``LinearLawController``, ``FeedbackLinearizedMPC``),
+            one per plant.
+        initial: one initial state for all, or one per sample.
+        duration: simulated time [s], > 0; rounded to whole timesteps.
+        target: the desired angles θd [rad] recorded with each run, (2,) or (N, 2); None: each
+            controller's own.
+        control_every: control period in physics steps, >= 1.
+        disturbances: one for all, or one per sample (None: none).
+        seeds: seed of each sample's noise (the scalar loop's ``seed``), one for all or (N,);
+            None: 0.
+        spec: the MJCF spec the plants were compiled from; defaults to ``models/twolink.xml``.
+
+    Returns:
+        The N trajectories and which diverged.
+
+    Raises:
+        ConfigError: a controller is not closed-form, or an argument is out of range.
+    """
+    n = len(plants)
+    if n == 0:
+        raise ConfigError("simulate_batch needs at least one plant")
+    if len(controllers) != n:
+        raise ConfigError(f"{len(controllers)} controllers for {n} plants: give one per plant")
+    law = VectorLaw.of(controllers)
+    if law is None:
+        bad = next(type(c).__name__ for c in controllers if VectorLaw.of([c]) is None)
+        raise ConfigError(
+            f"controller {bad} is not closed-form: the batch engine runs LinearLawController "
+            "(one_step, lq, ct_pd) and FeedbackLinearizedMPC; run it with simulate()"
+        )
+    if not duration > 0:
+        raise ConfigError(f"duration = {duration!r} must be > 0 [s]")
+    if int(control_every) != control_every or control_every < 1:
+        raise ConfigError(f"control_every = {control_every!r} must be a whole number >= 1")
+    inits = _per_sample("initial", initial, n, InitialState)
+    dists = _per_sample("disturbances", disturbances, n, Disturbances)
+    seed_list = _seeds(seeds, n)
+    targets = _targets(target, law, n)
+    q0 = np.array([s.q for s in inits], dtype=float)
+    w0 = np.array([s.qdot for s in inits], dtype=float)
+    trajs: list[Trajectory | None] = [None] * n
+    diverged = np.zeros(n, dtype=bool)
+    messages = [""] * n
+    for group in group_plants(plants):
+        idx = np.array(group, dtype=np.intp)
+        bank = bank_of([plants[i] for i in group], spec=spec)
+        dt = float(bank.model.opt.timestep)
+        n_steps = max(1, round(duration / dt))
+        inputs = _Inputs.of([dists[i] for i in group], [seed_list[i] for i in group], n_steps)
+        run = _run(bank, law.take(idx), q0[idx], w0[idx], inputs, n_steps, int(control_every))
+        for j, i in enumerate(group):
+            rows = int(run.rows[j])
+            trajs[i] = _trajectory(run, j, rows, targets[i], dt, int(control_every), n_steps)
+            diverged[i] = run.messages[j] != ""
+            messages[i] = run.messages[j]
+    return BatchResult(tuple(t for t in trajs if t is not None), diverged, tuple(messages))
+
+
+@dataclasses.dataclass(frozen=True)
+class _Inputs:
+    """The disturbances of a bank's samples, as arrays over its n arms."""
+
+    q_noise: Array | None  # (n_steps + 1, n, 2)
+    w_noise: Array | None
+    quantum: Array  # (n,)
+    delay: NDArray[np.intp]  # (n,)
+    tau_ext: Array  # (n, 2)
+    start: Array  # (n,)
+    end: Array  # (n,)
+
+    @classmethod
+    def of(cls, dists: list[Disturbances], seeds: list[int], n_steps: int) -> _Inputs:
+        n = len(dists)
+        shape = (n_steps + 1, 2)
+        qn = np.zeros((n_steps + 1, n, 2)) if any(d.q_noise > 0 for d in dists) else None
+        wn = np.zeros((n_steps + 1, n, 2)) if any(d.qdot_noise > 0 for d in dists) else None
+        for j, (d, seed) in enumerate(zip(dists, seeds, strict=True)):
+            rng = np.random.default_rng(seed)
+            if d.q_noise > 0:
+                assert qn is not None
+                qn[:, j] = rng.normal(0.0, d.q_noise, shape)
+            if d.qdot_noise > 0:
+                assert wn is not None
+                wn[:, j] = rng.normal(0.0, d.qdot_noise, shape)
+        torques = [d.torque for d in dists]
+        return cls(
+            q_noise=qn,
+            w_noise=wn,
+            quantum=np.array([d.quantization for d in dists], dtype=float),
+            delay=np.array([d.delay for d in dists], dtype=np.intp),
+            tau_ext=np.array([(0.0, 0.0) if t is None else t.tau for t in torques]),
+            start=np.array([np.inf if t is None else t.start for t in torques]),
+            end=np.array([np.inf if t is None else t.start + t.duration for t in torques]),
+        )
+
+    def measure(self, s: int, q: Array, w: Array) -> tuple[Array, Array]:
+        """θ_meas = quantize(θ + n_θ[s]), θ̇_meas = θ̇ + n_θ̇[s] at physics step s."""
+        if self.q_noise is not None:
+            q = q + self.q_noise[s]
+        if self.w_noise is not None:
+            w = w + self.w_noise[s]
+        if np.any(self.quantum > 0):
+            step = self.quantum[:, None]
+            q = np.where(step > 0, step * np.round(q / np.where(step > 0, step, 1.0)), q)
+        return q, w
+
+
+@dataclasses.dataclass(frozen=True)
+class _Run:
+    rec: Array  # (n_steps + 1, n, READOUT_SIZE): the readout rows
+    out: Array  # (n_steps + 1, n, 4): applied τ and v
+    rows: NDArray[np.intp]  # (n,): rows recorded
+    messages: list[str]
+
+
+def _run(
+    bank: ArmBank,
+    law: VectorLaw,
+    q0: Array,
+    w0: Array,
+    inputs: _Inputs,
+    n_steps: int,
+    every: int,
+) -> _Run:
+    """The hot loop over one bank: the scalar loop's steps, on all its arms at once."""
+    model, n = bank.model, bank.n
+    data = mujoco.MjData(model)
+    qpos, qvel = data.qpos.reshape(n, 2), data.qvel.reshape(n, 2)
+    ctrl, push = data.ctrl.reshape(n, 2), data.qfrc_applied.reshape(n, 2)
+    qpos[:], qvel[:] = q0, w0
+    whole = data.sensordata
+    contiguous = whole.shape[0] == n * READOUT_SIZE and np.array_equal(
+        bank.readout, np.arange(n) * READOUT_SIZE
+    )
+    cols = bank.readout[:, None] + np.arange(READOUT_SIZE)
+    rec = np.empty((n_steps + 1, n, READOUT_SIZE))
+    out = np.empty((n_steps + 1, n, 4))
+    rows = np.full(n, n_steps + 1, dtype=np.intp)
+    messages = [""] * n
+    active = np.ones(n, dtype=bool)
+    frozen_q = np.zeros((n, 2))
+    depth = int(inputs.delay.max()) + 1
+    history = np.zeros((depth, n, 4))
+    arms = np.arange(n)
+    applied = np.zeros((n, 4))
+    pushed = np.isfinite(inputs.start).any()
+    saved = (np.empty_like(data.qpos), np.empty_like(data.qvel), np.empty_like(data.qacc_warmstart))
+    times = (np.arange(n_steps + 1) * float(model.opt.timestep)).tolist()
+    counts = np.array([w.number for w in data.warning])
+
+    def stop(j: int, k: int, why: str) -> None:  # sample j stops with k rows
+        active[j] = False
+        rows[j] = k
+        messages[j] = why
+        q = qpos[j]
+        frozen_q[j] = q if np.all(np.isfinite(q)) else 0.0
+
+    with captured_warnings() as caught:
+        for k in range(n_steps + 1):
+            t = times[k]
+            if not active.all():
+                qpos[~active], qvel[~active] = frozen_q[~active], 0.0
+            fast = np.abs(qvel).max(axis=1) > DIVERGENCE_RATE
+            for j in np.flatnonzero(fast & active).tolist():
+                stop(
+                    j,
+                    k,
+                    f"|qdot| = {np.abs(qvel[j]).max():.3g} rad/s > {DIVERGENCE_RATE:g} "
+                    f"at t = {t:.6g} s",
+                )
+                qvel[j] = 0.0
+            if not active.any():
+                break
+            if k % every == 0:
+                qm, wm = inputs.measure(k, qpos.copy(), qvel.copy())
+                tau, v = law(qm, wm)
+                instant = k // every
+                if depth == 1:
+                    applied[:, :2], applied[:, 2:] = tau, v
+                else:
+                    history[instant % depth, :, :2], history[instant % depth, :, 2:] = tau, v
+                    applied[:] = history[np.maximum(instant - inputs.delay, 0) % depth, arms]
+            ctrl[:] = applied[:, :2]
+            ctrl[~active] = 0.0
+            if pushed:
+                on = (inputs.start <= t) & (t < inputs.end) & active
+                push[:] = np.where(on[:, None], inputs.tau_ext, 0.0)
+            np.copyto(saved[0], data.qpos)
+            np.copyto(saved[1], data.qvel)
+            np.copyto(saved[2], data.qacc_warmstart)
+            clock = data.time
+            while True:
+                if k < n_steps:
+                    mujoco.mj_step(model, data)
+                else:
+                    mujoco.mj_forward(model, data)
+                if not caught:
+                    break
+                bad = _flagged(data, counts, n)
+                caught.clear()
+                counts = np.array([w.number for w in data.warning])
+                data.qpos[:], data.qvel[:] = saved[0], saved[1]
+                data.qacc_warmstart[:], data.time = saved[2], clock
+                for j in bad or np.flatnonzero(active).tolist():
+                    if active[j]:
+                        stop(j, k, f"MuJoCo flagged the run at t = {t:.6g} s")
+                        qvel[j] = 0.0
+                        ctrl[j] = 0.0
+                        push[j] = 0.0
+                qpos[~active], qvel[~active] = frozen_q[~active], 0.0
+                if not active.any():
+                    break
+            rec[k] = whole.reshape(n, READOUT_SIZE) if contiguous else whole[cols]
+            out[k] = applied
+    return _Run(rec, out, rows, messages)
+
+
+def _flagged(data: mujoco.MjData, counts: NDArray[np.int_], n: int) -> list[int]:
+    """The arms MuJoCo named in the warnings raised since ``counts``; [] if none can be told."""
+    bad = []
+    for kind, per_arm in _BAD.items():
+        w = data.warning[kind]
+        if w.number > counts[kind]:
+            bad.append(min(int(w.lastinfo) // per_arm, n - 1))
+    return sorted(set(bad))
+
+
+def _trajectory(
+    run: _Run, j: int, rows: int, target: tuple[float, float], dt: float, every: int, n_steps: int
+) -> Trajectory:
+    rec, out = run.rec[:rows, j], run.out[:rows, j]
+    return Trajectory(
+        t=np.arange(rows, dtype=float) * dt,
+        q=rec[:, 0:2],
+        qdot=rec[:, 2:4],
+        tau=out[:, 0:2],
+        tau_applied=rec[:, 4:6],
+        q_target=np.tile(np.asarray(target, dtype=float), (rows, 1)),
+        elbow=rec[:, _ELBOW],
+        tip=rec[:, _TIP],
+        v=out[:, 2:4],
+        timestep=dt,
+        control_every=every,
+        complete=rows == n_steps + 1 and not run.messages[j],
+    )
+
+
+def _per_sample(name: str, value: Any, n: int, kind: type) -> list[Any]:
+    """``value`` as a list of n items: one shared item, or a sequence of n (None: default)."""
+    if value is None or isinstance(value, kind):
+        return [value if value is not None else kind()] * n
+    items = list(value)
+    if len(items) != n:
+        raise ConfigError(f"{name}: {len(items)} given for {n} samples; give one or one each")
+    return [kind() if v is None else v for v in items]
+
+
+def _seeds(seeds: int | Sequence[int] | None, n: int) -> list[int]:
+    if seeds is None:
+        return [0] * n
+    if isinstance(seeds, int | np.integer):
+        return [int(seeds)] * n
+    out = [int(s) for s in seeds]
+    if len(out) != n:
+        raise ConfigError(f"seeds: {len(out)} given for {n} samples; give one or one each")
+    return out
+
+
+def _targets(target: ArrayLike | None, law: VectorLaw, n: int) -> list[tuple[float, float]]:
+    """The recorded θd of each sample [rad]: ``target`` or each controller's own."""
+    if target is None:
+        return [(a, b) for a, b in law.q_target.tolist()]
+    arr = np.asarray(target, dtype=float)
+    if arr.shape == (2,):
+        return [(float(arr[0]), float(arr[1]))] * n
+    if arr.shape == (n, 2):
+        return [(a, b) for a, b in arr.tolist()]
+    raise ConfigError(f"target has shape {arr.shape}; give (2,) or ({n}, 2) angles [rad]")

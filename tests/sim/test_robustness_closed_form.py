@@ -1,0 +1,242 @@
+"""The paper's controller on a plant it does not know, against what the math predicts.
+
+* A mass, payload, gravity or external-torque error leaves a steady offset: at rest the
+  commanded τ = M̂(θ) v + Ĝ(θ) with v = k1 (θd − θ) (the law v = k3 θd − k1 θ − k2 θ̇ at rest,
+  k3 = k1) plus the push must hold the plant's G(θ), so K e = M̂(θ)⁻¹ (G(θ) − Ĝ(θ) − τ_ext) at
+  θ = θd − e, solved here with ``scipy.optimize.root``, apart from any simulation.
+* Coulomb friction f (no gravity) stops the arm where the commanded torque at rest no longer
+  exceeds it: |(M̂(θ) K e)_i| <= f_i.
+* A delay of d control periods: the sampled double integrator θ̈ = v with v held and
+  v_k = k3 θd − k1 θ_{k−d} − k2 θ̇_{k−d} is stable up to the d* its characteristic roots
+  give; the arm under ``hold="synthetic"`` (an exact double integrator) follows that
+  recursion, decaying at d* − 1 and growing at d* + 1 as fast as the largest root says.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+from scipy.optimize import root
+
+from twolink_mj.control.design import JointDesign
+from twolink_mj.errors import SimulationDiverged
+from twolink_mj.plant.dynamics import gravity, mass_matrix
+from twolink_mj.plant.params import ArmParams
+from twolink_mj.plant.perturbation import PlantPerturbation
+from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, RunConfig, execute, paper_joints
+from twolink_mj.sim.disturbance import Disturbances, TorqueDisturbance
+from twolink_mj.sim.trajectory import Trajectory
+
+
+def rest_offset(
+    plant: ArmParams, nominal: ArmParams, k1: float, qd, tau_ext=(0.0, 0.0)
+) -> np.ndarray:
+    """e = θd − θ at which the law at rest holds the plant still, by a root finder."""
+    qd = np.asarray(qd, dtype=float)
+
+    def residual(e: np.ndarray) -> np.ndarray:
+        q = qd - e
+        rhs = gravity(plant, q) - gravity(nominal, q) - np.asarray(tau_ext)
+        return k1 * e - np.linalg.solve(mass_matrix(nominal, q), rhs)
+
+    sol = root(residual, np.zeros(2), method="hybr", tol=1e-14)
+    assert sol.success, sol.message
+    assert np.max(np.abs(residual(sol.x))) < 1e-12
+    return np.asarray(sol.x)
+
+
+NOMINAL = ArmParams(1.0, 1.0, 1.0, 1.0, 9.81)
+
+
+@pytest.mark.parametrize(
+    ("plant", "push", "params", "offset"),
+    [
+        ("mass2=1.5", None, ArmParams(1.0, 1.5, 1.0, 1.0, 9.81), (0.1532, -0.1256)),
+        ("payload=0.5", None, ArmParams(1.0, 1.5, 1.0, 1.0, 9.81), (0.1532, -0.1256)),
+        ("gravity=11", None, ArmParams(1.0, 1.0, 1.0, 1.0, 11.0), (0.0744, -0.0688)),
+        ("", "step:3,-2@0", NOMINAL, (-0.1946, 0.3944)),
+    ],
+)
+def test_final_error_is_the_closed_form_offset(plant, push, params, offset):
+    config = RunConfig(
+        duration=20.0,
+        plant=PlantPerturbation.parse(plant),
+        disturbances=Disturbances(torque=None if push is None else TorqueDisturbance.parse(push)),
+    )
+    result = execute(config)
+    assert ArmParams.from_model(result.model) == params
+    assert config.controller().params == NOMINAL
+    design = config.joints[0]
+    assert design.k3 == design.k1 and config.joints[1] == design
+    tau_ext = (0.0, 0.0) if push is None else TorqueDisturbance.parse(push).tau
+    e = rest_offset(params, NOMINAL, design.k1, PAPER_QD, tau_ext)
+    traj = result.trajectory
+    np.testing.assert_allclose(np.asarray(PAPER_QD) - traj.q[-1], e, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(e, offset, atol=1e-4)  # the sizes the README quotes
+    assert np.max(np.abs(traj.qdot[-1])) < 1e-6
+
+
+def test_coulomb_friction_stops_the_arm_inside_its_dead_band():
+    friction = np.array([2.0, 1.0])  # [N m]
+    # No gravity on the plant nor in the controller's model: the law at rest commands M̂ K e.
+    config = RunConfig(
+        gravity=0.0,
+        duration=5.0,
+        q0=(0.3, 0.2),
+        q_target=(1.2, -0.8),
+        plant=PlantPerturbation.of({"friction1": friction[0], "friction2": friction[1]}),
+    )
+    traj = execute(config).trajectory
+    k1 = config.joints[0].k1
+    e = np.asarray(config.q_target) - traj.q
+    commanded = np.einsum("nij,nj->ni", mass_matrix(config.nominal(), traj.q), k1 * e)
+    use = np.abs(commanded) / friction  # > 1: the motor beats the friction
+    # MuJoCo's frictionloss is a soft constraint: below the threshold the arm does not stop
+    # dead but creeps (here at a few mrad/s), so "at rest" means |q̇| < 0.01 rad/s. From the
+    # first such row on the arm stays at rest, and inside the band at every row.
+    moving = np.nonzero(np.any(np.abs(traj.qdot) >= 0.01, axis=1))[0]
+    rest = moving[-1] + 1
+    assert 1.0 < traj.t[rest] < 3.0
+    assert np.max(use[rest:]) <= 1.0
+    # It stopped because of the friction, near the band's edge, far from the target:
+    assert np.all(use[-1] > 0.8)
+    assert np.all(np.abs(e[-1]) > 0.1)
+    assert np.max(np.abs(traj.qdot[-1])) < 5e-3  # the creep, the soft constraint's slack
+    frictionless = execute(dataclasses.replace(config, plant=PlantPerturbation())).trajectory
+    assert np.max(np.abs(np.asarray(config.q_target) - frictionless.q[-1])) < 1e-5
+
+
+# -- delay ------------------------------------------------------------------------------------
+
+
+def delay_matrix(design: JointDesign, period: float, d: int) -> np.ndarray:
+    """The sampled loop of one joint with its delay line: state (θ_k, θ̇_k, …, θ_{k−d}, θ̇_{k−d}).
+
+    θ_{k+1} = θ_k + T θ̇_k + T²/2 v_k, θ̇_{k+1} = θ̇_k + T v_k, v_k = −k1 θ_{k−d} − k2 θ̇_{k−d}
+    (the error dynamics: θd = 0).
+    """
+    n = 2 * (d + 1)
+    a = np.zeros((n, n))
+    a[0:2, 0:2] = [[1.0, period], [0.0, 1.0]]
+    b = np.array([period**2 / 2, period])
+    a[0:2, 2 * d : 2 * d + 2] -= np.outer(b, [design.k1, design.k2])
+    for j in range(1, d + 1):
+        a[2 * j : 2 * j + 2, 2 * j - 2 : 2 * j] = np.eye(2)
+    return a
+
+
+@functools.cache
+def spectral_radius(design: JointDesign, period: float, d: int) -> float:
+    """Largest |root| of the loop's characteristic polynomial, two ways that must agree.
+
+    det(z^d (zI − A) + B K) = z^d · p(z) with
+    p(z) = z^d (z − 1)² + (T k2 + T² k1 / 2)(z − 1) + T² k1.
+    """
+    eig = float(np.max(np.abs(np.linalg.eigvals(delay_matrix(design, period, d)))))
+    t, k1, k2 = period, design.k1, design.k2
+    p = np.zeros(d + 3)
+    p[:3] = [1.0, -2.0, 1.0]  # z^d (z - 1)^2
+    p[-2:] += [t * k2 + t * t * k1 / 2, -(t * k2 + t * t * k1 / 2) + t * t * k1]
+    roots = float(np.max(np.abs(np.roots(p))))
+    assert roots == pytest.approx(eig, abs=1e-9)
+    return eig
+
+
+def continuous_delay_margin(design: JointDesign) -> float:
+    """φ_m / ω_c [s] of the continuous loop (k2 s + k1) / s², the first guess of d* T."""
+    wc = np.sqrt((design.k2**2 + np.sqrt(design.k2**4 + 4 * design.k1**2)) / 2)
+    return float(np.arctan2(design.k2 * wc, design.k1) / wc)
+
+
+def largest_stable_delay(design: JointDesign, period: float) -> int:
+    """The d with every root inside the unit circle and some outside at d + 1.
+
+    Searched from the continuous margin less half a period for the hold (the stable delays
+    of this loop are 0..d*: more delay only takes phase away).
+    """
+    d = max(0, round(continuous_delay_margin(design) / period - 0.5))
+    if spectral_radius(design, period, d) < 1.0:
+        while spectral_radius(design, period, d + 1) < 1.0:
+            d += 1
+        return d
+    while spectral_radius(design, period, d - 1) >= 1.0:
+        d -= 1
+    return d - 1
+
+
+# d* [control periods] of the paper's design (ζ = √2/2), from the roots: about the continuous
+# loop's delay margin, 65.5° of phase margin at 6.2 rad/s (w0 = 4), i.e. 0.18 s, and half of it
+# at w0 = 8.
+D_STAR = {(4.0, 0.01): 17, (8.0, 0.01): 8, (4.0, 0.001): 183, (8.0, 0.001): 91}
+
+
+@pytest.mark.parametrize(("w0", "period"), sorted(D_STAR))
+def test_largest_stable_delay_from_the_characteristic_roots(w0, period):
+    design = paper_joints(w0)[0]
+    assert (design.k1, design.k2) == pytest.approx((w0**2, np.sqrt(2) * w0))
+    d_star = largest_stable_delay(design, period)
+    assert d_star == D_STAR[(w0, period)]
+    assert (
+        spectral_radius(design, period, d_star) < 1.0 < spectral_radius(design, period, d_star + 1)
+    )
+    # The continuous delay margin φ_m / ω_c, less half a period for the hold, is within one.
+    assert abs(continuous_delay_margin(design) / period - 0.5 - d_star) < 1.0
+
+
+def delayed_run(w0: float, period: float, d: int, duration: float) -> tuple[Trajectory, int]:
+    """The arm at 1 ms physics steps, v held over each control period (exactly θ̈ = v)."""
+    every = round(period / 1e-3)
+    config = RunConfig(
+        joints=paper_joints(w0),
+        duration=duration,
+        q0=PAPER_Q0,
+        q_target=PAPER_QD,
+        control_every=every,
+        hold="synthetic",
+        disturbances=Disturbances(delay=d),
+    )
+    try:
+        return execute(config).trajectory, every
+    except SimulationDiverged as exc:  # pragma: no cover - a diverged run is also unstable
+        return exc.trajectory, every
+
+
+# (w0, period, duration [s]): long enough for the slowest, |z| = 1.00001 per 1 ms period at
+# w0 = 4, d* + 1 = 184, to grow by 9 % between the second and the last quarter.
+SIMULATED = [(4.0, 0.01, 16.0), (8.0, 0.01, 8.0), (4.0, 0.001, 16.0), (8.0, 0.001, 16.0)]
+
+
+@pytest.mark.parametrize(("w0", "period", "duration"), SIMULATED)
+@pytest.mark.parametrize("side", [-1, +1])
+def test_arm_is_stable_below_the_largest_delay_and_unstable_above(w0, period, duration, side):
+    design = paper_joints(w0)[0]
+    d = D_STAR[(w0, period)] + side
+    traj, every = delayed_run(w0, period, d, duration)
+    assert traj.complete
+    # At the control instants the arm is the sampled loop, from the history the semantics
+    # give (the first output held before t = 0: θ_{−j} = θ_0), to 1e-7 of its size: what is
+    # left is round-off and the links' 1e-10 kg m² of rotational inertia, amplified by the loop.
+    inst = traj.q[::every], traj.qdot[::every]
+    t, k1, k2 = period, design.k1, design.k2
+    for joint in range(2):
+        theta, omega = [PAPER_Q0[joint] - PAPER_QD[joint]], [0.0]  # the error, θ − θd
+        for k in range(inst[0].shape[0] - 1):
+            v = -k1 * theta[max(k - d, 0)] - k2 * omega[max(k - d, 0)]
+            theta.append(theta[k] + t * omega[k] + t * t / 2 * v)
+            omega.append(omega[k] + t * v)
+        want = np.column_stack([theta, omega])
+        err = np.column_stack([inst[0][:, joint] - PAPER_QD[joint], inst[1][:, joint]])
+        np.testing.assert_allclose(err, want, rtol=0, atol=1e-7 * np.max(np.abs(want)))
+    # The error envelope over the last quarter against the second quarter: shrinking at
+    # d* − 1, growing at d* + 1, at the largest root's rate (its log to within 5 %: the
+    # other roots still add a little).
+    e = np.max(np.abs(traj.q - np.asarray(PAPER_QD)), axis=1)
+    n = traj.n // 4
+    ratio = e[3 * n :].max() / e[n : 2 * n].max()
+    rho = spectral_radius(design, period, d)
+    predicted = rho ** (2 * n / every)
+    assert (ratio < 1.0) if side < 0 else (ratio > 1.0)
+    assert np.log(ratio) == pytest.approx(np.log(predicted), rel=0.05)

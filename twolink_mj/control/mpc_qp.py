@@ -205,9 +205,16 @@ class ConstrainedMPC(BoxedController):
         self._pattern_t = pattern.T.copy()
 
     def _rows(
-        self, q1: float, q2: float, w1: float, w2: float, xi1: Array, xi2: Array
+        self,
+        q1: float,
+        q2: float,
+        w1: float,
+        w2: float,
+        xi1: Array,
+        xi2: Array,
+        shift: tuple[float, float] | None = None,
     ) -> tuple[Array, Array, Array, tuple[float, float, float, float, float]]:
-        """(A, l, u) at the current state, and M, b there."""
+        """(A, l, u) at the current state, and M, b there (moves u = v + shift, if given)."""
         terms = self._terms(q1, q2, w1, w2)
         m11, m12, m22, b1, b2 = terms
         a = self._a
@@ -223,6 +230,9 @@ class ConstrainedMPC(BoxedController):
                 m_k, bias = self._predicted_terms(xi1, xi2)
                 m = m_k.reshape(-1)
                 bias = bias.reshape(-1)
+            if shift is not None:
+                # Moves u = v + d̂: M v + b = M u + (b - M d̂).
+                bias = bias - (m.reshape(-1, 2, 2) @ np.asarray(shift)).reshape(-1)
             a[self._m_rows, self._m_cols] = m
             tmax = np.tile((t1, t2), n_blocks)
             lo[: self._n_tau] = -tmax - bias
@@ -283,7 +293,25 @@ class ConstrainedMPC(BoxedController):
         self, t: float, q1: float, q2: float, w1: float, w2: float
     ) -> tuple[float, float, float, float]:
         """Torques [N m] and synthetic controls [rad/s^2] for the measured state."""
-        start = time.perf_counter()
+        return self._step(time.perf_counter(), q1, q2, w1, w2)
+
+    def _step(
+        self,
+        start: float,
+        q1: float,
+        q2: float,
+        w1: float,
+        w2: float,
+        shift: tuple[float, float] | None = None,
+    ) -> tuple[float, float, float, float]:
+        """One control call from the state (q [rad], q̇ [rad/s]), begun at ``start`` [s].
+
+        ``shift`` is the hook of offset-free MPC (:mod:`twolink_mj.control.offset_free`): a
+        disturbance estimate d̂ [rad/s^2], (2,), of θ̈ = v + d̂. The QP's moves are then
+        u = v + d̂ (the prediction model and its cost are unchanged in u, whose steady state
+        u = 0 is v = -d̂ at θ = θd), the box is M u + b - M d̂ within ±τmax, and v = u - d̂.
+        None (the plain MPC) leaves every number as it was.
+        """
         d1, d2 = self.q_target
         xi1 = np.array((q1 - d1, w1))
         xi2 = np.array((q2 - d2, w2))
@@ -293,7 +321,7 @@ class ConstrainedMPC(BoxedController):
             z = z_free
             terms = self._terms(q1, q2, w1, w2)
         else:
-            a, lo, hi, terms = self._rows(q1, q2, w1, w2, xi1, xi2)
+            a, lo, hi, terms = self._rows(q1, q2, w1, w2, xi1, xi2, shift)
             az = a @ z_free
             if np.all(az <= hi) and np.all(az >= lo):
                 z = z_free
@@ -304,6 +332,8 @@ class ConstrainedMPC(BoxedController):
             self._plan = z
         m11, m12, m22, b1, b2 = terms
         v1, v2 = float(z[0]), float(z[1])
+        if shift is not None:
+            v1, v2 = v1 - shift[0], v2 - shift[1]
         tau1 = m11 * v1 + m12 * v2 + b1
         tau2 = m12 * v1 + m22 * v2 + b2
         return self.finish(

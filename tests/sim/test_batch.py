@@ -10,6 +10,7 @@ from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.control.vector_law import VectorLaw
 from twolink_mj.errors import ConfigError, SimulationDiverged
 from twolink_mj.plant.builder import build_plant, nominal_params
+from twolink_mj.plant.dynamics import CoriolisVariant
 from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
@@ -45,7 +46,7 @@ def _controller(name: str):
         return lq_controller(nominal, PAPER_QD, tau_max=LIMITS)
     if name == "ct_pd":
         return computed_torque_pd(nominal, PAPER_QD, tau_max=LIMITS)
-    coriolis = "printed" if name == "mpc_printed" else "lagrangian"
+    coriolis: CoriolisVariant = "printed" if name == "mpc_printed" else "lagrangian"
     return FeedbackLinearizedMPC(nominal, paper_joints(), PAPER_QD, coriolis=coriolis)
 
 

@@ -132,8 +132,12 @@ class VectorLaw:
         g_2 = -g2 * np.sin(q1 + q2)
         m11 = a + 2.0 * bc
         m12 = d4 + bc
-        c_1 = -h * (2.0 * w1 * w2 + np.where(self.printed, w1 * w1, w2 * w2))
-        c_2 = np.where(self.printed, -h * w1 * w2, h * w1 * w1)
+        if self.printed.any():
+            c_1 = -h * (2.0 * w1 * w2 + np.where(self.printed, w1 * w1, w2 * w2))
+            c_2 = np.where(self.printed, -h * w1 * w2, h * w1 * w1)
+        else:
+            c_1 = -h * (2.0 * w1 * w2 + w2 * w2)
+            c_2 = h * w1 * w1
         bias1 = c_1 - g1 * np.sin(q1) + g_2
         bias2 = c_2 + g_2
         tau = np.empty_like(q)

@@ -111,6 +111,10 @@ def bank_of(plants: Sequence[mujoco.MjModel], *, spec: mujoco.MjSpec | None = No
         dst[shared:] = src.reshape(-1, *dst.shape[1:])
     for name in _option_names(model):
         setattr(model.opt, name, copy.copy(getattr(plants[0].opt, name)))
+    # The arms are collision-free (every geom has contype = conaffinity = 0, as each plant's
+    # own model has them): skipping the broad phase over N arms' geoms changes no number.
+    if model.ngeom and not (model.geom_contype.any() or model.geom_conaffinity.any()):
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     stride = arm["nsensordata"]
     readout = np.arange(len(plants)) * stride + int(adr[0])  # type: ignore[arg-type]
     return ArmBank(model, len(plants), readout)

@@ -242,10 +242,11 @@ def _run(
     with captured_warnings() as caught:
         for k in range(n_steps + 1):
             t = times[k]
-            if not active.all():
+            all_active = bool(active.all())
+            if not all_active:
                 qpos[~active], qvel[~active] = frozen_q[~active], 0.0
-            fast = np.abs(qvel).max(axis=1) > DIVERGENCE_RATE
-            for j in np.flatnonzero(fast & active).tolist():
+            fast = np.abs(qvel) > DIVERGENCE_RATE
+            for j in np.flatnonzero(fast.any(axis=1) & active).tolist() if fast.any() else ():
                 stop(
                     j,
                     k,
@@ -265,7 +266,8 @@ def _run(
                     history[instant % depth, :, :2], history[instant % depth, :, 2:] = tau, v
                     applied[:] = history[np.maximum(instant - inputs.delay, 0) % depth, arms]
             ctrl[:] = applied[:, :2]
-            ctrl[~active] = 0.0
+            if not all_active:
+                ctrl[~active] = 0.0
             if pushed:
                 on = (inputs.start <= t) & (t < inputs.end) & active
                 push[:] = np.where(on[:, None], inputs.tau_ext, 0.0)

@@ -1,0 +1,184 @@
+"""Time the batch engine: N perturbed plants under the paper's controller, in arm-steps per second.
+
+All figures come from the same run, on the same plants (random masses, lengths, damping and
+actuator gains; RK4, 1 ms), from the paper's initial state:
+
+* the batch closed loop (:func:`twolink_mj.sim.batch.simulate_batch`: one MuJoCo model of N
+  arms, the numpy law, the full record) against open-loop stepping of the same bank (goal
+  >= 0.8x);
+* the other engine measured, ``mujoco.batch.Batch`` with one model per simulation, closed loop
+  (the same numpy law, sensordata recorded) and open loop;
+* ``mujoco.rollout`` open loop, one thread, and today's sequential scalar loop
+  (a few ``simulate`` runs, scaled), both on a shorter stretch;
+* one N-arm batch per worker process (goal >= 1e6 arm-steps/s on 2 cores).
+
+The batch and open loops are the best of ``--repeats``: the first run of a process pays for
+first-touching the record (about 0.4 GB for 1000 arms x 3 s; slow under transparent huge pages
+with ``defrag=madvise``), which a sweep's later batches reuse.
+
+    python scripts/bench_sweep.py [--arms 1000] [--duration 3] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
+from twolink_mj.control.vector_law import VectorLaw
+from twolink_mj.plant.builder import build_plant, nominal_params
+from twolink_mj.plant.mjcf import READOUT_SIZE
+from twolink_mj.plant.perturbation import PlantPerturbation
+from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
+from twolink_mj.sim.arm_bank import bank_of
+from twolink_mj.sim.batch import simulate_batch
+from twolink_mj.sim.closed_loop import simulate
+from twolink_mj.sim.trajectory import InitialState
+
+INITIAL = InitialState(PAPER_Q0)
+
+
+def perturbed_plants(n: int, seed: int = 0) -> list[mujoco.MjModel]:
+    """N plants with random masses, lengths, damping and gains (one option set: one bank)."""
+    rng = np.random.default_rng(seed)
+    plants = []
+    for _ in range(n):
+        values = {
+            "mass1": rng.uniform(0.7, 1.3),
+            "mass2": rng.uniform(0.7, 1.5),
+            "length1": rng.uniform(0.9, 1.1),
+            "length2": rng.uniform(0.9, 1.1),
+            "damping1": rng.uniform(0.0, 0.2),
+            "gain2": rng.uniform(-0.1, 0.1),
+        }
+        plants.append(build_plant(perturbation=PlantPerturbation.of(values)))
+    return plants
+
+
+def controllers(n: int) -> list[FeedbackLinearizedMPC]:
+    """The paper's controller on the nominal model, one per plant."""
+    return [FeedbackLinearizedMPC(nominal_params(), paper_joints(), PAPER_QD)] * n
+
+
+def closed_loop(plants: list[mujoco.MjModel], duration: float) -> float:
+    """Seconds of :func:`simulate_batch` on the plants."""
+    ctrls = controllers(len(plants))
+    start = time.perf_counter()
+    simulate_batch(plants, ctrls, INITIAL, duration=duration)
+    return time.perf_counter() - start
+
+
+def bank_open_loop(plants: list[mujoco.MjModel], n_steps: int) -> float:
+    """Seconds of n_steps mj_step calls on the same bank, zero torque, no record."""
+    model = bank_of(plants).model
+    data = mujoco.MjData(model)
+    data.qpos[:] = np.tile(PAPER_Q0, len(plants))
+    start = time.perf_counter()
+    for _ in range(n_steps):
+        mujoco.mj_step(model, data)
+    return time.perf_counter() - start
+
+
+def batch_engine(plants: list[mujoco.MjModel], n_steps: int, *, closed: bool) -> float:
+    """Seconds on ``mujoco.batch.Batch`` (one model per simulation), closed or open loop."""
+    from mujoco import batch as mjbatch
+
+    n = len(plants)
+    engine = mjbatch.Batch(plants[0], n, nthread=1)
+    engine.set_models(plants)
+    qpos, qvel, ctrl = engine.bind("qpos"), engine.bind("qvel"), engine.bind("ctrl")
+    sensors = engine.bind("sensordata")
+    qpos[:] = PAPER_Q0
+    law = VectorLaw.of(controllers(n))
+    assert law is not None
+    rec = np.empty((n_steps, n, READOUT_SIZE)) if closed else None
+    start = time.perf_counter()
+    for k in range(n_steps):
+        if closed:
+            tau, _ = law(qpos.copy(), qvel.copy())
+            ctrl[:] = tau
+        engine.step()
+        if rec is not None:
+            rec[k] = sensors[:, :READOUT_SIZE]
+    return time.perf_counter() - start
+
+
+def rollout_open_loop(plants: list[mujoco.MjModel], n_steps: int) -> float:
+    """Seconds of ``mujoco.rollout`` over the plants, one thread, zero control."""
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.zeros((len(plants), mujoco.mj_stateSize(plants[0], spec)))
+    data = mujoco.MjData(plants[0])
+    data.qpos[:] = PAPER_Q0
+    mujoco.mj_getState(plants[0], data, state[0], spec)
+    state[:] = state[0]
+    start = time.perf_counter()
+    rollout.rollout(plants, [data], state, nstep=n_steps)
+    return time.perf_counter() - start
+
+
+def scalar_loop(plants: list[mujoco.MjModel], duration: float, runs: int = 5) -> float:
+    """Seconds per arm of today's sequential ``simulate``, from ``runs`` runs."""
+    ctrl = controllers(1)[0]
+    start = time.perf_counter()
+    for plant in plants[:runs]:
+        simulate(plant, ctrl, INITIAL, duration=duration, target=PAPER_QD)
+    return (time.perf_counter() - start) / runs
+
+
+def worker(args: tuple[int, float, int]) -> tuple[float, float]:
+    """One process: build its plants, warm up, then run one batch; (wall start, end) [s]."""
+    arms, duration, seed = args
+    plants = perturbed_plants(arms, seed)
+    closed_loop(plants, duration)  # builds the bank and first-touches the record
+    start = time.time()
+    closed_loop(plants, duration)
+    return start, time.time()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--arms", type=int, default=1000, help="plants per batch")
+    parser.add_argument("--duration", type=float, default=3.0, help="simulated time [s]")
+    parser.add_argument("--workers", type=int, default=2, help="processes, one batch each")
+    parser.add_argument("--repeats", type=int, default=2, help="best of this many")
+    parser.add_argument(
+        "--short", type=float, default=0.3, help="simulated time of the slow references [s]"
+    )
+    args = parser.parse_args()
+    plants = perturbed_plants(args.arms)
+    bank_of(plants)
+    dt = plants[0].opt.timestep
+    n, short = round(args.duration / dt), round(args.short / dt)
+    steps, short_steps = args.arms * n, args.arms * short
+    rate = {
+        "batch closed loop (N-arm model)": steps
+        / min(closed_loop(plants, args.duration) for _ in range(args.repeats)),
+        "open loop, same N-arm model": steps
+        / min(bank_open_loop(plants, n) for _ in range(args.repeats)),
+        "mujoco.batch.Batch closed loop": short_steps / batch_engine(plants, short, closed=True),
+        "mujoco.batch.Batch open loop": short_steps / batch_engine(plants, short, closed=False),
+        "mujoco.rollout open loop": short_steps / rollout_open_loop(plants, short),
+        "sequential scalar simulate": n / scalar_loop(plants, args.duration),
+    }
+    print(f"{args.arms} arms x {n} steps, RK4, dt = {dt * 1e3:g} ms (references: {short} steps)")
+    head = rate["batch closed loop (N-arm model)"]
+    for name, value in rate.items():
+        print(f"  {name:34s} {value:12.4g} arm-steps/s  closed loop / this = {head / value:6.2f}")
+    print(
+        f"closed / open loop on the same model = {head / rate['open loop, same N-arm model']:.3f}"
+        " (goal >= 0.8)"
+    )
+    with ProcessPoolExecutor(args.workers) as pool:
+        spans = list(pool.map(worker, [(args.arms, args.duration, s) for s in range(args.workers)]))
+    wall = max(e for _, e in spans) - min(s for s, _ in spans)
+    total = args.workers * steps / wall
+    print(f"{args.workers} workers x {args.arms} arms: {total:.4g} arm-steps/s (goal >= 1e6)")
+
+
+if __name__ == "__main__":
+    main()

@@ -231,6 +231,8 @@ def test_another_sweep_into_the_same_folder_is_refused_untouched(reference, caps
         (["--controllers", "pid"], "unknown"),
         (["--limits", "-5"], "tau_max"),
         (["--executor", "local", "--scheduler", "tcp://x:1"], "--scheduler needs --executor dask"),
+        (["--control-every", "0"], "--control-every = 0 must be a whole number >= 1"),
+        (["--samples", "0"], "--samples = 0 must be a whole number >= 1"),
     ],
 )
 def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, extra, match):

@@ -100,6 +100,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--duration", type=number, default=3.0, help="simulated time per run [s] [default: 3]"
     )
+    parser.add_argument(
+        "--control-every",
+        type=int,
+        default=1,
+        help="control period in physics steps (delay counts these periods; the NMPC keeps its "
+        "own period) [default: 1]",
+    )
     g = parser.add_argument_group("execution")
     g.add_argument(
         "--executor",
@@ -165,6 +172,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
         gravity=args.gravity,
         timestep=args.timestep,
         integrator=args.integrator,
+        control_every=args.control_every,
         plant=plant,
         disturbances=dist,
         seed=args.seed,

@@ -88,6 +88,7 @@ class SweepSpec:
             "gravity": s.gravity,
             "timestep": s.timestep,
             "integrator": s.integrator,
+            "control_every": s.control_every,
             "plant": s.plant.as_dict(),
             "disturbances": s.disturbances.as_dict(),
             "batch_samples": self.batch_samples,

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from twolink_mj.control.nmpc import NMPCSpec
-from twolink_mj.errors import SimulationDiverged, TwolinkError
+from twolink_mj.errors import ConfigError, SimulationDiverged, TwolinkError
 from twolink_mj.experiments.compare.maneuvers import Maneuver
 from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
 from twolink_mj.plant.builder import build_plant
@@ -59,6 +59,8 @@ class SweepSettings:
         gravity: nominal g [m/s^2] of plant and controller; None keeps the MJCF's.
         timestep: physics timestep [s]; None keeps the MJCF's.
         integrator: integrator name; None keeps the MJCF's.
+        control_every: control period in physics steps of the controllers without a period of
+            their own (the NMPC keeps its own); ``delay`` counts these periods.
         plant: fixed plant edits of every sample (a sample's plant keys override them).
         disturbances: fixed disturbances of every sample (a sample's keys override them).
         seed: the sweep's seed; each sample's noise seed derives from it and the sample id.
@@ -70,9 +72,15 @@ class SweepSettings:
     gravity: float | None = None
     timestep: float | None = None
     integrator: str | None = None
+    control_every: int = 1
     plant: PlantPerturbation = PlantPerturbation()
     disturbances: Disturbances = Disturbances()
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        every = self.control_every
+        if int(every) != every or every < 1:
+            raise ConfigError(f"--control-every = {every!r} must be a whole number >= 1")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,7 +126,8 @@ def sample_seed(seed: int, sample: int) -> int:
 
 
 @lru_cache(maxsize=4)
-def _spec(path: str | None) -> mujoco.MjSpec:
+def base_spec(path: str | None) -> mujoco.MjSpec:
+    """The MJCF's spec, parsed once per process (every plant is an edited copy of it)."""
     return plant_spec(path)
 
 
@@ -126,7 +135,7 @@ def _spec(path: str | None) -> mujoco.MjSpec:
 def _nominal(path: str | None, gravity: float | None) -> ArmParams:
     from twolink_mj.plant.builder import nominal_params
 
-    return nominal_params(spec=_spec(path), gravity=gravity)
+    return nominal_params(spec=base_spec(path), gravity=gravity)
 
 
 def setup(
@@ -174,7 +183,7 @@ def setup(
         )
         compare = dataclasses.replace(compare, mpc=mpc)
     plant = build_plant(
-        spec=_spec(settings.model_path),
+        spec=base_spec(settings.model_path),
         perturbation=perturbation,
         limits=limits,
         gravity=settings.gravity,
@@ -184,7 +193,7 @@ def setup(
     nominal = _nominal(settings.model_path, settings.gravity)
     entry = CONTROLLERS[controller]
     ctrl = entry.build(nominal, maneuver, limits, compare)
-    every = 1
+    every = settings.control_every
     if entry.period is not None:
         every = NMPCSpec(period=entry.period(compare)).control_every(plant.opt.timestep)
     return SampleSetup(

@@ -16,7 +16,7 @@ from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
 from twolink_mj.sim.batch import DIVERGENCE_RATE, simulate_batch
 from twolink_mj.sim.closed_loop import simulate
-from twolink_mj.sim.disturbance import Disturbances, quantize
+from twolink_mj.sim.disturbance import Disturbances, TorqueDisturbance, quantize
 from twolink_mj.sim.trajectory import InitialState, Trajectory
 
 LIMITS = TorqueLimits((60.0, 40.0))  # binds on the paper's maneuver (its peak is about 120 N m)
@@ -203,3 +203,24 @@ def test_bad_input_is_refused(plants):
         simulate_batch(plants[:1], [ctrl], INITIAL, duration=0.1, control_every=0)
     with pytest.raises(ConfigError, match="seeds"):
         simulate_batch(plants[:2], [ctrl, ctrl], INITIAL, duration=0.1, seeds=[1, 2, 3])
+
+
+def test_disturbances_equal_the_scalar_loops(plants):
+    cases = [
+        Disturbances(q_noise=0.01, qdot_noise=0.05),
+        Disturbances(quantization=0.002, delay=2, torque=TorqueDisturbance((5.0, -3.0), 0.1)),
+        None,
+        Disturbances(torque=TorqueDisturbance((0.0, -20.0), 0.05, 0.1), delay=1),
+        Disturbances(qdot_noise=0.02),
+        Disturbances(q_noise=0.003, quantization=0.01, delay=3),
+    ]
+    seeds = [3, 4, 5, 6, 7, 8]
+    controllers = [_controller(n) for n in ("one_step", "lq", "ct_pd", "mpc_lagrangian")] * 2
+    controllers = controllers[: len(plants)]
+    kwargs = {"duration": 0.5, "control_every": 3}
+    result = simulate_batch(plants, controllers, INITIAL, disturbances=cases, seeds=seeds, **kwargs)
+    for plant, ctrl, d, seed, traj in zip(plants, controllers, cases, seeds, result, strict=True):
+        scalar = simulate(
+            plant, ctrl, INITIAL, target=PAPER_QD, disturbances=d, seed=seed, **kwargs
+        )
+        assert_same(traj, scalar)

@@ -30,13 +30,11 @@ from twolink_mj.control.vector_law import VectorLaw
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.mjcf import READOUT_SIZE
 from twolink_mj.sim.arm_bank import ArmBank, bank_of, group_plants
-from twolink_mj.sim.disturbance import Disturbances
+from twolink_mj.sim.disturbance import DIVERGENCE_RATE, Disturbances
 from twolink_mj.sim.mujoco_warnings import captured_warnings
 from twolink_mj.sim.trajectory import InitialState, Trajectory
 
 Array = NDArray[np.float64]
-
-DIVERGENCE_RATE = 1e4  # rad/s: a measured |θ̇| above this is a diverged run
 
 _ELBOW, _TIP = slice(6, 9, 2), slice(9, 12, 2)  # (x, z) of MuJoCo's world: the paper's plane
 _W = mujoco.mjtWarning
@@ -151,6 +149,8 @@ class _Inputs:
     tau_ext: Array  # (n, 2)
     start: Array  # (n,)
     end: Array  # (n,)
+    noisy_q: NDArray[np.bool_]  # (n,)
+    noisy_w: NDArray[np.bool_]  # (n,)
 
     @classmethod
     def of(cls, dists: list[Disturbances], seeds: list[int], n_steps: int) -> _Inputs:
@@ -175,14 +175,17 @@ class _Inputs:
             tau_ext=np.array([(0.0, 0.0) if t is None else t.tau for t in torques]),
             start=np.array([np.inf if t is None else t.start for t in torques]),
             end=np.array([np.inf if t is None else t.start + t.duration for t in torques]),
+            noisy_q=np.array([d.q_noise > 0 for d in dists]),
+            noisy_w=np.array([d.qdot_noise > 0 for d in dists]),
         )
 
     def measure(self, s: int, q: Array, w: Array) -> tuple[Array, Array]:
         """θ_meas = quantize(θ + n_θ[s]), θ̇_meas = θ̇ + n_θ̇[s] at physics step s."""
+        # a std of 0 adds nothing, not even 0.0 (which would turn -0.0 into 0.0)
         if self.q_noise is not None:
-            q = q + self.q_noise[s]
+            q = np.where(self.noisy_q[:, None], q + self.q_noise[s], q)
         if self.w_noise is not None:
-            w = w + self.w_noise[s]
+            w = np.where(self.noisy_w[:, None], w + self.w_noise[s], w)
         if np.any(self.quantum > 0):
             step = self.quantum[:, None]
             q = np.where(step > 0, step * np.round(q / np.where(step > 0, step, 1.0)), q)
@@ -245,7 +248,7 @@ def _run(
             all_active = bool(active.all())
             if not all_active:
                 qpos[~active], qvel[~active] = frozen_q[~active], 0.0
-            fast = np.abs(qvel) > DIVERGENCE_RATE
+            fast = ~(np.abs(qvel) <= DIVERGENCE_RATE)  # NaN too
             for j in np.flatnonzero(fast.any(axis=1) & active).tolist() if fast.any() else ():
                 stop(
                     j,

@@ -57,6 +57,9 @@ from twolink_mj.validate import non_negative, positive
 # LQI's integral weight: with LQ's defaults it places the poles at -4 and -2√2 ± 2√2 j [rad/s],
 # the paper's chosen design (w0 = 4 rad/s, ζ = √2/2) plus an integrator pole at -w0.
 LQI_Q_I = 16.0
+# LQI integrates a joint's error only within this distance of θd [rad] (conditional
+# integration): a step of π would otherwise charge the integral during the whole transient.
+LQI_BAND = 0.2
 
 TauMax = float | tuple[float, float] | TorqueLimits | None
 
@@ -240,13 +243,14 @@ class LQIController(_Observed, BoxedController):
 
     v_j = -k_i σ_j - k1 (θj - θdj) - k2 θ̇j, τ = M̂ v + Ĉ + Ĝ clipped to the box. At each call
     σ_j += T (θj - θdj), T the time since the previous call, except while joint j's v was
-    clipped at the previous call and the increment would push it further into the box
-    (conditional integration). The observer only supplies (θ̂, θ̇̂) with
-    ``feedback="observer"``; its d̂ is not used.
+    clipped at the previous call and the increment would push it further into the box, and
+    except while |θj - θdj| > ``integration_band`` (conditional integration, both). The
+    observer only supplies (θ̂, θ̇̂) with ``feedback="observer"``; its d̂ is not used.
 
     Attributes:
         gains: (k_i [1/s^3], k1 [1/s^2], k2 [1/s]), both joints.
         integral: σ [rad s], (2,), the integral state after the latest call.
+        integration_band: |e| [rad] beyond which σ is not integrated (``math.inf``: always).
         observer: the observer (for ``feedback="observer"``).
         feedback: ``"measured"`` or ``"observer"``.
     """
@@ -263,9 +267,13 @@ class LQIController(_Observed, BoxedController):
         tau_max: TauMax = None,
         observer: ObserverDesign | None = None,
         feedback: Feedback = "measured",
+        integration_band: float = LQI_BAND,
     ) -> None:
         super().__init__(params, q_target, tau_max)
         self.gains = lqi_gains(q_i, q_e, q_d, r)
+        if not integration_band == math.inf:
+            positive("LQI integration_band", integration_band)
+        self.integration_band = float(integration_band)
         self._setup_observer(observer, feedback)
         self._reset_integral()
 
@@ -299,10 +307,12 @@ class LQIController(_Observed, BoxedController):
         if self._t is not None:
             period = t - self._t
             x1, x2 = self._excess
-            # Integrate unless the box clipped v and -k_i Δσ would push the same way.
-            if not (x1 * e1 < 0.0):
+            band = self.integration_band
+            # Integrate near θd only, and not while the box clipped v and -k_i Δσ would push
+            # the same way.
+            if abs(e1) <= band and not (x1 * e1 < 0.0):
                 s1 += period * e1
-            if not (x2 * e2 < 0.0):
+            if abs(e2) <= band and not (x2 * e2 < 0.0):
                 s2 += period * e2
             self.integral = (s1, s2)
         self._t = float(t)

@@ -9,7 +9,11 @@ Controllers (``CONTROLLERS``):
 * ``lq``: LQ on the linearized arm, clipped;
 * ``ct_pd``: computed-torque PD (critically damped), clipped;
 * ``nmpc``: nonlinear MPC on the full dynamics (CasADi + IPOPT), at its own period;
-* ``nmpc_sqp``: the same problem solved by CasADi's SQP method with qrqp.
+* ``nmpc_sqp``: the same problem solved by CasADi's SQP method with qrqp;
+* ``one_step_of``: the paper's one-step law minus a disturbance observer's d̂ (offset-free);
+* ``one_step_of_ao``: the same, angles only: θ and θ̇ from the observer;
+* ``mpc_of``: the N-step MPC on θ̈ = v + d̂, its target shifted to v = -d̂ (offset-free);
+* ``lqi``: LQ with integral action, conditional integration.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from twolink_mj.control.design import JointDesign
 from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.control.mpc_qp import ConstrainedMPC
 from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC
+from twolink_mj.control.offset_free import LQIController, OffsetFreeMPC, one_step_offset_free
 from twolink_mj.errors import ConfigError
 from twolink_mj.experiments.compare.maneuvers import Maneuver
 from twolink_mj.plant.params import ArmParams
@@ -154,6 +159,28 @@ CONTROLLERS: dict[str, ControllerEntry] = {
                 p, m.q_target, spec=dataclasses.replace(s.nmpc, solver="sqp"), tau_max=lim
             ),
             period=_nmpc_period,
+        ),
+        ControllerEntry(
+            "one_step_of",
+            "paper's one-step MPC minus the observer's disturbance, clipped",
+            lambda p, m, lim, s: one_step_offset_free(p, s.joints, m.q_target, tau_max=lim),
+        ),
+        ControllerEntry(
+            "one_step_of_ao",
+            "offset-free one-step MPC, angles only (θ, θ̇ from the observer)",
+            lambda p, m, lim, s: one_step_offset_free(
+                p, s.joints, m.q_target, tau_max=lim, feedback="observer"
+            ),
+        ),
+        ControllerEntry(
+            "mpc_of",
+            "offset-free N-step MPC, target shifted by the observer's disturbance",
+            lambda p, m, lim, s: OffsetFreeMPC(p, s.mpc, m.q_target, tau_max=lim),
+        ),
+        ControllerEntry(
+            "lqi",
+            "LQ with integral action, conditional integration, clipped",
+            lambda p, m, lim, s: LQIController(p, m.q_target, tau_max=lim),
         ),
     )
 }

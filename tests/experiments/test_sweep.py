@@ -75,11 +75,12 @@ def test_sample_table_is_the_grid_product_times_the_draws():
     ]
     keys, table = sample_table(axes, samples=4, seed=7)
     assert keys == ("mass2", "delay", "payload") and table.shape == (2 * 3 * 4, 3)
-    # Every grid point appears with 4 independent draws, reproducible from the seed.
+    # Every grid point appears with the same 4 draws (common random numbers), reproducible
+    # from the seed.
     pts = {tuple(r) for r in table[:, :2]}
     assert len(pts) == 6 and all(np.sum(np.all(table[:, :2] == p, axis=1)) == 4 for p in pts)
-    rng = np.random.default_rng(7)
-    np.testing.assert_array_equal(table[:, 2], rng.uniform(0, 1, 24))
+    draws = np.random.default_rng(7).uniform(0, 1, 4)
+    np.testing.assert_array_equal(table[:, 2], np.tile(draws, 6))
     _, again = sample_table(axes, samples=4, seed=7)
     _, other = sample_table(axes, samples=4, seed=8)
     np.testing.assert_array_equal(again, table)

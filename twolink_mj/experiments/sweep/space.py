@@ -15,7 +15,8 @@ An axis is ``KEY=a:b:n`` (a grid of n values from a to b), ``KEY=uniform(a,b)`` 
 ``KEY=normal(mu,sigma)`` (Monte Carlo, ``samples`` draws with ``seed``), or ``KEY=v1,v2,...``
 (listed values); normal draws are clipped to the key's valid range. The sample table is the
 product of the grid axes, times the Monte Carlo draws when there are any: G grid points × N
-draws, each draw independent. ``delay`` is a whole
+draws, the same N draws at every grid point (common random numbers: a difference between grid
+points is the grid keys' effect, not sampling noise). ``delay`` is a whole
 number: a uniform draw of it is an integer in [a, b], a normal one is rounded.
 """
 
@@ -201,7 +202,7 @@ def sample_table(
     if int(samples) != samples or samples < 1:
         raise ConfigError(f"--samples = {samples!r} must be a whole number >= 1")
     rng = np.random.default_rng(seed)
-    total = points.shape[0] * int(samples)
+    total = int(samples)
     columns = []
     for axis in drawn:
         a, b = axis.values
@@ -220,6 +221,7 @@ def sample_table(
         # length just above 0).
         low = np.nextafter(info.low, np.inf) if info.low_open else info.low
         columns.append(np.clip(col, low, info.high))
-    grid_part = np.repeat(points, int(samples), axis=0)
-    table = np.column_stack([grid_part, *columns]) if columns else grid_part
+    grid_part = np.repeat(points, total, axis=0)
+    draws = np.tile(np.column_stack(columns), (points.shape[0], 1))
+    table = np.column_stack([grid_part, draws])
     return tuple(a.key for a in grid) + tuple(a.key for a in drawn), table

@@ -11,8 +11,10 @@ manifest always means the same.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -23,6 +25,7 @@ from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.builder import build_plant, nominal_params
 from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS, CoriolisVariant
+from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.sim.closed_loop import HOLDS, Hold, simulate
@@ -139,7 +142,13 @@ class RunConfig:
 
     def nominal(self) -> ArmParams:
         """The controller's model: the unperturbed MJCF under the run's nominal g."""
-        return nominal_params(self.model_path, gravity=self.gravity)
+        path = Path(self.model_path) if self.model_path is not None else DEFAULT_MODEL_PATH
+        try:
+            st = path.stat()
+            stamp = (st.st_mtime_ns, st.st_size)
+        except OSError:
+            stamp = (0, -1)  # let the parser report it
+        return _nominal(str(path), self.gravity, stamp)
 
     def controller(self, model: mujoco.MjModel | None = None) -> FeedbackLinearizedMPC:
         """The paper's controller on the nominal model (:meth:`nominal`).
@@ -200,6 +209,17 @@ class RunResult:
     metrics: RunMetrics
     q_linear: Array
     qdot_linear: Array
+
+
+@functools.lru_cache(maxsize=64)
+def _nominal(path: str, gravity: float | None, stamp: tuple[int, int]) -> ArmParams:
+    """:func:`nominal_params`, once per file version (``stamp``: mtime and size) and g.
+
+    Parsing and compiling the MJCF costs about 1 ms, a few % of a short run, and every run
+    of a sweep or a comparison asks again.
+    """
+    del stamp
+    return nominal_params(path, gravity=gravity)
 
 
 def execute(config: RunConfig, *, progress: Callable[[float], None] | None = None) -> RunResult:

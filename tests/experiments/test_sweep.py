@@ -241,3 +241,20 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, extra, match):
     assert main([*_sweep_args(out), *extra]) == 2
     assert match in capsys.readouterr().err
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_config_file_gives_the_same_sweep_as_the_flags(reference, tmp_path):
+    config = tmp_path / "sweep.toml"
+    config.write_text(
+        'vary = ["mass2=uniform(0.7,1.3)", "delay=0,1"]\n'
+        'samples = 3\nseed = 5\ncontrollers = "one_step,lq,mpc_n1"\nlimits = "60,none"\n'
+        "duration = 0.4\nbatch-samples = 2\nworst = 0\nno-plots = true\n"
+    )
+    out = tmp_path / "from_file"
+    args = ["sweep", "--config", str(config), "--out", str(out), "--executor", "local"]
+    assert main(args) == 0
+    _assert_same(_results(out), _results(reference))
+    bad = tmp_path / "bad.toml"
+    bad.write_text('vary = ["mass2=0:1:3"]\n')
+    assert main(["sweep", "--config", str(bad), "--out", str(tmp_path / "no")]) == 2
+    assert not (tmp_path / "no").exists()

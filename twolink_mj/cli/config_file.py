@@ -120,6 +120,9 @@ def _convert(action: argparse.Action, value: Any) -> Any:
         if not isinstance(value, bool):
             raise TypeError("expected true or false")
         return value
+    if isinstance(action, argparse._AppendAction):
+        # vary = ["mass2=1:2:3", "delay=0,1"]: each item as one repetition of the flag.
+        return [_one(action, item) for item in (value if isinstance(value, list) else [value])]
     if action.nargs in ("+", "*") or isinstance(action.nargs, int):
         items = value if isinstance(value, list) else [value]
         if action.nargs == "+" and all(not isinstance(v, list) for v in items):

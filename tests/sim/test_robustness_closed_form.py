@@ -113,18 +113,22 @@ def test_coulomb_friction_stops_the_arm_inside_its_dead_band():
 
 
 def delay_matrix(design: JointDesign, period: float, d: int) -> np.ndarray:
-    """The sampled loop of one joint with its delay line: state (θ_k, θ̇_k, …, θ_{k−d}, θ̇_{k−d}).
+    """The sampled loop of one joint with its delay line, (d + 2, d + 2).
 
-    θ_{k+1} = θ_k + T θ̇_k + T²/2 v_k, θ̇_{k+1} = θ̇_k + T v_k, v_k = −k1 θ_{k−d} − k2 θ̇_{k−d}
-    (the error dynamics: θd = 0).
+    State (θ_k, θ̇_k, v_{k−1}, …, v_{k−d}), v_j = −k1 θ_j − k2 θ̇_j computed at instant j (the
+    error dynamics: θd = 0) and applied at j + d; with v held over the period T,
+    θ_{k+1} = θ_k + T θ̇_k + T²/2 v_{k−d}, θ̇_{k+1} = θ̇_k + T v_{k−d}.
     """
-    n = 2 * (d + 1)
-    a = np.zeros((n, n))
-    a[0:2, 0:2] = [[1.0, period], [0.0, 1.0]]
-    b = np.array([period**2 / 2, period])
-    a[0:2, 2 * d : 2 * d + 2] -= np.outer(b, [design.k1, design.k2])
-    for j in range(1, d + 1):
-        a[2 * j : 2 * j + 2, 2 * j - 2 : 2 * j] = np.eye(2)
+    t, k = period, np.array([-design.k1, -design.k2])
+    b = np.array([t * t / 2, t])
+    a = np.zeros((d + 2, d + 2))
+    a[0:2, 0:2] = [[1.0, t], [0.0, 1.0]]
+    if d == 0:
+        return a + np.outer(b, k)
+    a[0:2, d + 1] = b  # v_{k-d}, the oldest in the line
+    a[2, 0:2] = k  # v_k enters the line
+    for j in range(3, d + 2):
+        a[j, j - 1] = 1.0
     return a
 
 
@@ -132,7 +136,8 @@ def delay_matrix(design: JointDesign, period: float, d: int) -> np.ndarray:
 def spectral_radius(design: JointDesign, period: float, d: int) -> float:
     """Largest |root| of the loop's characteristic polynomial, two ways that must agree.
 
-    det(z^d (zI − A) + B K) = z^d · p(z) with
+    The eigenvalues of :func:`delay_matrix`, and the roots of its characteristic polynomial
+    written out, det(z^d (zI − A) + B K) / z^d = p(z) with
     p(z) = z^d (z − 1)² + (T k2 + T² k1 / 2)(z − 1) + T² k1.
     """
     eig = float(np.max(np.abs(np.linalg.eigvals(delay_matrix(design, period, d)))))

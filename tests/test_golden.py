@@ -78,10 +78,13 @@ def test_simulate_runs_are_unchanged(case, tmp_path, params, capsys):
 
 
 def test_compare_quick_runs_are_unchanged(params):
+    assert sum(k.startswith("compare_quick/") for k in GOLDEN) == 16  # 8 controllers x 2 limits
     base = load_model()
     settings = CompareSettings(duration=2.0)
     for lim in parse_limits(["50", "none"]):
         for name in CONTROLLERS:
-            run = run_one(base, MANEUVERS["paper"], lim, name, settings)
             case = f"compare_quick/paper/tau_{limit_label(lim)}/{name}"
+            if case not in GOLDEN:  # a controller added after the redesign has no hash
+                continue
+            run = run_one(base, MANEUVERS["paper"], lim, name, settings)
             _check(case, run.trajectory.arrays(), params)

@@ -109,7 +109,7 @@ def test_bad_weights_and_a_stalled_clock_are_refused():
     with pytest.raises(ConfigError, match="measurement_std"):
         ObserverDesign.kalman(accel_std=1.0, disturbance_rate_std=1.0, measurement_std=0.0)
     with pytest.raises(ConfigError, match="kind"):
-        ObserverDesign(kind="luenberger")  # type: ignore[arg-type]
+        ObserverDesign(kind="luenberger")
     obs = DisturbanceObserver()
     obs.update(0.5, 0.0, 0.0)
     with pytest.raises(ConfigError, match="advance in time"):

@@ -133,7 +133,7 @@ def test_the_readout_block_reads_the_plant_state_force_and_points(tmp_path):
     block = data.sensordata[adr : adr + READOUT_SIZE]
     b2 = int(model.jnt_bodyid[1])
     expected = np.concatenate(
-        [data.qpos, data.qvel, data.actuator_force, data.xpos[b2], data.xipos[b2]]
+        [data.qpos, data.qvel, data.qfrc_actuator, data.xpos[b2], data.xipos[b2]]
     )
     np.testing.assert_array_equal(block, expected)
     np.testing.assert_array_equal(block[4:6], [7.0, -5.0])

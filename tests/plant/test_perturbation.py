@@ -162,11 +162,12 @@ def test_damping_and_gain_reach_mujocos_forces():
     np.testing.assert_allclose(data.qfrc_actuator, [6.0, 6.3], rtol=0, atol=1e-12)
 
 
-def test_gain_scales_the_force_limit_of_a_torque_box():
+def test_gain_scales_what_a_torque_box_lets_through_once():
     model = build_plant(
         limits=TorqueLimits((50.0, 50.0)), perturbation=PlantPerturbation.parse("gain1=0.2")
     )
-    np.testing.assert_allclose(model.actuator_forcerange, [[-60.0, 60.0], [-50.0, 50.0]])
+    # The motor's limits are in its own units, before the gear: unchanged by the gain error.
+    np.testing.assert_allclose(model.actuator_forcerange, [[-50.0, 50.0], [-50.0, 50.0]])
     data = mujoco.MjData(model)
     data.ctrl[:] = (1000.0, 1000.0)
     mujoco.mj_forward(model, data)
@@ -212,3 +213,13 @@ def test_help_lists_every_key_with_unit_and_range():
     for key in PLANT_KEYS.values():
         line = next(li for li in text.splitlines() if li.split()[0] == key.name)
         assert f"[{key.unit}]" in line and key.range_text() in line
+
+
+def test_a_gain_error_shows_in_the_recorded_applied_torque():
+    # The controller commands τ; the joint gets (1 + gain) τ, and that is what is recorded.
+    from twolink_mj.runs.config import RunConfig
+
+    config = RunConfig(duration=0.05, plant=PlantPerturbation.parse("gain1=0.2,gain2=-0.1"))
+    traj = config.simulate(config.load())
+    np.testing.assert_allclose(traj.tau_applied[:, 0], 1.2 * traj.tau[:, 0], rtol=1e-15)
+    np.testing.assert_allclose(traj.tau_applied[:, 1], 0.9 * traj.tau[:, 1], rtol=1e-15)

@@ -45,9 +45,9 @@ HELP = (
 DESCRIPTION = (
     "Run every controller on each maneuver under each torque limit (plant limits through the "
     "MJCF actuators), then write table.md, table.csv, four PNG figures and compare.rrd. "
-    "Defaults: 8 controllers x 4 maneuvers x limits 50,100,200,none N m, 4 s each "
-    "(128 runs, about 40 s on 2 cores). --quick: the paper's maneuver, limits 50 and "
-    "none, 2 s (a few seconds)."
+    f"Defaults: all {len(CONTROLLERS)} controllers x 4 maneuvers x limits 50,100,200,none N m, "
+    f"4 s each ({len(CONTROLLERS) * 16} runs, about a minute on 2 cores). --quick: the "
+    "paper's maneuver, limits 50 and none, 2 s (a few seconds)."
 )
 TABLE_MD = "table.md"
 TABLE_CSV = "table.csv"

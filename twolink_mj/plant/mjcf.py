@@ -108,7 +108,8 @@ def check_arm(model: mujoco.MjModel) -> None:
 
 ELBOW_SENSOR = "twolink_elbow"
 TIP_SENSOR = "twolink_tip"
-# The readout block, in sensordata order: q (2), q̇ (2), actuator force (2), elbow (x, y, z),
+# The readout block, in sensordata order: q (2), q̇ (2), actuator torque on each joint (2),
+# elbow (x, y, z),
 # tip (x, y, z). One contiguous block, so the loop reads a row with one call.
 READOUT_SENSORS = (
     "twolink_q1",
@@ -145,8 +146,10 @@ def _with_readout(spec: mujoco.MjSpec) -> mujoco.MjSpec:
         (sens.mjSENS_JOINTPOS, mujoco.mjtObj.mjOBJ_JOINT, spec.joints[1].name),
         (sens.mjSENS_JOINTVEL, mujoco.mjtObj.mjOBJ_JOINT, spec.joints[0].name),
         (sens.mjSENS_JOINTVEL, mujoco.mjtObj.mjOBJ_JOINT, spec.joints[1].name),
-        (sens.mjSENS_ACTUATORFRC, mujoco.mjtObj.mjOBJ_ACTUATOR, spec.actuators[0].name),
-        (sens.mjSENS_ACTUATORFRC, mujoco.mjtObj.mjOBJ_ACTUATOR, spec.actuators[1].name),
+        # The actuators' torque on each joint (qfrc_actuator): the gear included, so a gain
+        # error shows in what the joint really got.
+        (sens.mjSENS_JOINTACTFRC, mujoco.mjtObj.mjOBJ_JOINT, spec.joints[0].name),
+        (sens.mjSENS_JOINTACTFRC, mujoco.mjtObj.mjOBJ_JOINT, spec.joints[1].name),
         # framepos of the second body's frame (xpos, the elbow) and of its inertial frame
         # (xipos, the point mass at the tip).
         (sens.mjSENS_FRAMEPOS, mujoco.mjtObj.mjOBJ_XBODY, bodies[1].name),

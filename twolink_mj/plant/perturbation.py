@@ -11,8 +11,9 @@ it read from the unedited file. The keys (``PLANT_KEYS``), with their units and 
   sites along each link move with it;
 * ``damping1/2`` [N m s/rad], ``friction1/2`` (Coulomb, MuJoCo's ``frictionloss``) [N m],
   ``armature1/2`` [kg m^2]: per joint;
-* ``gain1/2``: relative actuator gain error; the motor applies (1 + gain) × its command, and its
-  force limit scales with it;
+* ``gain1/2``: relative actuator gain error: the motor's gear is scaled by (1 + gain), so the
+  joint gets (1 + gain) × the command, and × the motor's limits (``ctrlrange``, ``forcerange``
+  are in the motor's own units, before the gear);
 * ``gravity`` [m/s^2]: the plant's g (down), whatever the controller believes.
 """
 
@@ -203,11 +204,6 @@ class PlantPerturbation:
                 gear = np.array(act.gear, dtype=float)
                 gear[0] *= factor
                 act.gear = gear.tolist()
-                auto = act.forcelimited == mujoco.mjtLimited.mjLIMITED_AUTO
-                if act.forcelimited == mujoco.mjtLimited.mjLIMITED_TRUE or (
-                    auto and act.forcerange[0] < act.forcerange[1]
-                ):
-                    act.forcerange = (np.asarray(act.forcerange) * factor).tolist()
         if "gravity" in values:
             spec.option.gravity = [0.0, 0.0, -values["gravity"]]
         return spec

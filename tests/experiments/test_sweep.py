@@ -258,3 +258,44 @@ def test_a_config_file_gives_the_same_sweep_as_the_flags(reference, tmp_path):
     bad.write_text('vary = ["mass2=0:1:3"]\n')
     assert main(["sweep", "--config", str(bad), "--out", str(tmp_path / "no")]) == 2
     assert not (tmp_path / "no").exists()
+
+
+def _largest_stable_delay(k1: float, k2: float, period: float) -> int:
+    """Largest d with the sampled loop θ̈ = v, v_k = -k1 θ_{k-d} - k2 θ̇_{k-d} (v held) stable."""
+    a = np.array([[1.0, period], [0.0, 1.0]])
+    b = np.array([period**2 / 2, period])
+    d = 0
+    while True:
+        n = 2 * (d + 2)  # x_k .. x_{k-d-1}: one spare, so d = 0 has the same layout
+        m = np.zeros((n, n))
+        m[0:2, 0:2] = a
+        m[0:2, 2 * d : 2 * d + 2] += -np.outer(b, [k1, k2])
+        m[2:, :-2] = np.eye(n - 2)
+        if np.max(np.abs(np.linalg.eigvals(m))) >= 1.0:
+            return d - 1
+        d += 1
+
+
+@pytest.mark.parametrize(("w0", "duration"), [(8.0, 16.0), (4.0, 30.0)])
+def test_a_delay_sweep_finds_the_stability_limit_of_the_sampled_loop(tmp_path, w0, duration):
+    # The characteristic roots give the largest stable delay d* of the linearized joint at
+    # 10 ms; the sweep of the arm (no gravity, perfect model) settles one period below it and
+    # does not one period above it.
+    from twolink_mj.runs.config import paper_joints
+
+    design = paper_joints(w0)[0]
+    d_star = _largest_stable_delay(design.k1, design.k2, 0.01)
+    assert d_star == {8.0: 8, 4.0: 17}[w0]
+    out = tmp_path / "delay"
+    args = [
+        "sweep", "--vary", f"delay={d_star - 1},{d_star + 1}", "--vary", f"w0={w0}",
+        "--control-every", "10", "--gravity", "0", "--maneuver", "small",
+        "--duration", str(duration), "--controllers", "one_step", "--executor", "local",
+        "--out", str(out), "--worst", "0", "--no-plots",
+    ]  # fmt: skip
+    assert main(args) == 0
+    below, above = sorted(_results(out).to_pylist(), key=lambda r: r["delay"])
+    assert below["settled"] and below["status"] == "complete"
+    assert abs(below["final_error_1"]) < 1e-6
+    assert not above["settled"]
+    assert above["status"] == "diverged" or abs(above["final_error_1"]) > 0.1

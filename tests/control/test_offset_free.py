@@ -15,7 +15,6 @@ from twolink_mj.control.mpc_qp import ConstrainedMPC
 from twolink_mj.control.offset_free import (
     LQIController,
     OffsetFreeMPC,
-    hunting,
     lqi_gains,
     one_step_offset_free,
 )
@@ -185,18 +184,18 @@ def test_coulomb_friction_hunting_is_detected_not_called_settled(name):
     # again, a slow stick-slip cycle about θd. The ±5 % band calls it settled; hunting() does not.
     model = build_plant(perturbation=PlantPerturbation.parse("friction1=2,friction2=2,mass2=1.5"))
     traj = simulate(model, _build(name), InitialState(PAPER_Q0), duration=40.0, target=PAPER_QD)
-    h = hunting(traj.q, traj.qdot, fraction=0.5)
-    banded = [j.settled for j in run_metrics(traj).joints]
-    assert any(j.hunting for j in h), h
-    settled = [b and not j.hunting for b, j in zip(banded, h, strict=True)]
-    assert not all(settled)
+    joints = run_metrics(traj).joints
+    # Inside the ±5 % band at the end, but the metrics see the cycle and do not call it settled.
+    assert all(np.isfinite(j.settling_time) for j in joints)
+    assert any(j.hunting for j in joints), joints
+    assert not all(j.settled for j in joints)
 
 
 def test_plain_law_sticks_under_friction_and_does_not_hunt():
     model = build_plant(perturbation=PlantPerturbation.parse("friction1=2,friction2=2,mass2=1.5"))
     plain = one_step_clipped(NOMINAL, paper_joints(), PAPER_QD)
     traj = simulate(model, plain, InitialState(PAPER_Q0), duration=20.0, target=PAPER_QD)
-    assert not any(j.hunting for j in hunting(traj.q, traj.qdot, fraction=0.5))
+    assert not any(j.hunting for j in run_metrics(traj).joints)
 
 
 class _AnglesOnly:
@@ -244,5 +243,3 @@ def test_bad_parameters_are_refused():
         LQIController(NOMINAL, PAPER_QD, integration_band=-1.0)
     with pytest.raises(ConfigError, match="q_i"):
         lqi_gains(0.0, 1.0, 1.0, 1.0)
-    with pytest.raises(ConfigError, match="shape"):
-        hunting(np.zeros((10, 3)), np.zeros((10, 3)))

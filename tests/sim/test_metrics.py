@@ -215,3 +215,48 @@ def test_default_run_ends_without_offset(model):
         assert j.settled
         assert abs(j.offset) < 1e-3 and abs(j.final_error) < 1e-3
         assert j.peak_tau == np.abs(traj.tau_applied[:, i]).max()
+
+
+def _hunting_of(q: np.ndarray, dt: float) -> list[bool]:
+    from twolink_mj.sim.metrics import hunting
+
+    qdot = np.gradient(q, dt, axis=0)
+    return [hunting(q[:, j], qdot[:, j]) for j in range(2)]
+
+
+def test_hunting_is_a_sustained_cycle_not_a_decaying_transient_or_jitter():
+    dt = 1e-3
+    t = np.arange(0.0, 40.0, dt)
+    target = np.array([1.0, -1.0])
+    # A 10 s stick-slip-like cycle of 5 mrad amplitude about the target: hunting.
+    cycle = target + 5e-3 * np.column_stack(
+        [np.sin(2 * np.pi * t / 10), np.cos(2 * np.pi * t / 10)]
+    )
+    assert _hunting_of(cycle, dt) == [True, True]
+    # An oscillation decaying (ζ w = 0.15 1/s), still spanning 10 mrad at the end: a transient,
+    # not hunting (it shrinks by 4.5x per quarter).
+    decaying = target + 0.5 * np.exp(-0.15 * t)[:, None] * np.column_stack(
+        [np.sin(2 * np.pi * t / 2), np.cos(2 * np.pi * t / 2)]
+    )
+    assert _hunting_of(decaying, dt) == [False, False]
+    # Jitter far below the amplitude (sensor-noise-driven), and a monotone creep: not hunting.
+    rng = np.random.default_rng(0)
+    jitter = target + 1e-5 * rng.standard_normal((t.size, 2))
+    assert _hunting_of(jitter, dt) == [False, False]
+    creep = target + 0.1 * np.exp(-t)[:, None] * np.ones((1, 2))
+    assert _hunting_of(creep, dt) == [False, False]
+
+
+def test_a_hunting_joint_in_the_band_is_not_settled():
+    t = np.arange(0.0, 40.0, 1e-3)
+    q = np.column_stack([-1.0 + 5e-3 * np.sin(2 * np.pi * t / 10), np.full(t.size, 0.5)])
+    q[:100] = [0.0, 0.0]  # start away, so there is a step and a band
+    traj = Trajectory(
+        t=t, q=q, qdot=np.gradient(q, 1e-3, axis=0), tau=np.zeros_like(q),
+        tau_applied=np.zeros_like(q), q_target=np.tile([-1.0, 0.5], (t.size, 1)),
+        elbow=np.zeros_like(q), tip=np.zeros_like(q), v=None, timestep=1e-3,
+        control_every=1, complete=True,
+    )  # fmt: skip
+    j1, j2 = run_metrics(traj).joints
+    assert np.isfinite(j1.settling_time) and j1.hunting and not j1.settled
+    assert not j2.hunting and j2.settled

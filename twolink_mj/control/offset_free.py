@@ -23,18 +23,16 @@ its v balances d: the steady offset of the plain laws. Three cures, each a
 Each law feeds back either the measured (θ, θ̇) (``feedback="measured"``) or the observer's
 (θ̂, θ̇̂) (``feedback="observer"``: angles only, the measured rate is never read).
 
-:func:`hunting` tells a stick-slip limit cycle (integral action against Coulomb friction) from
-a settled run, which the ±band settling test alone cannot.
+Integral action against Coulomb friction can hunt (a stick-slip limit cycle inside the band):
+:func:`twolink_mj.sim.metrics.hunting` detects it, and such a run is not reported as settled.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 
 import numpy as np
-from numpy.typing import ArrayLike
 from scipy.linalg import solve_continuous_are
 
 from twolink_mj.control.baselines import LQ_Q_D, LQ_Q_E, LQ_R, LinearLawController
@@ -327,62 +325,3 @@ class LQIController(_Observed, BoxedController):
         self._excess = (v1 - out[2], v2 - out[3])
         self.observer.hold(out[2], out[3])
         return out
-
-
-@dataclasses.dataclass(frozen=True)
-class Hunting:
-    """Whether a joint hunts: a limit cycle that the ±band settling test may call settled.
-
-    Attributes:
-        reversals: sign changes of θ̇ over the window (rates below ``rate_tol`` are skipped).
-        amplitude: peak-to-peak θ over the window [rad].
-        hunting: ``reversals >= 2`` and ``amplitude >= amplitude_tol``.
-    """
-
-    reversals: int
-    amplitude: float
-    hunting: bool
-
-
-def hunting(
-    q: ArrayLike,
-    qdot: ArrayLike,
-    *,
-    fraction: float = 0.25,
-    amplitude_tol: float = 1e-4,
-    rate_tol: float = 1e-6,
-) -> tuple[Hunting, Hunting]:
-    """Hunting of each joint over the last ``fraction`` of a run's rows.
-
-    A joint hunts when, over that window, its rate changes sign at least twice (it moves back
-    and forth, not merely creeps to a stop) and its angle spans at least ``amplitude_tol``.
-    A run settles only if it is within the band and neither joint hunts.
-
-    Args:
-        q: joint angles [rad], (n, 2), the plant's (``Trajectory.q``).
-        qdot: joint rates [rad/s], (n, 2).
-        fraction: share of the rows at the end, in (0, 1].
-        amplitude_tol: smallest peak-to-peak angle that counts [rad], > 0.
-        rate_tol: rates with |θ̇| below this count as at rest [rad/s], >= 0.
-    """
-    q_arr = np.asarray(q, dtype=float)
-    w_arr = np.asarray(qdot, dtype=float)
-    if q_arr.ndim != 2 or q_arr.shape[1] != 2 or w_arr.shape != q_arr.shape:
-        raise ConfigError(
-            f"hunting needs q and qdot of shape (n, 2); got {q_arr.shape}, {w_arr.shape}"
-        )
-    if not (0.0 < fraction <= 1.0):
-        raise ConfigError(f"hunting fraction = {fraction!r} must be in (0, 1]")
-    positive("hunting amplitude_tol", amplitude_tol)
-    non_negative("hunting rate_tol", rate_tol)
-    n = len(q_arr)
-    k = min(n, max(1, math.ceil(fraction * n)))
-    out = []
-    for j in range(2):
-        y = q_arr[n - k :, j]
-        w = w_arr[n - k :, j]
-        signs = np.sign(w[np.abs(w) > rate_tol])
-        reversals = int(np.count_nonzero(signs[1:] != signs[:-1]))
-        amplitude = float(np.ptp(y)) if len(y) else 0.0
-        out.append(Hunting(reversals, amplitude, reversals >= 2 and amplitude >= amplitude_tol))
-    return out[0], out[1]

@@ -33,6 +33,12 @@ Array = NDArray[np.float64]
 
 # The steady-state offset is the mean error over this last fraction of the rows.
 OFFSET_FRACTION = 0.1
+# Hunting: a back-and-forth motion over the last half of the run, of at least this
+# peak-to-peak angle [rad] over the last quarter, that does not decay (that span is at least
+# HUNTING_DECAY of the quarter before's).
+HUNTING_AMPLITUDE = 1e-3
+HUNTING_DECAY = 0.3
+HUNTING_RATE_TOL = 1e-6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,7 +58,7 @@ class JointMetrics:
         final_error: θd - θ at the last row [rad].
         iae: integral of |θd - θ| over the run [rad s].
         settled: True only if θ enters the band and stays in it to the last row (then
-            ``settling_time`` is finite).
+            ``settling_time`` is finite) and the joint does not hunt.
         offset: steady-state offset, the mean of θd - θ over the last 10 % of the rows (at
             least one) [rad]; read it beside ``settling_time``, since the band can be wider.
         peak_tau: largest |applied torque| (``Trajectory.tau_applied``) [N m].
@@ -60,6 +66,9 @@ class JointMetrics:
             :data:`~twolink_mj.control.saturation.AT_LIMIT_TOL` [s]: each row at the limit
             counts one timestep (the step that row starts; the last row starts none). 0.0
             without a limit.
+        hunting: a sustained oscillation about the end state, such as the stick-slip limit
+            cycle of integral action against Coulomb friction, or a quantization limit
+            cycle; see :func:`hunting`. The band may contain it, so it is reported apart.
     """
 
     settling_time: float
@@ -76,6 +85,7 @@ class JointMetrics:
     offset: float = float("nan")
     peak_tau: float = float("nan")
     time_at_limit: float = 0.0
+    hunting: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -202,6 +212,7 @@ def joint_metrics(
     err = target - y
     dt = traj.timestep
     iae = float(np.sum(0.5 * (np.abs(err[1:]) + np.abs(err[:-1]))) * dt) if traj.n > 1 else 0.0
+    hunts = hunting(y, traj.qdot[:, joint])
     return JointMetrics(
         settling_time=ts,
         band=band,
@@ -213,7 +224,7 @@ def joint_metrics(
         tau_max=float(np.max(traj.tau[:, joint])),
         final_error=float(err[-1]),
         iae=iae,
-        settled=bool(np.isfinite(ts)),
+        settled=bool(np.isfinite(ts)) and not hunts,
         offset=steady_offset(err),
         peak_tau=float(np.max(np.abs(traj.tau_applied[:, joint]))),
         time_at_limit=(
@@ -221,6 +232,38 @@ def joint_metrics(
             if limit is None
             else time_at_limit(traj.tau_applied[:, joint], limit, traj.timestep)
         ),
+        hunting=hunts,
+    )
+
+
+def hunting(y: Array, w: Array) -> bool:
+    """Whether a joint hunts at the end of a run: it moves back and forth without decaying.
+
+    Over the last half of the rows the rate changes sign at least twice (rates within
+    ``HUNTING_RATE_TOL`` of zero count as at rest); over the last quarter the angle spans at
+    least ``HUNTING_AMPLITUDE`` peak to peak, and that span is at least ``HUNTING_DECAY`` of
+    the span over the quarter before. A transient still ringing at the end decays faster than
+    that (the paper's loop, ζ w0 = 2.8 1/s, by 10x in 0.8 s), and noise-driven jitter is far
+    below the amplitude. The last half must hold a whole cycle, so a slow cycle needs a long
+    enough run.
+
+    Args:
+        y: angle of one joint [rad], (n,).
+        w: its rate [rad/s], (n,).
+    """
+    n = len(y)
+    k = n // 4
+    if k < 2:
+        return False
+    last, before = np.asarray(y[n - k :]), np.asarray(y[n - 2 * k : n - k])
+    rate = np.asarray(w[n - 2 * k :])
+    signs = np.sign(rate[np.abs(rate) > HUNTING_RATE_TOL])
+    reversals = int(np.count_nonzero(signs[1:] != signs[:-1]))
+    span = float(np.ptp(last))
+    return (
+        reversals >= 2
+        and span >= HUNTING_AMPLITUDE
+        and span >= HUNTING_DECAY * float(np.ptp(before))
     )
 
 

@@ -45,7 +45,9 @@ JOINT_METRICS = (
     "overshoot",
     "peak_tau",
     "time_at_limit",
+    "hunting",
 )
+_FLAGS = ("settled", "hunting")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -244,7 +246,7 @@ def metrics_row(
     for j, joint in enumerate(m.joints, start=1):
         for name in JOINT_METRICS:
             value = getattr(joint, name)
-            row[f"{name}_{j}"] = bool(value) if name == "settled" else float(value)
+            row[f"{name}_{j}"] = bool(value) if name in _FLAGS else float(value)
     row["settled"] = bool(row["settled_1"] and row["settled_2"] and status == "complete")
     row["iae"] = row["iae_1"] + row["iae_2"]
     row["max_offset"] = max(abs(row["offset_1"]), abs(row["offset_2"]))
@@ -257,7 +259,7 @@ def failed_row(message: str) -> dict[str, Any]:
     row: dict[str, Any] = {"status": "error", "diverged": False, "error": message}
     for j in (1, 2):
         for name in JOINT_METRICS:
-            row[f"{name}_{j}"] = False if name == "settled" else math.nan
+            row[f"{name}_{j}"] = False if name in _FLAGS else math.nan
     row.update(settled=False, iae=math.nan, max_offset=math.nan, peak_tau=math.nan)
     return row
 

@@ -10,18 +10,27 @@ actuator gains; RK4, 1 ms), from the paper's initial state:
   (the same numpy law, sensordata recorded) and open loop;
 * ``mujoco.rollout`` open loop, one thread, and today's sequential scalar loop
   (a few ``simulate`` runs, scaled), both on a shorter stretch;
-* one N-arm batch per worker process (goal >= 1e6 arm-steps/s on 2 cores).
+* one N-arm batch per worker process (goal >= 1e6 arm-steps/s on 2 cores);
+* a 10,000-sample Monte Carlo of the paper's 3 s maneuver with one closed-form controller,
+  ``twolink sweep`` end to end in a fresh interpreter, parquet included (goal <= 45 s).
 
-The batch and open loops are the best of ``--repeats``: the first run of a process pays for
-first-touching the record (about 0.4 GB for 1000 arms x 3 s; slow under transparent huge pages
-with ``defrag=madvise``), which a sweep's later batches reuse.
+The batch and open loops alternate, and each figure is the best of ``--repeats`` (other work
+on the machine slows one run or another). The first run of a process also pays for faulting
+the record in (about 0.4 GB for 1000 arms x 3 s; slow under transparent huge pages with
+``defrag=madvise``); the engine keeps that memory for its next run
+(``twolink_mj.sim.batch._RecordPool``), as a sweep's later batches reuse it. The first
+(cold) closed-loop run is printed as well.
 
-    python scripts/bench_sweep.py [--arms 1000] [--duration 3] [--workers 2]
+    python scripts/bench_sweep.py [--arms 1000] [--duration 3] [--workers 2] [--samples 10000]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -140,26 +149,66 @@ def worker(args: tuple[int, float, int]) -> tuple[float, float]:
     return start, time.time()
 
 
+SWEEP_GOAL_S = 45.0  # the 10,000-sample Monte Carlo, on 2 cores [s]
+
+
+def sweep_wall(samples: int) -> float:
+    """Seconds of ``twolink sweep`` (one_step, payload and mass2 Monte Carlo) in a new process.
+
+    The interpreter's start and imports count: what a user waits for, parquet written.
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = [
+            "sweep",
+            "--vary",
+            "mass2=uniform(0.7,1.3)",
+            "--vary",
+            "payload=uniform(0,1)",
+            "--samples",
+            str(samples),
+            "--controllers",
+            "one_step",
+            "--worst",
+            "0",
+            "--no-plots",
+            "--out",
+            os.path.join(tmp, "out"),
+        ]
+        code = f"from twolink_mj.cli.main import main; raise SystemExit(main({argv!r}))"
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], check=True, stderr=subprocess.DEVNULL)
+        wall = time.perf_counter() - start
+        if not os.path.isfile(os.path.join(tmp, "out", "results.parquet")):
+            raise RuntimeError("the sweep wrote no results.parquet")
+    return wall
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--arms", type=int, default=1000, help="plants per batch")
     parser.add_argument("--duration", type=float, default=3.0, help="simulated time [s]")
     parser.add_argument("--workers", type=int, default=2, help="processes, one batch each")
-    parser.add_argument("--repeats", type=int, default=2, help="best of this many")
+    parser.add_argument("--repeats", type=int, default=3, help="best of this many")
     parser.add_argument(
         "--short", type=float, default=0.3, help="simulated time of the slow references [s]"
     )
+    parser.add_argument(
+        "--samples", type=int, default=10_000, help="samples of the timed sweep (0: skip it)"
+    )
     args = parser.parse_args()
+    print(f"load average at start: {os.getloadavg()[0]:.2f} (1 min) on {os.cpu_count()} cores")
     plants = perturbed_plants(args.arms)
     bank_of(plants)
     dt = plants[0].opt.timestep
     n, short = round(args.duration / dt), round(args.short / dt)
     steps, short_steps = args.arms * n, args.arms * short
+    closed, opened = [], []
+    for _ in range(args.repeats):  # alternate, so that a slow spell hits both
+        closed.append(closed_loop(plants, args.duration))
+        opened.append(bank_open_loop(plants, n))
     rate = {
-        "batch closed loop (N-arm model)": steps
-        / min(closed_loop(plants, args.duration) for _ in range(args.repeats)),
-        "open loop, same N-arm model": steps
-        / min(bank_open_loop(plants, n) for _ in range(args.repeats)),
+        "batch closed loop (N-arm model)": steps / min(closed),
+        "open loop, same N-arm model": steps / min(opened),
         "mujoco.batch.Batch closed loop": short_steps / batch_engine(plants, short, closed=True),
         "mujoco.batch.Batch open loop": short_steps / batch_engine(plants, short, closed=False),
         "mujoco.rollout open loop": short_steps / rollout_open_loop(plants, short),
@@ -169,6 +218,7 @@ def main() -> None:
     head = rate["batch closed loop (N-arm model)"]
     for name, value in rate.items():
         print(f"  {name:34s} {value:12.4g} arm-steps/s  closed loop / this = {head / value:6.2f}")
+    print(f"  (first closed-loop run of the process: {steps / closed[0]:.4g} arm-steps/s)")
     print(
         f"closed / open loop on the same model = {head / rate['open loop, same N-arm model']:.3f}"
         " (goal >= 0.8)"
@@ -178,6 +228,14 @@ def main() -> None:
     wall = max(e for _, e in spans) - min(s for s, _ in spans)
     total = args.workers * steps / wall
     print(f"{args.workers} workers x {args.arms} arms: {total:.4g} arm-steps/s (goal >= 1e6)")
+    if args.samples:
+        wall = sweep_wall(args.samples)
+        goal = SWEEP_GOAL_S * args.samples / 10_000
+        print(
+            f"twolink sweep, {args.samples} samples of the 3 s maneuver, one_step: {wall:.1f} s "
+            f"wall, {wall / goal:.2f} x the goal of {goal:g} s"
+        )
+    print(f"load average at end: {os.getloadavg()[0]:.2f} (1 min)")
 
 
 if __name__ == "__main__":

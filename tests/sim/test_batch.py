@@ -224,3 +224,17 @@ def test_disturbances_equal_the_scalar_loops(plants):
             plant, ctrl, INITIAL, target=PAPER_QD, disturbances=d, seed=seed, **kwargs
         )
         assert_same(traj, scalar)
+
+
+def test_a_later_batch_leaves_an_earlier_result_alone(plants):
+    """The engine reuses its record memory only once no trajectory of the last run is alive."""
+    controllers = [_controller("lq") for _ in plants]
+    first = simulate_batch(plants, controllers, INITIAL, duration=0.2)
+    kept = [traj.q.copy() for traj in first]
+    again = simulate_batch(plants, controllers, InitialState((0.3, -0.4)), duration=0.2)
+    for traj, q in zip(first, kept, strict=True):
+        np.testing.assert_array_equal(traj.q, q)
+    assert not np.array_equal(again[0].q, first[0].q)
+    del first, traj
+    third = simulate_batch(plants, controllers, INITIAL, duration=0.2)
+    np.testing.assert_array_equal(third[0].q, kept[0])

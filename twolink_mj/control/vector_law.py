@@ -116,6 +116,9 @@ class VectorLaw:
     def __call__(self, q: Array, qdot: Array) -> tuple[Array, Array]:
         """τ [N m] and the realized v [rad/s^2] at measured angles [rad] and rates [rad/s].
 
+        Allocates its result (and a scratch :class:`LawEvaluator`); a loop that calls the law
+        every step keeps one :meth:`evaluator` instead.
+
         Args:
             q: angles, (N, 2).
             qdot: rates, (N, 2).
@@ -123,43 +126,135 @@ class VectorLaw:
         Returns:
             (τ, v), (N, 2) each: what the scalar controllers' ``control`` returns.
         """
-        q1, q2, w1, w2 = q[:, 0], q[:, 1], qdot[:, 0], qdot[:, 1]
-        a, b, d4, g1, g2 = self.consts
-        v1 = self.r[:, 0] - self.k1[:, 0] * q1 - self.k2[:, 0] * w1
-        v2 = self.r[:, 1] - self.k1[:, 1] * q2 - self.k2[:, 1] * w2
-        bc = b * np.cos(q2)
-        h = b * np.sin(q2)
-        g_2 = -g2 * np.sin(q1 + q2)
-        m11 = a + 2.0 * bc
-        m12 = d4 + bc
-        if self.printed.any():
-            c_1 = -h * (2.0 * w1 * w2 + np.where(self.printed, w1 * w1, w2 * w2))
-            c_2 = np.where(self.printed, -h * w1 * w2, h * w1 * w1)
+        out = np.empty((4, self.n))
+        self.evaluator()(q, qdot, out)
+        return out[0:2].T.copy(), out[2:4].T.copy()
+
+    def evaluator(self) -> LawEvaluator:
+        """A :class:`LawEvaluator` of this law: the same numbers, no allocation per call."""
+        return LawEvaluator(self)
+
+
+class LawEvaluator:
+    """:class:`VectorLaw` evaluated into preallocated arrays: the batch engine's hot path.
+
+    The law's constants are stored joint-major, (2, N) or (N,) contiguous rows, and every
+    intermediate has its own scratch row, so that one evaluation is about 30 numpy calls on
+    contiguous (N,) or (2, N) arrays with ``out=``, none allocating (except on the arms whose
+    torque the box clipped). Each element sees the same floating-point operations, in the same
+    order, as the scalar law (:func:`twolink_mj.plant.dynamics.float_inverse_dynamics`,
+    :func:`twolink_mj.control.saturation.realized_v`), rearranged only where IEEE arithmetic
+    is exact: a product or a sum commuted, ``(-x) * y`` for ``-(x * y)``, ``x - y`` for
+    ``x + (-y)``.
+
+    Not thread-safe: one evaluator per thread (its scratch is shared by its calls).
+    """
+
+    def __init__(self, law: VectorLaw) -> None:
+        n = law.n
+        a, b, d4, g1, g2 = law.consts
+        self.n = n
+        self._k1, self._k2, self._r = law.k1.T.copy(), law.k2.T.copy(), law.r.T.copy()
+        self._a, self._b, self._d4, self._g1 = a.copy(), b.copy(), d4.copy(), g1.copy()
+        self._neg_b, self._neg_g2 = -b, -g2  # exact: (-b) s = -(b s)
+        self._printed = law.printed.copy()
+        self._mixed = bool(law.printed.any() and not law.printed.all())
+        self._all_printed = bool(law.printed.all())
+        self._clipped = law.clipped.copy()
+        self._any_clipped = bool(law.clipped.any())
+        self._lim, self._neg_lim = law.tau_max.T.copy(), -law.tau_max.T
+        self._angles = np.empty((3, n))  # θ1, θ2, θ1 + θ2 [rad]
+        self._rates = np.empty((2, n))  # θ̇1, θ̇2 [rad/s]
+        self._sin = np.empty((3, n))  # sin of the angles
+        self._bc = np.empty(n)  # b cos θ2 [kg m^2]
+        self._nh = np.empty(n)  # -h = -b sin θ2 [kg m^2]
+        self._g_2 = np.empty(n)  # -g2 sin(θ1 + θ2) [N m]
+        self._m = np.empty((3, n))  # M11, M12, M22 [kg m^2]
+        self._m[2] = d4
+        self._bias = np.empty((2, n))  # C + G [N m]
+        self._t = np.empty((2, n))
+        self._t2 = np.empty((2, n))
+        self._c = np.empty((2, n))
+        self._ne = np.empty((2, n), dtype=bool)
+
+    def __call__(self, q: Array, qdot: Array, out: Array) -> None:
+        """Write τ [N m] and the realized v [rad/s^2] at ``q`` [rad], ``qdot`` [rad/s].
+
+        Args:
+            q: angles, (N, 2) (read before ``out`` is written; may be any view).
+            qdot: rates, (N, 2).
+            out: (4, N): rows τ1, τ2, v1, v2 on return.
+        """
+        ang, rates, sin, t, t2 = self._angles, self._rates, self._sin, self._t, self._t2
+        bc, nh, g_2, m, bias = self._bc, self._nh, self._g_2, self._m, self._bias
+        np.copyto(ang[0:2], q.T)
+        np.copyto(rates, qdot.T)
+        np.add(ang[0], ang[1], out=ang[2])
+        w1, w2 = rates[0], rates[1]
+        # v = k3 θd - k1 θ - k2 θ̇
+        v = out[2:4]
+        np.multiply(self._k1, ang[0:2], out=v)
+        np.subtract(self._r, v, out=v)
+        np.multiply(self._k2, rates, out=t)
+        np.subtract(v, t, out=v)
+        # M(θ) and the bias C + G
+        np.sin(ang, out=sin)
+        np.cos(ang[1], out=bc)
+        np.multiply(self._b, bc, out=bc)
+        np.multiply(self._neg_b, sin[1], out=nh)
+        np.multiply(self._neg_g2, sin[2], out=g_2)
+        np.multiply(2.0, bc, out=m[0])
+        np.add(self._a, m[0], out=m[0])
+        np.add(self._d4, bc, out=m[1])
+        # c_1 = -h (2 θ̇1 θ̇2 + θ̇2²) (printed: + θ̇1²); c_2 = h θ̇1² (printed: -h θ̇1 θ̇2)
+        np.multiply(2.0, w1, out=t[0])
+        np.multiply(t[0], w2, out=t[0])
+        if self._mixed:
+            np.copyto(t[1], np.where(self._printed, w1 * w1, w2 * w2))
+        elif self._all_printed:
+            np.multiply(w1, w1, out=t[1])
         else:
-            c_1 = -h * (2.0 * w1 * w2 + w2 * w2)
-            c_2 = h * w1 * w1
-        bias1 = c_1 - g1 * np.sin(q1) + g_2
-        bias2 = c_2 + g_2
-        tau = np.empty_like(q)
-        v = np.empty_like(q)
-        tau1 = m11 * v1 + m12 * v2 + bias1
-        tau2 = m12 * v1 + d4 * v2 + bias2
-        if not self.clipped.any():
-            tau[:, 0], tau[:, 1], v[:, 0], v[:, 1] = tau1, tau2, v1, v2
-            return tau, v
-        lim1, lim2 = self.tau_max[:, 0], self.tau_max[:, 1]
-        c1 = np.minimum(np.maximum(tau1, -lim1), lim1)
-        c2 = np.minimum(np.maximum(tau2, -lim2), lim2)
-        hit = self.clipped & ((c1 != tau1) | (c2 != tau2))
-        tau[:, 0], tau[:, 1], v[:, 0], v[:, 1] = c1, c2, v1, v2
+            np.multiply(w2, w2, out=t[1])
+        np.add(t[0], t[1], out=t[0])
+        np.multiply(nh, t[0], out=bias[0])  # c_1
+        np.multiply(nh, w1, out=t[1])
+        if self._mixed:
+            printed_c2 = t[1] * w2  # -h θ̇1 θ̇2 = c_2
+            np.multiply(t[1], w1, out=t[1])  # -(h θ̇1²)
+            np.copyto(bias[1], np.where(self._printed, printed_c2 + g_2, g_2 - t[1]))
+        elif self._all_printed:
+            np.multiply(t[1], w2, out=t[1])
+            np.add(t[1], g_2, out=bias[1])  # c_2 + g_2
+        else:
+            np.multiply(t[1], w1, out=t[1])
+            np.subtract(g_2, t[1], out=bias[1])  # h θ̇1² + g_2
+        np.multiply(self._g1, sin[0], out=t[0])
+        np.subtract(bias[0], t[0], out=bias[0])
+        np.add(bias[0], g_2, out=bias[0])  # c_1 - g1 sin θ1 + g_2
+        # τ = M v + bias
+        tau = out[0:2]
+        np.multiply(m[0:2], v[0], out=tau)
+        np.multiply(m[1:3], v[1], out=t2)
+        np.add(tau, t2, out=tau)
+        np.add(tau, bias, out=tau)
+        if self._any_clipped:
+            self._clip(out)
+
+    def _clip(self, out: Array) -> None:
+        """τ clipped to the box, and v replaced by what the clipped τ realizes where it bit."""
+        tau, c, m, bias = out[0:2], self._c, self._m, self._bias
+        np.maximum(tau, self._neg_lim, out=c)
+        np.minimum(c, self._lim, out=c)
+        np.not_equal(c, tau, out=self._ne)
+        hit = self._clipped & (self._ne[0] | self._ne[1])
+        np.copyto(tau, c)
         if hit.any():
             # saturation.realized_v, on the arms whose torque was clipped
-            r1, r2 = c1[hit] - bias1[hit], c2[hit] - bias2[hit]
-            m11h, m12h, m22h = m11[hit], m12[hit], d4[hit]
+            r1, r2 = c[0, hit] - bias[0, hit], c[1, hit] - bias[1, hit]
+            m11h, m12h, m22h = m[0, hit], m[1, hit], m[2, hit]
             det = m11h * m22h - m12h * m12h
-            v[hit, 0] = (m22h * r1 - m12h * r2) / det
-            v[hit, 1] = (m11h * r2 - m12h * r1) / det
-        return tau, v
+            out[2, hit] = (m22h * r1 - m12h * r2) / det
+            out[3, hit] = (m11h * r2 - m12h * r1) / det
 
 
 def vectorize(controllers: Sequence[object]) -> VectorLaw | None:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 from collections.abc import Sequence
 
 import mujoco
@@ -52,15 +51,10 @@ class ArmBank:
 def option_key(model: mujoco.MjModel) -> tuple[object, ...]:
     """Everything of ``model.opt`` as a hashable tuple: plants of one bank share it."""
     opt = model.opt
-    names = sorted(n for n in dir(opt) if not n.startswith("_") and not callable(getattr(opt, n)))
     return tuple(
-        (
-            n,
-            tuple(np.ravel(getattr(opt, n)).tolist())
-            if np.ndim(getattr(opt, n))
-            else getattr(opt, n),
-        )
-        for n in names
+        (n, tuple(value.ravel().tolist()) if isinstance(value, np.ndarray) else value)
+        for n in _option_names(model)
+        for value in (getattr(opt, n),)
     )
 
 
@@ -107,8 +101,7 @@ def bank_of(plants: Sequence[mujoco.MjModel], *, spec: mujoco.MjSpec | None = No
                 )
     for name, shared in _fields(plants[0]).items():
         dst = getattr(model, name)
-        src = np.stack([getattr(p, name)[shared:] for p in plants])
-        dst[shared:] = src.reshape(-1, *dst.shape[1:])
+        np.concatenate([getattr(p, name)[shared:] for p in plants], out=dst[shared:])
     for name in _option_names(model):
         setattr(model.opt, name, copy.copy(getattr(plants[0].opt, name)))
     # The arms are collision-free (every geom has contype = conaffinity = 0, as each plant's
@@ -120,13 +113,30 @@ def bank_of(plants: Sequence[mujoco.MjModel], *, spec: mujoco.MjSpec | None = No
     return ArmBank(model, len(plants), readout)
 
 
-def _option_names(model: mujoco.MjModel) -> list[str]:
-    opt = model.opt
-    return [n for n in dir(opt) if not n.startswith("_") and not callable(getattr(opt, n))]
+def _option_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    """The names of ``model.opt``'s fields (the same for every model)."""
+    return _OPTION_NAMES
+
+
+def _names_of(opt: mujoco.MjOption) -> tuple[str, ...]:
+    return tuple(n for n in dir(opt) if not n.startswith("_") and not callable(getattr(opt, n)))
+
+
+_OPTION_NAMES = _names_of(mujoco.MjOption())
 
 
 def _fields(plant: mujoco.MjModel) -> dict[str, int]:
     """The per-object model fields to copy (structure, i.e. ids and addresses, left out)."""
+    return _fields_of(plant, tuple(getattr(plant, c) for c, _ in _KINDS.values()))
+
+
+_FIELDS: dict[tuple[int, ...], dict[str, int]] = {}
+
+
+def _fields_of(plant: mujoco.MjModel, counts: tuple[int, ...]) -> dict[str, int]:
+    """:func:`_fields`, computed once per object counts (the fields depend only on them)."""
+    if counts in _FIELDS:
+        return _FIELDS[counts]
     out = {}
     for name in dir(plant):
         for prefix, (count, shared) in _KINDS.items():
@@ -138,6 +148,7 @@ def _fields(plant: mujoco.MjModel) -> dict[str, int]:
             if value.dtype.kind in "iu" and name.endswith(("adr", "num", "id", "type")):
                 continue
             out[name] = shared
+    _FIELDS[counts] = out
     return out
 
 
@@ -146,13 +157,25 @@ def _arm_sizes(spec: mujoco.MjSpec | None) -> dict[str, int]:
     return {s: int(getattr(one, s)) for s in _SIZES}
 
 
-@functools.lru_cache(maxsize=8)
-def _template_cached(n: int) -> mujoco.MjModel:
-    return _compile_bank(n, plant_spec())
+_TEMPLATES: dict[tuple[int, str | None], mujoco.MjModel] = {}
+_TEMPLATES_KEPT = 8
 
 
 def _template(n: int, spec: mujoco.MjSpec | None) -> mujoco.MjModel:
-    return _template_cached(n) if spec is None else _compile_bank(n, spec)
+    """The compiled bank of n unedited arms of ``spec``, cached by the spec's MJCF text.
+
+    Compiling 250 arms costs about 0.1 s; a sweep builds one bank per task, all of the same
+    size and spec. The cache's key is the spec's XML (about 1 ms to write), so an edited spec
+    gets a template of its own; the last :data:`_TEMPLATES_KEPT` are kept.
+    """
+    key = (n, None if spec is None else spec.to_xml())
+    model = _TEMPLATES.pop(key, None)
+    if model is None:
+        model = _compile_bank(n, plant_spec() if spec is None else spec)
+    _TEMPLATES[key] = model  # most recent last
+    while len(_TEMPLATES) > _TEMPLATES_KEPT:
+        del _TEMPLATES[next(iter(_TEMPLATES))]
+    return model
 
 
 def _compile_bank(n: int, spec: mujoco.MjSpec) -> mujoco.MjModel:

@@ -19,6 +19,8 @@ rate, zero torque, out of the record) and redoes the step. The other samples go 
 from __future__ import annotations
 
 import dataclasses
+import sys
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -32,7 +34,7 @@ from twolink_mj.plant.mjcf import READOUT_SIZE
 from twolink_mj.sim.arm_bank import ArmBank, bank_of, group_plants
 from twolink_mj.sim.disturbance import DIVERGENCE_RATE, Disturbances
 from twolink_mj.sim.mujoco_warnings import captured_warnings
-from twolink_mj.sim.trajectory import InitialState, Trajectory
+from twolink_mj.sim.trajectory import InitialState, Trajectory, check_rows
 
 Array = NDArray[np.float64]
 
@@ -127,6 +129,7 @@ def simulate_batch(
         idx = np.array(group, dtype=np.intp)
         bank = bank_of([plants[i] for i in group], spec=spec)
         dt = float(bank.model.opt.timestep)
+        check_rows(duration / dt + 1, runs=len(group), what="the batch")
         n_steps = max(1, round(duration / dt))
         inputs = _Inputs.of([dists[i] for i in group], [seed_list[i] for i in group], n_steps)
         run = _run(bank, law.take(idx), q0[idx], w0[idx], inputs, n_steps, int(control_every))
@@ -151,6 +154,7 @@ class _Inputs:
     end: Array  # (n,)
     noisy_q: NDArray[np.bool_]  # (n,)
     noisy_w: NDArray[np.bool_]  # (n,)
+    quantized: bool  # some arm quantizes its angles
 
     @classmethod
     def of(cls, dists: list[Disturbances], seeds: list[int], n_steps: int) -> _Inputs:
@@ -177,25 +181,74 @@ class _Inputs:
             end=np.array([np.inf if t is None else t.start + t.duration for t in torques]),
             noisy_q=np.array([d.q_noise > 0 for d in dists]),
             noisy_w=np.array([d.qdot_noise > 0 for d in dists]),
+            quantized=any(d.quantization > 0 for d in dists),
         )
 
     def measure(self, s: int, q: Array, w: Array) -> tuple[Array, Array]:
-        """θ_meas = quantize(θ + n_θ[s]), θ̇_meas = θ̇ + n_θ̇[s] at physics step s."""
+        """θ_meas = quantize(θ + n_θ[s]), θ̇_meas = θ̇ + n_θ̇[s] at physics step s.
+
+        Returns ``q`` and ``w`` themselves (no copy) where nothing disturbs them.
+        """
         # a std of 0 adds nothing, not even 0.0 (which would turn -0.0 into 0.0)
         if self.q_noise is not None:
             q = np.where(self.noisy_q[:, None], q + self.q_noise[s], q)
         if self.w_noise is not None:
             w = np.where(self.noisy_w[:, None], w + self.w_noise[s], w)
-        if np.any(self.quantum > 0):
+        if self.quantized:
             step = self.quantum[:, None]
             q = np.where(step > 0, step * np.round(q / np.where(step > 0, step, 1.0)), q)
         return q, w
 
 
+class _RecordPool:
+    """The record memory of this process's last run, reused once no trajectory views it.
+
+    A run of 1000 arms for 3 s records about 0.4 GB. The first write to freshly allocated
+    memory faults its pages in, which costs up to 0.3 ms a step for 1000 arms under
+    transparent huge pages (``defrag=madvise``: the kernel compacts memory at the fault),
+    against 20 µs a step into memory already in use. The pool therefore keeps the last
+    record's buffer, and hands it to the next run when every trajectory of its run is gone:
+    the buffer's reference count tells, since each trajectory array is a view of it
+    (``ndarray.base``). A sweep's worker, one batch after another, so faults its record in
+    once. :func:`release_record_memory` drops the buffer.
+    """
+
+    KEEP_BYTES = 2 << 30  # larger records are not kept [bytes]
+
+    def __init__(self) -> None:
+        self._buffer: Array | None = None
+        self._lock = threading.Lock()
+
+    def take(self, size: int) -> Array:
+        """A float64 buffer of ``size`` values that nothing else uses (uninitialized)."""
+        with self._lock:
+            buf = self._buffer
+            # references to buf: the pool's, this local's and getrefcount's argument
+            if buf is not None and buf.size >= size and sys.getrefcount(buf) <= 3:
+                return buf[:size]
+            del buf
+            fresh = np.empty(size)
+            self._buffer = fresh if fresh.nbytes <= self.KEEP_BYTES else None
+            return fresh
+
+    def release(self) -> None:
+        """Forget the kept buffer (its memory goes once no trajectory views it)."""
+        with self._lock:
+            self._buffer = None
+
+
+_POOL = _RecordPool()
+
+
+def release_record_memory() -> None:
+    """Let go of the record memory the batch engine keeps for its next run (see _RecordPool)."""
+    _POOL.release()
+
+
 @dataclasses.dataclass(frozen=True)
 class _Run:
     rec: Array  # (n_steps + 1, n, READOUT_SIZE): the readout rows
-    out: Array  # (n_steps + 1, n, 4): applied τ and v
+    out: Array  # (n_steps + 1, 4, n): applied τ1, τ2 [N m] and v1, v2 [rad/s^2], joint-major
     rows: NDArray[np.intp]  # (n,): rows recorded
     messages: list[str]
 
@@ -209,7 +262,15 @@ def _run(
     n_steps: int,
     every: int,
 ) -> _Run:
-    """The hot loop over one bank: the scalar loop's steps, on all its arms at once."""
+    """The hot loop over one bank: the scalar loop's steps, on all its arms at once.
+
+    Per step, when every arm is running and nothing is disturbed, the loop is one divergence
+    check, one law evaluation into preallocated arrays, one copy into ``ctrl``, the state saved
+    for a MuJoCo warning (three copies), ``mj_step`` and one slice copy of the whole bank's
+    readout and of the applied (τ, v) into the record: about 150 µs of Python and numpy for
+    1000 arms (half of it the law's sines and cosines), against about 1.3 ms of ``mj_step``.
+    The record comes from :data:`_POOL`: memory already faulted in, after a first run.
+    """
     model, n = bank.model, bank.n
     data = mujoco.MjData(model)
     qpos, qvel = data.qpos.reshape(n, 2), data.qvel.reshape(n, 2)
@@ -219,24 +280,33 @@ def _run(
     contiguous = whole.shape[0] == n * READOUT_SIZE and np.array_equal(
         bank.readout, np.arange(n) * READOUT_SIZE
     )
+    readout = whole.reshape(n, READOUT_SIZE) if contiguous else None
     cols = bank.readout[:, None] + np.arange(READOUT_SIZE)
-    rec = np.empty((n_steps + 1, n, READOUT_SIZE))
-    out = np.empty((n_steps + 1, n, 4))
+    n_rec = (n_steps + 1) * n * READOUT_SIZE
+    memory = _POOL.take(n_rec + (n_steps + 1) * 4 * n)
+    rec = memory[:n_rec].reshape(n_steps + 1, n, READOUT_SIZE)
+    out = memory[n_rec:].reshape(n_steps + 1, 4, n)
     rows = np.full(n, n_steps + 1, dtype=np.intp)
     messages = [""] * n
     active = np.ones(n, dtype=bool)
+    all_active = True
     frozen_q = np.zeros((n, 2))
     depth = int(inputs.delay.max()) + 1
-    history = np.zeros((depth, n, 4))
+    history = np.zeros((depth, 4, n))
     arms = np.arange(n)
-    applied = np.zeros((n, 4))
+    computed = np.zeros((4, n))  # the law's (τ, v) at the last control instant
+    applied = computed if depth == 1 else np.zeros((4, n))  # what the plant gets
+    evaluate = law.evaluator()
+    rates = np.empty((n, 2))
     pushed = np.isfinite(inputs.start).any()
     saved = (np.empty_like(data.qpos), np.empty_like(data.qvel), np.empty_like(data.qacc_warmstart))
     times = (np.arange(n_steps + 1) * float(model.opt.timestep)).tolist()
     counts = np.array([w.number for w in data.warning])
 
     def stop(j: int, k: int, why: str) -> None:  # sample j stops with k rows
+        nonlocal all_active
         active[j] = False
+        all_active = False
         rows[j] = k
         messages[j] = why
         q = qpos[j]
@@ -245,30 +315,29 @@ def _run(
     with captured_warnings() as caught:
         for k in range(n_steps + 1):
             t = times[k]
-            all_active = bool(active.all())
             if not all_active:
                 qpos[~active], qvel[~active] = frozen_q[~active], 0.0
-            fast = ~(np.abs(qvel) <= DIVERGENCE_RATE)  # NaN too
-            for j in np.flatnonzero(fast.any(axis=1) & active).tolist() if fast.any() else ():
-                stop(
-                    j,
-                    k,
-                    f"|qdot| = {np.abs(qvel[j]).max():.3g} rad/s > {DIVERGENCE_RATE:g} "
-                    f"at t = {t:.6g} s",
-                )
-                qvel[j] = 0.0
-            if not active.any():
-                break
+            np.abs(qvel, out=rates)
+            if not rates.max() <= DIVERGENCE_RATE:  # NaN too
+                fast = ~(rates <= DIVERGENCE_RATE)
+                for j in np.flatnonzero(fast.any(axis=1) & active).tolist():
+                    stop(
+                        j,
+                        k,
+                        f"|qdot| = {np.abs(qvel[j]).max():.3g} rad/s > {DIVERGENCE_RATE:g} "
+                        f"at t = {t:.6g} s",
+                    )
+                    qvel[j] = 0.0
+                if not active.any():
+                    break
             if k % every == 0:
-                qm, wm = inputs.measure(k, qpos.copy(), qvel.copy())
-                tau, v = law(qm, wm)
-                instant = k // every
-                if depth == 1:
-                    applied[:, :2], applied[:, 2:] = tau, v
-                else:
-                    history[instant % depth, :, :2], history[instant % depth, :, 2:] = tau, v
-                    applied[:] = history[np.maximum(instant - inputs.delay, 0) % depth, arms]
-            ctrl[:] = applied[:, :2]
+                evaluate(*inputs.measure(k, qpos, qvel), computed)
+                if depth > 1:
+                    instant = k // every
+                    history[instant % depth] = computed
+                    lagged = history[np.maximum(instant - inputs.delay, 0) % depth, :, arms]
+                    np.copyto(applied, lagged.T)
+            np.copyto(ctrl, applied[0:2].T)
             if not all_active:
                 ctrl[~active] = 0.0
             if pushed:
@@ -299,7 +368,7 @@ def _run(
                 qpos[~active], qvel[~active] = frozen_q[~active], 0.0
                 if not active.any():
                     break
-            rec[k] = whole.reshape(n, READOUT_SIZE) if contiguous else whole[cols]
+            rec[k] = readout if readout is not None else whole[cols]
             out[k] = applied
     return _Run(rec, out, rows, messages)
 
@@ -317,7 +386,7 @@ def _flagged(data: mujoco.MjData, counts: NDArray[np.int_], n: int) -> list[int]
 def _trajectory(
     run: _Run, j: int, rows: int, target: tuple[float, float], dt: float, every: int, n_steps: int
 ) -> Trajectory:
-    rec, out = run.rec[:rows, j], run.out[:rows, j]
+    rec, out = run.rec[:rows, j], run.out[:rows, :, j]
     return Trajectory(
         t=np.arange(rows, dtype=float) * dt,
         q=rec[:, 0:2],

@@ -140,6 +140,45 @@ def _nominal(path: str | None, gravity: float | None) -> ArmParams:
     return nominal_params(spec=base_spec(path), gravity=gravity)
 
 
+def _plant(
+    path: str | None,
+    perturbation: PlantPerturbation,
+    limits: TorqueLimits | None,
+    gravity: float | None,
+    timestep: float | None,
+    integrator: str | None,
+) -> mujoco.MjModel:
+    """The compiled plant of these edits, once per process (about 0.7 ms a compile).
+
+    Samples that share their plant (a sweep over w0, ζ, the delay, the noise or the initial
+    state) share one compiled model: nothing runs on a plant changes it (each run has its own
+    ``MjData``), and a model compiled twice from the same edits is the same model. The key
+    holds the values' ``repr`` too, which tells -0.0 from 0.0 (equal, with equal hashes).
+    """
+    args = (path, perturbation, limits, gravity, timestep, integrator)
+    return _compiled(repr(args), *args)
+
+
+@lru_cache(maxsize=512)
+def _compiled(
+    exact: str,
+    path: str | None,
+    perturbation: PlantPerturbation,
+    limits: TorqueLimits | None,
+    gravity: float | None,
+    timestep: float | None,
+    integrator: str | None,
+) -> mujoco.MjModel:
+    return build_plant(
+        spec=base_spec(path),
+        perturbation=perturbation,
+        limits=limits,
+        gravity=gravity,
+        timestep=timestep,
+        integrator=integrator,
+    )
+
+
 def setup(
     settings: SweepSettings,
     controller: str,
@@ -184,13 +223,13 @@ def setup(
             r=values.get("mpc_r", mpc.r),
         )
         compare = dataclasses.replace(compare, mpc=mpc)
-    plant = build_plant(
-        spec=base_spec(settings.model_path),
-        perturbation=perturbation,
-        limits=limits,
-        gravity=settings.gravity,
-        timestep=settings.timestep,
-        integrator=settings.integrator,
+    plant = _plant(
+        settings.model_path,
+        perturbation,
+        limits,
+        settings.gravity,
+        settings.timestep,
+        settings.integrator,
     )
     nominal = _nominal(settings.model_path, settings.gravity)
     entry = CONTROLLERS[controller]

@@ -183,7 +183,8 @@ def test_coulomb_friction_hunting_is_detected_not_called_settled(name):
     # mis-modelled arm: the estimate charges until the joint breaks away, overshoots and sticks
     # again, a slow stick-slip cycle about θd. The ±5 % band calls it settled; hunting() does not.
     model = build_plant(perturbation=PlantPerturbation.parse("friction1=2,friction2=2,mass2=1.5"))
-    traj = simulate(model, _build(name), InitialState(PAPER_Q0), duration=40.0, target=PAPER_QD)
+    # The cycle is slow (about 20 s), so the run is long enough for its last half to hold one.
+    traj = simulate(model, _build(name), InitialState(PAPER_Q0), duration=60.0, target=PAPER_QD)
     joints = run_metrics(traj).joints
     # Inside the ±5 % band at the end, but the metrics see the cycle and do not call it settled.
     assert all(np.isfinite(j.settling_time) for j in joints)

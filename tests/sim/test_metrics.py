@@ -233,8 +233,8 @@ def test_hunting_is_a_sustained_cycle_not_a_decaying_transient_or_jitter():
         [np.sin(2 * np.pi * t / 10), np.cos(2 * np.pi * t / 10)]
     )
     assert _hunting_of(cycle, dt) == [True, True]
-    # An oscillation decaying (ζ w = 0.15 1/s), still spanning 10 mrad at the end: a transient,
-    # not hunting (it shrinks by 4.5x per quarter).
+    # An oscillation decaying (ζ w = 0.15 1/s), still swinging 10 mrad at the end: a transient,
+    # not hunting (it shrinks by 4.5x between its first and last swing of the last half).
     decaying = target + 0.5 * np.exp(-0.15 * t)[:, None] * np.column_stack(
         [np.sin(2 * np.pi * t / 2), np.cos(2 * np.pi * t / 2)]
     )

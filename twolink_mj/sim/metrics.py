@@ -33,12 +33,11 @@ Array = NDArray[np.float64]
 
 # The steady-state offset is the mean error over this last fraction of the rows.
 OFFSET_FRACTION = 0.1
-# Hunting: a back-and-forth motion over the last half of the run, of at least this
-# peak-to-peak angle [rad] over the last quarter, that does not decay (that span is at least
-# HUNTING_DECAY of the quarter before's).
+# Hunting: over the last half of the run, at least HUNTING_SWINGS swings of θ, each found with
+# a hysteresis of HUNTING_AMPLITUDE [rad], the last at least HUNTING_DECAY of the first.
 HUNTING_AMPLITUDE = 1e-3
-HUNTING_DECAY = 0.3
-HUNTING_RATE_TOL = 1e-6
+HUNTING_SWINGS = 2
+HUNTING_DECAY = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -237,34 +236,43 @@ def joint_metrics(
 
 
 def hunting(y: Array, w: Array) -> bool:
-    """Whether a joint hunts at the end of a run: it moves back and forth without decaying.
+    """Whether a joint hunts at the end of a run: it swings back and forth without decaying.
 
-    Over the last half of the rows the rate changes sign at least twice (rates within
-    ``HUNTING_RATE_TOL`` of zero count as at rest); over the last quarter the angle spans at
-    least ``HUNTING_AMPLITUDE`` peak to peak, and that span is at least ``HUNTING_DECAY`` of
-    the span over the quarter before. A transient still ringing at the end decays faster than
-    that (the paper's loop, ζ w0 = 2.8 1/s, by 10x in 0.8 s), and noise-driven jitter is far
-    below the amplitude. The last half must hold a whole cycle, so a slow cycle needs a long
-    enough run.
+    Over the last half of the rows, the swings of θ are found with a hysteresis of
+    ``HUNTING_AMPLITUDE``: an extreme counts once θ has come back from it by that much, so
+    jitter smaller than that makes no swing. The joint hunts when there are at least
+    ``HUNTING_SWINGS`` swings and the last is at least ``HUNTING_DECAY`` of the first. A
+    transient still ringing at the end decays faster than that (the paper's loop, ζ w0 =
+    2.8 1/s, by 10x in 0.8 s) or swings fewer times, and sensor-noise jitter is far below the
+    amplitude. The last half must hold more than a cycle, so a slow cycle needs a long run.
 
     Args:
         y: angle of one joint [rad], (n,).
-        w: its rate [rad/s], (n,).
+        w: its rate [rad/s], (n,); unused, kept so that a caller can pass both.
     """
-    n = len(y)
-    k = n // 4
-    if k < 2:
+    del w
+    tail = np.asarray(y[len(y) // 2 :], dtype=float)
+    if tail.size < 3 or not np.all(np.isfinite(tail)):
         return False
-    last, before = np.asarray(y[n - k :]), np.asarray(y[n - 2 * k : n - k])
-    rate = np.asarray(w[n - 2 * k :])
-    signs = np.sign(rate[np.abs(rate) > HUNTING_RATE_TOL])
-    reversals = int(np.count_nonzero(signs[1:] != signs[:-1]))
-    span = float(np.ptp(last))
-    return (
-        reversals >= 2
-        and span >= HUNTING_AMPLITUDE
-        and span >= HUNTING_DECAY * float(np.ptp(before))
-    )
+    extremes = _zigzag(tail, HUNTING_AMPLITUDE)
+    swings = np.abs(np.diff(extremes))
+    return bool(swings.size >= HUNTING_SWINGS and swings[-1] >= HUNTING_DECAY * swings[0])
+
+
+def _zigzag(y: Array, threshold: float) -> Array:
+    """The alternating extremes of ``y`` that it leaves by at least ``threshold``."""
+    extremes: list[float] = []
+    hi = lo = float(y[0])
+    direction = 0  # +1 rising from the last minimum, -1 falling from the last maximum
+    for x in y.tolist():
+        hi, lo = max(hi, x), min(lo, x)
+        if direction >= 0 and hi - x >= threshold:
+            extremes.append(hi)
+            direction, lo = -1, x
+        elif direction <= 0 and x - lo >= threshold:
+            extremes.append(lo)
+            direction, hi = 1, x
+    return np.array(extremes)
 
 
 def run_metrics(

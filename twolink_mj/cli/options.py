@@ -202,11 +202,15 @@ def add_maneuver(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--q0",
         type=numbers,
-        default=PAPER_Q0,
-        help=f"initial angles [rad] [default: {_fmt(PAPER_Q0)}]",
+        default=None,
+        help=f"initial angles [rad] [default: {_fmt(PAPER_Q0)}; with a moving --reference, "
+        "its theta_d(0)]",
     )
     g.add_argument(
-        "--qdot0", type=numbers, default=(0.0, 0.0), help="initial rates [rad/s] [default: 0,0]"
+        "--qdot0",
+        type=numbers,
+        default=None,
+        help="initial rates [rad/s] [default: 0,0; with a moving --reference, its rate at 0]",
     )
     g.add_argument(
         "--qd",
@@ -351,8 +355,8 @@ def run_config_from_args(args: argparse.Namespace) -> RunConfig:
     plant, disturbances = disturbances_from_args(args)
     return RunConfig(
         joints=joints_from_args(args),
-        q0=args.q0,
-        qdot0=args.qdot0,
+        q0=PAPER_Q0 if args.q0 is None else args.q0,
+        qdot0=(0.0, 0.0) if args.qdot0 is None else args.qdot0,
         q_target=args.qd,
         duration=args.duration,
         model_path=None if args.model is None else str(args.model),

@@ -15,8 +15,8 @@ from twolink_mj.cli.options import (
     add_maneuver,
     add_plant,
     add_run_extras,
-    run_config_from_args,
 )
+from twolink_mj.cli.reference_options import add_reference, run_config_with_reference
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.cli.rerun_options import add_rerun_args, publish_live, recording_targets
 from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError
@@ -51,6 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_design(parser)
     add_run_extras(parser)
     add_disturbances(parser)
+    add_reference(parser)
     add_video_arguments(parser)
     add_rerun_args(parser)
     add_config_arguments(parser, replay=True)
@@ -95,11 +96,18 @@ def print_summary(metrics: RunMetrics) -> None:
         f"(settling band ±{100 * metrics.joints[0].band:g} % of the "
         f"{metrics.joints[0].band_reference} size)"
     )
+    tr = metrics.tracking
+    if tr is not None:
+        print(
+            f"tracking from t = {tr.transient:g} s: RMS error {tr.rms[0]:.3e} / {tr.rms[1]:.3e} "
+            f"rad, max {tr.max[0]:.3e} / {tr.max[1]:.3e} rad; tip RMS {tr.tip_rms:.3e} m, max "
+            f"{tr.tip_max:.3e} m; peak torque {tr.peak_tau[0]:.4g} / {tr.peak_tau[1]:.4g} N·m"
+        )
 
 
 def run(args: argparse.Namespace) -> int:
     """Validate everything, then simulate and write the outputs."""
-    config = run_config_from_args(args)
+    config = run_config_with_reference(args)
     video_options_from_args(args)  # refuse bad video options or MUJOCO_GL before simulating
     model = config.load()
     config.controller(model)  # refuse a bad design before anything is written

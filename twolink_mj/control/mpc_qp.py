@@ -341,12 +341,24 @@ class ConstrainedMPC(BoxedController):
         )
 
     def _solve(
-        self, a: Array, lo: Array, hi: Array, xi1: Array, xi2: Array, z_free: Array
+        self,
+        a: Array,
+        lo: Array,
+        hi: Array,
+        xi1: Array,
+        xi2: Array,
+        z_free: Array,
+        *,
+        gradient: Array | None = None,
     ) -> tuple[Array, str, int, bool]:
-        """One OSQP solve; (moves, status, iterations, fallback used)."""
+        """One OSQP solve; (moves, status, iterations, fallback used).
+
+        ``gradient`` replaces the QP's linear term 2 G ξ (the tracking MPC's hook,
+        :class:`~twolink_mj.control.tracking.PreviewMPC`); None keeps it.
+        """
         solver = self._solver
         assert solver is not None
-        q = self.problem.gradient(xi1, xi2)
+        q = self.problem.gradient(xi1, xi2) if gradient is None else gradient
         try:
             # OSQP refuses non-finite data (a NaN measurement, say) by raising.
             solver.update(q=q, l=lo, u=hi, Ax=a.T[self._pattern_t])

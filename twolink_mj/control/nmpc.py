@@ -219,6 +219,12 @@ class NonlinearMPC(BoxedController):
         blocks.append(xs[:, n])
         z = ca.vertcat(*blocks)
         nlp: dict[str, Any] = {"x": z, "p": par, "f": cost, "g": ca.vertcat(*gaps)}
+        self._finish_build(nlp, int(z.shape[0]))
+
+    def _finish_build(self, nlp: dict[str, Any], n_z: int) -> None:
+        """The solver of ``nlp`` (n_z variables, stage by stage) and the torque bounds."""
+        s = self.spec
+        n = s.horizon
         opts: dict[str, Any] = {"expand": True, "print_time": False}
         if s.solver == "ipopt":
             opts |= {
@@ -246,7 +252,7 @@ class NonlinearMPC(BoxedController):
                 "print_status": False,
             }
             self._solver = ca.nlpsol("nmpc", "sqpmethod", nlp, opts)
-        self._n_z = int(z.shape[0])
+        self._n_z = n_z
         self._n_g = 4 * (n + 1)
         tmax = (np.inf, np.inf) if self.limits is None else self.limits.tau_max
         lbz = np.full(self._n_z, -np.inf)
@@ -256,6 +262,10 @@ class NonlinearMPC(BoxedController):
         ubz[self._u_index] = np.tile(tmax, n)
         self._lbz, self._ubz = lbz, ubz
         self._zeros_g = np.zeros(self._n_g)
+
+    def _parameters(self, t: float, x0: np.ndarray) -> np.ndarray:
+        """The NLP's parameters at time t [s] from state x0: x0 and θd, (6,)."""
+        return np.concatenate((x0, self.q_target))
 
     def _reset_state(self) -> None:
         """Forget the warm start."""
@@ -279,7 +289,7 @@ class NonlinearMPC(BoxedController):
         z0[0:4] = x0
         args: dict[str, Any] = {
             "x0": z0,
-            "p": np.concatenate((x0, self.q_target)),
+            "p": self._parameters(t, x0),
             "lbx": self._lbz,
             "ubx": self._ubz,
             "lbg": self._zeros_g,

@@ -22,6 +22,8 @@ from numpy.typing import NDArray
 
 from twolink_mj.control.design import ZETA_PAPER, JointDesign, design_from_spec
 from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
+from twolink_mj.control.reference import Reference, start_state
+from twolink_mj.control.tracking import TrackingLaw, one_step_tracking
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.builder import build_plant, nominal_params
 from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS, CoriolisVariant
@@ -74,6 +76,10 @@ class RunConfig:
         band_reference: what the band is relative to (``"step"`` or ``"final"``).
         plant: edits of the plant that the controller does not know; empty: none.
         disturbances: noise, quantization, delay, external torque; empty: none.
+        reference: a moving θd(t) (:mod:`twolink_mj.control.reference`), tracked by the
+            paper's law re-derived for it (:func:`~twolink_mj.control.tracking.one_step_tracking`);
+            None: the set point ``q_target``.
+        transient: tracking errors count from this time [s] (with ``reference``).
     """
 
     joints: tuple[JointDesign, JointDesign] = dataclasses.field(default_factory=paper_joints)
@@ -94,8 +100,18 @@ class RunConfig:
     band_reference: BandReference = "step"
     plant: PlantPerturbation = dataclasses.field(default_factory=PlantPerturbation)
     disturbances: Disturbances = dataclasses.field(default_factory=Disturbances)
+    reference: Reference | None = None
+    transient: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.reference is not None and not isinstance(self.reference, Reference):
+            raise ConfigError(f"reference = {self.reference!r} must be a Reference or None")
+        if self.reference is not None and self.coriolis != "lagrangian":
+            raise ConfigError(
+                f"coriolis = {self.coriolis!r} with a reference: the tracking law uses the "
+                "derived (lagrangian) C only"
+            )
+        non_negative("transient", self.transient)
         if len(self.joints) != 2 or not all(isinstance(j, JointDesign) for j in self.joints):
             raise ConfigError("joints must be two JointDesign objects, one per joint")
         for name in ("q0", "qdot0", "q_target"):
@@ -150,14 +166,20 @@ class RunConfig:
             stamp = (0, -1)  # let the parser report it
         return _nominal(str(path), self.gravity, stamp)
 
-    def controller(self, model: mujoco.MjModel | None = None) -> FeedbackLinearizedMPC:
-        """The paper's controller on the nominal model (:meth:`nominal`).
+    def controller(
+        self, model: mujoco.MjModel | None = None
+    ) -> FeedbackLinearizedMPC | TrackingLaw:
+        """The paper's controller on the nominal model (:meth:`nominal`), or its tracking law.
+
+        With a ``reference``: :func:`~twolink_mj.control.tracking.one_step_tracking`.
 
         Args:
             model: the plant; not read (the controller does not know a perturbed plant), and
                 accepted so that callers that pass it keep working.
         """
         del model
+        if self.reference is not None:
+            return one_step_tracking(self.nominal(), self.joints, self.reference)
         return FeedbackLinearizedMPC(self.nominal(), self.joints, self.q_target, self.coriolis)
 
     def simulate(
@@ -170,7 +192,7 @@ class RunConfig:
             controller,
             InitialState(self.q0, self.qdot0),
             duration=self.duration,
-            target=self.q_target,
+            target=self.q_target if self.reference is None else self.reference,
             control_every=self.control_every,
             hold=self.hold,
             linearizing_torque=controller.linearizing_torque,
@@ -186,6 +208,10 @@ class RunConfig:
         d["model_path"] = self.model_path
         d["plant"] = self.plant.as_dict()
         d["disturbances"] = self.disturbances.as_dict()
+        if self.reference is None:  # a set point's manifest reads as before
+            del d["reference"], d["transient"]
+        else:
+            d["reference"] = self.reference.as_dict()
         return d
 
 
@@ -234,19 +260,42 @@ def execute(config: RunConfig, *, progress: Callable[[float], None] | None = Non
 
 
 def result_of(config: RunConfig, model: mujoco.MjModel, traj: Trajectory) -> RunResult:
-    """A :class:`RunResult` for a trajectory of this config (partial runs included)."""
-    q_lin, qdot_lin = linear_loop_of(
-        config.joints,
-        config.q_target,
-        config.q0,
-        config.qdot0,
-        dt=traj.timestep,
-        n=traj.n,
-        control_every=config.control_every,
-    )
+    """A :class:`RunResult` for a trajectory of this config (partial runs included).
+
+    With a reference the ideal loop is θd(t) plus the error the design promises: the linear
+    loop from the initial error (θ0 - θd(0), θ̇0 - θ̇d(0)) to zero.
+    """
+    if config.reference is None:
+        q_lin, qdot_lin = linear_loop_of(
+            config.joints,
+            config.q_target,
+            config.q0,
+            config.qdot0,
+            dt=traj.timestep,
+            n=traj.n,
+            control_every=config.control_every,
+        )
+    else:
+        (d1, d2), (e1, e2) = start_state(config.reference)
+        x_lin, xdot_lin = linear_loop_of(
+            config.joints,
+            (0.0, 0.0),
+            (config.q0[0] - d1, config.q0[1] - d2),
+            (config.qdot0[0] - e1, config.qdot0[1] - e2),
+            dt=traj.timestep,
+            n=traj.n,
+            control_every=config.control_every,
+        )
+        ref_q, ref_w, _ = config.reference.sample(np.arange(x_lin.shape[0]) * traj.timestep)
+        q_lin, qdot_lin = ref_q + x_lin, ref_w + xdot_lin
     return RunResult(config, model, traj, metrics_of(config, traj), q_lin, qdot_lin)
 
 
 def metrics_of(config: RunConfig, traj: Trajectory) -> RunMetrics:
     """The run's metrics with the config's band settings."""
-    return run_metrics(traj, band=config.band, reference=config.band_reference)
+    return run_metrics(
+        traj,
+        band=config.band,
+        reference=config.band_reference,
+        transient=None if config.reference is None else config.transient,
+    )

@@ -32,6 +32,7 @@ the force from MjData and the elbow and tip from ``mj_kinematics`` after the run
 from __future__ import annotations
 
 import collections
+import dataclasses
 import itertools
 import struct
 from collections.abc import Callable
@@ -42,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twolink_mj.control.protocol import Controller, ControlOutput, TorqueFn
+from twolink_mj.control.reference import Reference
 from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
 from twolink_mj.plant.mjcf import READOUT_SIZE, readout_sensors
 from twolink_mj.sim.disturbance import DIVERGENCE_RATE, Disturbances, TorqueDisturbance, quantize
@@ -65,7 +67,7 @@ def simulate(
     initial: InitialState,
     *,
     duration: float,
-    target: ArrayLike,
+    target: ArrayLike | Reference,
     control_every: int = 1,
     hold: Hold = "torque",
     linearizing_torque: TorqueFn | None = None,
@@ -82,7 +84,9 @@ def simulate(
         initial: initial state.
         duration: simulated time [s], > 0; rounded to whole timesteps.
         target: the desired angles θd [rad], (2,), recorded with the run (the controller
-            carries its own copy).
+            carries its own copy); or a :class:`~twolink_mj.control.reference.Reference`,
+            whose θd(t_k) is recorded on row k and whose tip path (``tip_target``) beside
+            the plant's tip.
         control_every: control period in physics steps, >= 1.
         hold: ``"torque"`` or ``"synthetic"`` (see the module docstring).
         linearizing_torque: (q1, q2, q̇1, q̇2, v1, v2) -> (τ1, τ2) [N m]; required by
@@ -115,7 +119,12 @@ def simulate(
         raise ConfigError(
             "hold = 'synthetic' needs linearizing_torque, the (q, q̇, v) -> τ of the controller"
         )
-    q_target = pair("target", tuple(np.asarray(target, dtype=float).tolist()))
+    reference = target if isinstance(target, Reference) else None
+    q_target = (
+        (0.0, 0.0)
+        if reference is not None
+        else pair("target", tuple(np.asarray(target, dtype=float).tolist()))
+    )
     q_noise_std = non_negative("q_noise_std", q_noise_std)
     if disturbances is not None and not isinstance(disturbances, Disturbances):
         raise ConfigError(f"disturbances = {disturbances!r} must be a Disturbances or None")
@@ -170,6 +179,8 @@ def simulate(
         sensed=adr is not None,
         complete=not (failure or interrupted),
     )
+    if reference is not None:
+        traj = _with_reference(traj, model, reference)
     if failure is not None:
         raise SimulationDiverged(
             f"{failure.strip()} at t = {traj.n * dt:.6g} s; kept the {traj.n} rows before it",
@@ -458,6 +469,14 @@ def _assemble(
         control_every=control_every,
         complete=complete,
     )
+
+
+def _with_reference(traj: Trajectory, model: mujoco.MjModel, reference: Reference) -> Trajectory:
+    """``traj`` with θd(t_k) on every row and the reference's tip beside the plant's."""
+    q_target = reference.sample(traj.t)[0]
+    tip_at = getattr(reference, "tip_at", None)
+    tip_target = tip_at(traj.t) if tip_at is not None else plant_points(model, q_target)[1]
+    return dataclasses.replace(traj, q_target=q_target, tip_target=tip_target)
 
 
 def plant_points(model: mujoco.MjModel, q: ArrayLike) -> tuple[Array, Array]:

@@ -24,7 +24,7 @@ from twolink_mj.control.saturation import AT_LIMIT_TOL
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.sim.trajectory import Trajectory
-from twolink_mj.validate import positive
+from twolink_mj.validate import non_negative, positive
 
 BandReference = Literal["step", "final"]
 BAND_REFERENCES: tuple[str, ...] = ("step", "final")
@@ -96,12 +96,14 @@ class RunMetrics:
         duration: simulated time [s].
         complete: False if the run stopped early.
         diverged: True if it stopped early because it diverged (not, e.g., an interrupt).
+        tracking: the tracking errors of a run on a moving reference, or None.
     """
 
     joints: tuple[JointMetrics, JointMetrics]
     duration: float
     complete: bool
     diverged: bool = False
+    tracking: TrackingMetrics | None = None
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready form (NaN becomes None; bools stay bools)."""
@@ -112,13 +114,101 @@ class RunMetrics:
                 for k, v in d.items()
             }
 
-        return {
+        out: dict[str, object] = {
             "duration_s": self.duration,
             "complete": self.complete,
             "diverged": self.diverged,
             "joint1": clean(dataclasses.asdict(self.joints[0])),
             "joint2": clean(dataclasses.asdict(self.joints[1])),
         }
+        if self.tracking is not None:
+            out["tracking"] = self.tracking.as_dict()
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackingMetrics:
+    """How closely a run followed a moving reference, after a transient window.
+
+    Attributes:
+        transient: the window left out at the start [s]: errors count from t >= transient.
+        rms: RMS of θd - θ per joint over the counted rows [rad].
+        max: largest |θd - θ| per joint over the counted rows [rad].
+        tip_rms: RMS of the tip's distance from the reference tip [m] (NaN without one).
+        tip_max: largest distance of the tip from the reference tip [m].
+        peak_tau: largest |applied torque| per joint over the whole run [N m].
+        rows: rows counted.
+    """
+
+    transient: float
+    rms: tuple[float, float]
+    max: tuple[float, float]
+    tip_rms: float
+    tip_max: float
+    peak_tau: tuple[float, float]
+    rows: int
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready form, units in the keys (NaN becomes None)."""
+
+        def num(x: float) -> float | None:
+            return x if np.isfinite(x) else None
+
+        return {
+            "transient_s": self.transient,
+            "rms_rad": [num(x) for x in self.rms],
+            "max_rad": [num(x) for x in self.max],
+            "tip_rms_m": num(self.tip_rms),
+            "tip_max_m": num(self.tip_max),
+            "peak_tau_nm": [num(x) for x in self.peak_tau],
+            "rows": self.rows,
+        }
+
+
+# Tracking errors count from this time [s] by default: the paper's loop (w0 = 4 rad/s) has
+# forgotten 99.9 % of an initial error after about 2 s; a run that starts on the reference
+# has no transient, and a caller says so with transient = 0.
+TRACKING_TRANSIENT = 0.0
+
+
+def tracking_metrics(traj: Trajectory, *, transient: float = TRACKING_TRANSIENT) -> TrackingMetrics:
+    """RMS and maximum tracking errors per joint and of the tip for t >= ``transient``.
+
+    Args:
+        traj: the run; ``q_target`` holds θd(t) per row, ``tip_target`` the reference tip.
+        transient: the window left out [s], >= 0.
+
+    Raises:
+        ConfigError: a negative or non-finite window.
+    """
+    transient = non_negative("transient", transient)
+    nan = float("nan")
+    keep = traj.t >= transient - 1e-12 if traj.n else np.zeros(0, dtype=bool)
+    peak = (
+        tuple(float(x) for x in np.max(np.abs(traj.tau_applied), axis=0))
+        if traj.n
+        else (nan, nan)
+    )
+    rows = int(np.count_nonzero(keep))
+    if rows == 0:
+        return TrackingMetrics(transient, (nan, nan), (nan, nan), nan, nan, peak, 0)  # type: ignore[arg-type]
+    err = (traj.q_target - traj.q)[keep]
+    rms = np.sqrt(np.mean(err**2, axis=0))
+    big = np.max(np.abs(err), axis=0)
+    if traj.tip_target is not None:
+        dist = np.hypot(*(traj.tip - traj.tip_target)[keep].T)
+        tip_rms, tip_max = float(np.sqrt(np.mean(dist**2))), float(np.max(dist))
+    else:
+        tip_rms = tip_max = nan
+    return TrackingMetrics(
+        transient=transient,
+        rms=(float(rms[0]), float(rms[1])),
+        max=(float(big[0]), float(big[1])),
+        tip_rms=tip_rms,
+        tip_max=tip_max,
+        peak_tau=peak,  # type: ignore[arg-type]
+        rows=rows,
+    )
 
 
 def settling_time(t: Array, y: Array, target: float, halfwidth: float) -> float:
@@ -282,6 +372,7 @@ def run_metrics(
     reference: BandReference = "step",
     limits: TorqueLimits | None = None,
     diverged: bool = False,
+    transient: float | None = None,
 ) -> RunMetrics:
     """Metrics of both joints of a trajectory.
 
@@ -293,10 +384,16 @@ def run_metrics(
         diverged: whether the run stopped because it diverged. Only the caller knows (an
             incomplete trajectory may also be an interrupted one), so it says so; it needs
             ``traj.complete`` to be False.
+        transient: the window [s] before tracking errors count (:func:`tracking_metrics`);
+            None: 0 for a run on a moving reference (``traj.tip_target`` set), and no
+            tracking metrics for a set point.
 
     Raises:
         ConfigError: on a bad band or reference, or ``diverged`` for a complete run.
     """
+    tracking = None
+    if transient is not None or traj.tip_target is not None:
+        tracking = tracking_metrics(traj, transient=0.0 if transient is None else transient)
     if diverged and traj.complete:
         raise ConfigError("diverged = True for a complete trajectory; a diverged run is cut short")
     tau_max = (None, None) if limits is None else limits.tau_max
@@ -308,4 +405,5 @@ def run_metrics(
         duration=float(traj.t[-1]) if traj.n else 0.0,
         complete=traj.complete,
         diverged=bool(diverged),
+        tracking=tracking,
     )

@@ -31,6 +31,8 @@ class Trajectory:
         q_target: desired angles [rad], (n, 2).
         elbow: elbow position (x, y) in the paper's plane [m], (n, 2).
         tip: tip position (x, y) in the paper's plane [m], (n, 2).
+        tip_target: the reference's tip (x, y) [m], (n, 2): the path itself for a tip path,
+            MuJoCo's kinematics of θd(t) otherwise; None for a set point.
         v: the controller's synthetic accelerations [rad/s^2], (n, 2), or None when the
             controller reports none.
         timestep: physics timestep [s].
@@ -50,9 +52,12 @@ class Trajectory:
     timestep: float
     control_every: int = 1
     complete: bool = True
+    tip_target: Array | None = None
 
-    ARRAYS = ("t", "q", "qdot", "v", "tau", "tau_applied", "q_target", "elbow", "tip")
-    OPTIONAL = ("v",)
+    ARRAYS = (
+        "t", "q", "qdot", "v", "tau", "tau_applied", "q_target", "elbow", "tip", "tip_target"
+    )  # fmt: skip
+    OPTIONAL = ("v", "tip_target")
 
     def __post_init__(self) -> None:
         n = self.t.shape[0]

@@ -1,9 +1,10 @@
-"""Entry point of ``twolink``: finds the subcommand modules in this package and dispatches.
+"""Entry point of ``twolink``: dispatches to the subcommand modules of this package.
 
 Each subcommand lives in its own module of :mod:`twolink_mj.cli`, named after it (``-`` as
 ``_``), and defines ``COMMAND`` (its name), ``HELP``, ``ORDER``, ``add_arguments(parser)`` and
-``run(args) -> int``. A call naming a subcommand imports only that module: the others bring
-in matplotlib, CasADi and OSQP, about half a second that ``twolink simulate`` need not pay.
+``run(args) -> int``. A call naming a subcommand imports only that module, and ``twolink
+--help`` none: the others bring in matplotlib, CasADi, OSQP and rerun, seconds that a help text
+need not pay. The names and help lines come from :mod:`twolink_mj.cli.commands`.
 """
 
 from __future__ import annotations
@@ -11,12 +12,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
-import pkgutil
 import sys
 from collections.abc import Sequence
-from types import ModuleType
 
 import twolink_mj
+from twolink_mj.cli.argv import attach_negative_values
+from twolink_mj.cli.commands import COMMANDS, find
 from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError
 
 EXIT_USAGE = 2
@@ -24,32 +25,22 @@ EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
 
 
-def _commands(only: str | None = None) -> list[ModuleType]:
-    """The subcommand modules; with ``only``, just the one of that command if there is one."""
-    import twolink_mj.cli as pkg
-
-    names = [info.name for info in pkgutil.iter_modules(pkg.__path__)]
-    if only is not None and only.replace("-", "_") in names:
-        names = [only.replace("-", "_")]
-    mods = []
-    for name in names:
-        mod = importlib.import_module(f"{pkg.__name__}.{name}")
-        if hasattr(mod, "COMMAND") and hasattr(mod, "run"):
-            mods.append(mod)
-    if only is not None and [m.COMMAND for m in mods] != [only]:
-        return _commands()
-    return sorted(mods, key=lambda m: (getattr(m, "ORDER", 100), m.COMMAND))
-
-
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The ``twolink`` parser: every subcommand, or only ``command``'s when it names one."""
+    """The ``twolink`` parser; only ``command``'s subparser, if it names one, has its options.
+
+    The other subcommands are listed by name and help line alone, without importing them.
+    """
     parser = argparse.ArgumentParser(
         prog="twolink",
         description="MuJoCo testbed for MPC of the two-link arm of Guechi et al. (IC_ASET 2018).",
     )
     parser.add_argument("--version", action="version", version=twolink_mj.__version__)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for mod in _commands(command):
+    for cmd in COMMANDS:
+        if cmd.name != command:
+            sub.add_parser(cmd.name, help=cmd.help)
+            continue
+        mod = importlib.import_module(f"twolink_mj.cli.{cmd.module}")
         p = sub.add_parser(
             mod.COMMAND,
             help=mod.HELP,
@@ -60,12 +51,22 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    assert parser._subparsers is not None
+    choices = parser._subparsers._group_actions[0].choices
+    assert isinstance(choices, dict)
+    return choices[command]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``twolink``; returns the exit code (0 ok, 2 bad input, 3 diverged, 130 interrupted)."""
     os.environ.setdefault("RERUN_ANALYTICS", "0")
     words = list(sys.argv[1:] if argv is None else argv)
     command = next((w for w in words if not w.startswith("-")), None)
     parser = build_parser(command)
+    if find(command) is not None:
+        assert command is not None
+        words = attach_negative_values(_subparser(parser, command), words)
     args = parser.parse_args(words)
     try:
         args = _with_files(parser, args, words)

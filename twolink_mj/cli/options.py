@@ -197,7 +197,7 @@ def add_plant(parser: argparse.ArgumentParser) -> None:
 def add_maneuver(parser: argparse.ArgumentParser) -> None:
     """--q0, --qdot0, --qd, --duration."""
     g = parser.add_argument_group(
-        "maneuver (pairs are comma-separated; write --q0=-1,1 if it starts with -)"
+        "maneuver (pairs are comma-separated: --q0 -1,1 or --q0=-1,1)"
     )
     g.add_argument(
         "--q0",

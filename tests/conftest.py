@@ -1,8 +1,18 @@
-"""Shared fixtures: the paper's arm as MuJoCo loads it, and its nominal parameters."""
+"""Shared fixtures: the paper's arm as MuJoCo loads it, its nominal parameters, and
+``require_system``, which skips a test that needs a missing system package (naming the Debian
+packages) or, with ``TWOLINK_REQUIRE_SYSTEM=1`` (set by ``.ci/run``), fails it."""
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import glob
 import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -27,3 +37,95 @@ def params(model: mujoco.MjModel) -> ArmParams:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20181001)
+
+
+@dataclass(frozen=True)
+class SystemNeed:
+    """What a group of tests needs from the system, and the Debian packages that provide it."""
+
+    what: str
+    packages: tuple[str, ...]
+    probe: Callable[[], str | None]  # None when present, else what is missing
+
+
+@functools.cache
+def _probe_egl() -> str | None:
+    # A fresh process: MuJoCo reads MUJOCO_GL once, at import, and this one may have chosen.
+    code = "import mujoco; c = mujoco.GLContext(8, 8); c.make_current(); c.free()"
+    env = dict(os.environ, MUJOCO_GL="egl", PYOPENGL_PLATFORM="egl")
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+        )
+    except subprocess.TimeoutExpired:
+        return "an EGL context took over 120 s"
+    if proc.returncode == 0:
+        return None
+    lines = proc.stderr.strip().splitlines()
+    return f"no EGL context ({lines[-1] if lines else f'exit {proc.returncode}'})"
+
+
+@functools.cache
+def _probe_vulkan() -> str | None:
+    for lib in ("libvulkan.so.1", "libudev.so.1"):
+        try:
+            ctypes.CDLL(lib)
+        except OSError:
+            return f"{lib} is not installed"
+    icds = [
+        p
+        for d in ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d")
+        for p in glob.glob(f"{d}/lvp_icd*.json")
+    ]
+    return None if icds else "no lavapipe Vulkan driver (lvp_icd*.json)"
+
+
+def _probe_xvfb() -> str | None:
+    return None if shutil.which("Xvfb") else "Xvfb is not on PATH"
+
+
+SYSTEM_NEEDS: dict[str, SystemNeed] = {
+    "egl": SystemNeed(
+        "headless OpenGL rendering (MUJOCO_GL=egl)",
+        ("libegl1", "libegl-mesa0", "libgl1", "libgles2", "libgl1-mesa-dri"),
+        _probe_egl,
+    ),
+    "vulkan": SystemNeed(
+        "the rerun viewer's headless screenshots (Vulkan)",
+        ("libvulkan1", "mesa-vulkan-drivers", "libudev1"),
+        _probe_vulkan,
+    ),
+    "xvfb": SystemNeed(
+        "a virtual X display for MuJoCo's interactive viewer",
+        ("xvfb", "libgl1", "libgl1-mesa-dri"),
+        _probe_xvfb,
+    ),
+}
+REQUIRE_SYSTEM = "TWOLINK_REQUIRE_SYSTEM"
+
+
+class RequireSystem:
+    """``require_system("egl")``: skip (or, under ``TWOLINK_REQUIRE_SYSTEM=1``, fail) unless
+    the system has it. ``needs`` is the table, a fixture attribute so that tests can edit it."""
+
+    def __init__(self, needs: dict[str, SystemNeed]) -> None:
+        self.needs = needs
+
+    def __call__(self, *names: str) -> None:
+        for name in names:
+            need = self.needs[name]
+            missing = need.probe()
+            if missing is None:
+                continue
+            message = (
+                f"needs {need.what}: {missing}; install the Debian packages "
+                f"`apt-get install {' '.join(need.packages)}` (as .ci/run does)"
+            )
+            if os.environ.get(REQUIRE_SYSTEM, "") not in ("", "0"):
+                pytest.fail(f"{message} [{REQUIRE_SYSTEM} is set: a skip is a failure]")
+            pytest.skip(message)
+
+
+@pytest.fixture(scope="session")
+def require_system() -> RequireSystem:
+    return RequireSystem(SYSTEM_NEEDS)

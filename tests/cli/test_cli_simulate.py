@@ -167,7 +167,8 @@ def test_module_entry_point_and_help(tmp_path):
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
-def test_video_is_listed_in_the_manifest(tmp_path):
+def test_video_is_listed_in_the_manifest(tmp_path, require_system):
+    require_system("egl")
     out = tmp_path / "run"
     assert main(["simulate", "--out", str(out), "--duration", "0.5", "--video"]) == 0
     manifest = json.loads((out / "manifest.json").read_text())

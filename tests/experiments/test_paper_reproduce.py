@@ -27,7 +27,8 @@ FILES = [
 
 
 @pytest.fixture(scope="module")
-def out(tmp_path_factory):
+def out(tmp_path_factory, require_system):
+    require_system("egl")  # for --video
     folder = tmp_path_factory.mktemp("paper")
     # A tiny video keeps the rendering cheap; the video module's own tests cover its content.
     argv = [

@@ -141,6 +141,11 @@ def material_rgba(model: mujoco.MjModel, geom: str) -> np.ndarray:
     return model.mat_rgba[model.geom_matid[g]]
 
 
+@pytest.fixture(autouse=True)
+def _needs_vulkan(require_system) -> None:
+    require_system("vulkan")
+
+
 @pytest.fixture(scope="module")
 def paper_run():
     return execute(RunConfig())

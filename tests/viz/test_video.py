@@ -25,8 +25,9 @@ from twolink_mj.viz.video import VideoOptions, encode, iter_frames, load_run, tr
 
 
 @pytest.fixture(scope="module")
-def default_run(tmp_path_factory) -> Path:
+def default_run(tmp_path_factory, require_system) -> Path:
     """The paper's default run, rendered by ``twolink simulate --video`` as a user would."""
+    require_system("egl")
     out = tmp_path_factory.mktemp("video") / "run"
     assert main(["simulate", "--out", str(out), "--video"]) == 0
     return out

@@ -14,11 +14,11 @@ from twolink_mj.control.mpc_qp import ConstrainedMPC
 from twolink_mj.control.reference import QuinticReference, SineReference, StepReference, start_state
 from twolink_mj.control.tracking import (
     PreviewMPC,
-    TrackingNMPC,
     ct_pd_tracking,
     lq_tracking,
     one_step_tracking,
 )
+from twolink_mj.control.tracking_nmpc import TrackingNMPC
 from twolink_mj.experiments.compare.registry import DEFAULT_MPC
 from twolink_mj.plant import dynamics
 from twolink_mj.plant.mjcf import load_model

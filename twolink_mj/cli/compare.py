@@ -12,7 +12,7 @@ from twolink_mj.cli.config_file import add_config_arguments, load_toml
 from twolink_mj.cli.options import add_metrics, add_plant, number
 from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
-from twolink_mj.experiments.compare.maneuvers import MANEUVERS, maneuvers_from
+from twolink_mj.experiments.compare.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
 from twolink_mj.experiments.compare.plots import write_figures
 from twolink_mj.experiments.compare.recording import write_compare_recording
 from twolink_mj.experiments.compare.registry import (
@@ -91,6 +91,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="comma-separated, from "
         + "; ".join(f"{m.name}: {m.description}" for m in MANEUVERS.values())
+        + "; tracking tasks (each controller's tracking version; the offset-free ones skip "
+        "them): "
+        + "; ".join(f"{m.name}: {m.description}" for m in TRACKING_TASKS.values())
         + " [default: all; --quick: paper]",
     )
     parser.add_argument(
@@ -200,7 +203,7 @@ def _progress(k: int, total: int, run: CompareRun) -> None:
 def run(args: argparse.Namespace) -> int:
     """Validate everything, run the comparison, write the outputs."""
     settings = settings_from_args(args)
-    catalog = dict(MANEUVERS)
+    catalog = {**MANEUVERS, **TRACKING_TASKS}
     if args.config is not None:
         tables = load_toml(args.config).get("maneuvers", {})
         catalog.update(maneuvers_from(tables, source=f"config file {str(args.config)!r}"))

@@ -15,8 +15,8 @@ its set-point version does:
 * :class:`PreviewMPC`: the N-step MPC of :mod:`twolink_mj.control.mpc_qp` with the reference
   previewed over its horizon: the cost is on θ_k - θd(t + kδ) and θ̇_k - θ̇d(t + kδ), the move
   weight on v_k - θ̈d(t + kδ), the torque box its QP constraints.
-* :class:`TrackingNMPC`: the nonlinear MPC with θd, θ̇d at every shooting node in its cost
-  and the torque weighted about the reference's inverse dynamics τd = M θ̈d + C + G.
+* :class:`~twolink_mj.control.tracking_nmpc.TrackingNMPC` (its own module, since CasADi is
+  a heavy import): the nonlinear MPC with the reference in its cost.
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from __future__ import annotations
 import time
 from typing import Any
 
-import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
@@ -33,10 +32,8 @@ from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.design import JointDesign
 from twolink_mj.control.mpc_problem import MPCSpec, prediction_matrices
 from twolink_mj.control.mpc_qp import ConstrainedMPC, ConstraintModel
-from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC, rk4_map
 from twolink_mj.control.reference import Reference
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.dynamics import inverse_dynamics
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.validate import finite, positive
@@ -45,7 +42,8 @@ Array = NDArray[np.float64]
 Gains = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 
-def _check_reference(reference: Any) -> Reference:
+def check_reference(reference: Any) -> Reference:
+    """``reference`` if it is a :class:`Reference`; ConfigError otherwise."""
     if not isinstance(reference, Reference):
         raise ConfigError(
             f"reference = {reference!r} must be a Reference (twolink_mj.control.reference)"
@@ -53,7 +51,8 @@ def _check_reference(reference: Any) -> Reference:
     return reference
 
 
-def _start(reference: Reference) -> tuple[float, float]:
+def reference_start(reference: Reference) -> tuple[float, float]:
+    """θd(0) [rad], the target a controller starts from."""
     q1, q2, *_ = reference.at(0.0)
     return q1, q2
 
@@ -83,8 +82,8 @@ class TrackingLaw(BoxedController):
     ) -> None:
         if len(gains) != 2 or any(len(g) != 3 for g in gains):
             raise ConfigError(f"gains must be ((k1, k2, k3), (k1, k2, k3)); got {gains!r}")
-        self.reference = _check_reference(reference)
-        super().__init__(params, _start(self.reference), tau_max)
+        self.reference = check_reference(reference)
+        super().__init__(params, reference_start(self.reference), tau_max)
         self.gains = tuple(
             (positive(f"k1[{i}]", g[0]), positive(f"k2[{i}]", g[1]), finite(f"k3[{i}]", g[2]))
             for i, g in enumerate(gains)
@@ -190,11 +189,11 @@ class PreviewMPC(ConstrainedMPC):
         eps: float = 1e-7,
         max_iter: int = 4000,
     ) -> None:
-        self.reference = _check_reference(reference)
+        self.reference = check_reference(reference)
         super().__init__(
             params,
             spec,
-            _start(self.reference),
+            reference_start(self.reference),
             tau_max=tau_max,
             constraints=constraints,
             eps=eps,
@@ -264,65 +263,3 @@ class PreviewMPC(ConstrainedMPC):
         return self.finish(
             start, terms, tau1, tau2, v1, v2, status, fallback=fallback, iterations=iterations
         )
-
-
-class TrackingNMPC(NonlinearMPC):
-    """The nonlinear MPC with the reference in its cost, torque bounds as today.
-
-    Stage k = 1..N weighs ‖θ_k - θd(t + kδ)‖² and ‖θ̇_k - θ̇d(t + kδ)‖² (``q_e``, ``q_d``;
-    ``p_e``, ``p_d`` at N), interval k = 0..N-1 weighs ``r`` ‖τ_k - τd(t + kδ)‖² with
-    τd = M θ̈d + C + G of the reference on the nominal model (the torque that tracks it
-    exactly), which leaves no offset on the move as G(θd) leaves none at a set point.
-
-    Attributes:
-        reference: θd(t) and its derivatives.
-    """
-
-    def __init__(
-        self,
-        params: ArmParams,
-        reference: Reference,
-        *,
-        spec: NMPCSpec | None = None,
-        tau_max: float | tuple[float, float] | TorqueLimits | None = None,
-    ) -> None:
-        self.reference = _check_reference(reference)
-        super().__init__(params, _start(self.reference), spec=spec, tau_max=tau_max)
-
-    def _build(self) -> None:
-        s = self.spec
-        n = s.horizon
-        f = rk4_map(self.params, s.step, s.substeps)
-        xs = ca.SX.sym("X", 4, n + 1)
-        us = ca.SX.sym("U", 2, n)
-        # x0 (4), then per node k = 1..N θd, θ̇d (4), then per interval τd (2).
-        par = ca.SX.sym("p", 4 + 4 * n + 2 * n)
-        cost = ca.SX(0.0)
-        gaps = [xs[:, 0] - par[0:4]]
-        for k in range(n):
-            ref = par[4 + 4 * k : 8 + 4 * k]
-            tau_ref = par[4 + 4 * n + 2 * k : 6 + 4 * n + 2 * k]
-            gaps.append(xs[:, k + 1] - f(xs[:, k], us[:, k]))
-            cost += s.r * ca.sumsqr(us[:, k] - tau_ref)
-            e = xs[0:2, k + 1] - ref[0:2]
-            w = xs[2:4, k + 1] - ref[2:4]
-            if k + 1 < n:
-                cost += s.q_e * ca.sumsqr(e) + s.q_d * ca.sumsqr(w)
-            else:
-                cost += s.p_e * ca.sumsqr(e) + s.p_d * ca.sumsqr(w)
-        blocks = []
-        for k in range(n):
-            blocks += [xs[:, k], us[:, k]]
-        blocks.append(xs[:, n])
-        z = ca.vertcat(*blocks)
-        nlp: dict[str, Any] = {"x": z, "p": par, "f": cost, "g": ca.vertcat(*gaps)}
-        self._finish_build(nlp, int(z.shape[0]))
-        self._offsets = s.step * np.arange(n + 1)
-
-    def _parameters(self, t: float, x0: Array) -> Array:
-        """x0, θd and θ̇d at the nodes, τd over the intervals."""
-        r, rd, rdd = self.reference.sample(t + self._offsets)
-        tau_ref = inverse_dynamics(self.params, r[:-1], rd[:-1], rdd[:-1])
-        self.q_target = (float(r[0, 0]), float(r[0, 1]))
-        nodes = np.concatenate((r[1:], rd[1:]), axis=1).reshape(-1)
-        return np.concatenate((x0, nodes, tau_ref.reshape(-1)))

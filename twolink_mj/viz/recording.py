@@ -158,6 +158,11 @@ def plot_series(
         Series(f"{tag}tip x", tip[0], traj.tip[:, 0]),
         Series(f"{tag}tip y", tip[1], traj.tip[:, 1]),
     ]
+    if traj.tip_target is not None:
+        out["plots/tip"] += [
+            Series(f"{tag}tip x reference", target, traj.tip_target[:, 0]),
+            Series(f"{tag}tip y reference", target, traj.tip_target[:, 1]),
+        ]
     return out
 
 
@@ -217,6 +222,15 @@ def log_trajectory(
     log_body_motion(rec, scene, ghost, traj.t, traj.q_target)
     tip = np.column_stack([traj.tip[:, 0], np.zeros(traj.n), traj.tip[:, 1]])
     log_trail(rec, f"{world}/{TRAIL}", times, tip)
+    if traj.tip_target is not None:
+        # The reference's whole tip path, drawn once beside the trail the tip leaves.
+        ref = traj.tip_target[:: max(1, traj.n // REFERENCE_PATH_POINTS)]
+        strip = np.column_stack([ref[:, 0], np.zeros(len(ref)), ref[:, 1]]).astype(np.float32)
+        rec.log(
+            f"{world}/{REFERENCE_PATH}",
+            rr.LineStrips3D([strip], colors=[REFERENCE_PATH_COLOR], radii=[0.004]),
+            static=True,
+        )
 
 
 def markdown_table(title: str, values: Mapping[str, Any]) -> str:
@@ -322,6 +336,12 @@ class RunContent:
 def _stream() -> rr.RecordingStream:
     # A fresh id per stream: rerun's default id is shared by the whole process.
     return rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+
+
+REFERENCE_PATH = "reference_path"
+"""Entity of a tracking run's reference tip path under ``world/``."""
+REFERENCE_PATH_POINTS = 2000
+REFERENCE_PATH_COLOR = (40, 170, 90, 255)
 
 
 def _write(path: Path, blueprint: rrb.Blueprint, log: Callable[[rr.RecordingStream], None]) -> Path:

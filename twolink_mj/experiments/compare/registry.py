@@ -14,6 +14,11 @@ Controllers (``CONTROLLERS``):
 * ``one_step_of_ao``: the same, angles only: θ and θ̇ from the observer;
 * ``mpc_of``: the N-step MPC on θ̈ = v + d̂, its target shifted to v = -d̂ (offset-free);
 * ``lqi``: LQ with integral action, conditional integration.
+
+On a tracking task (a maneuver with a reference) each of the first eight runs its tracking
+version (:mod:`twolink_mj.control.tracking`): the one-step law and the clipped baselines
+with the feed-forward θ̈d, the MPCs with the reference previewed over the horizon, the NMPC
+with the reference in its cost. The offset-free controllers have none and skip such tasks.
 """
 
 from __future__ import annotations
@@ -28,6 +33,14 @@ from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.control.mpc_qp import ConstrainedMPC
 from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC
 from twolink_mj.control.offset_free import LQIController, OffsetFreeMPC, one_step_offset_free
+from twolink_mj.control.reference import Reference
+from twolink_mj.control.tracking import (
+    PreviewMPC,
+    ct_pd_tracking,
+    lq_tracking,
+    one_step_tracking,
+)
+from twolink_mj.control.tracking_nmpc import TrackingNMPC
 from twolink_mj.errors import ConfigError
 from twolink_mj.experiments.compare.maneuvers import Maneuver
 from twolink_mj.plant.params import ArmParams
@@ -86,6 +99,8 @@ class CompareSettings:
 
 # A factory returns a controller of the simulation's protocol that also keeps a ``log``.
 ControllerFactory = Callable[[ArmParams, Maneuver, "TorqueLimits | None", CompareSettings], Any]
+# A tracking factory gets the task's reference instead of the maneuver.
+TrackingFactory = Callable[[ArmParams, Reference, "TorqueLimits | None", CompareSettings], Any]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,12 +112,15 @@ class ControllerEntry:
         description: one line.
         build: makes the controller for (params, maneuver, limits, settings).
         period: its control period [s] given (settings, timestep); None means every step.
+        track: makes its tracking version for (params, reference, limits, settings); None if
+            it has none.
     """
 
     name: str
     description: str
     build: ControllerFactory
     period: Callable[[CompareSettings], float] | None = None
+    track: TrackingFactory | None = None
 
 
 def _nmpc_period(settings: CompareSettings) -> float:
@@ -116,6 +134,7 @@ CONTROLLERS: dict[str, ControllerEntry] = {
             "one_step",
             "paper's one-step MPC, torque clipped",
             lambda p, m, lim, s: one_step_clipped(p, s.joints, m.q_target, tau_max=lim),
+            track=lambda p, r, lim, s: one_step_tracking(p, s.joints, r, tau_max=lim),
         ),
         ControllerEntry(
             "mpc_n1",
@@ -123,11 +142,13 @@ CONTROLLERS: dict[str, ControllerEntry] = {
             lambda p, m, lim, s: ConstrainedMPC(
                 p, MPCSpec.paper(s.joints[0]), m.q_target, tau_max=lim
             ),
+            track=lambda p, r, lim, s: PreviewMPC(p, MPCSpec.paper(s.joints[0]), r, tau_max=lim),
         ),
         ControllerEntry(
             "mpc",
             "N-step MPC, box frozen at the current state",
             lambda p, m, lim, s: ConstrainedMPC(p, s.mpc, m.q_target, tau_max=lim),
+            track=lambda p, r, lim, s: PreviewMPC(p, s.mpc, r, tau_max=lim),
         ),
         ControllerEntry(
             "mpc_pred",
@@ -135,22 +156,28 @@ CONTROLLERS: dict[str, ControllerEntry] = {
             lambda p, m, lim, s: ConstrainedMPC(
                 p, s.mpc, m.q_target, tau_max=lim, constraints="predicted"
             ),
+            track=lambda p, r, lim, s: PreviewMPC(
+                p, s.mpc, r, tau_max=lim, constraints="predicted"
+            ),
         ),
         ControllerEntry(
             "lq",
             "LQ on the linearized arm, clipped",
             lambda p, m, lim, s: lq_controller(p, m.q_target, tau_max=lim),
+            track=lambda p, r, lim, s: lq_tracking(p, r, tau_max=lim),
         ),
         ControllerEntry(
             "ct_pd",
             "computed-torque PD (critically damped), clipped",
             lambda p, m, lim, s: computed_torque_pd(p, m.q_target, tau_max=lim),
+            track=lambda p, r, lim, s: ct_pd_tracking(p, r, tau_max=lim),
         ),
         ControllerEntry(
             "nmpc",
             "nonlinear MPC, CasADi + IPOPT multiple shooting",
             lambda p, m, lim, s: NonlinearMPC(p, m.q_target, spec=s.nmpc, tau_max=lim),
             period=_nmpc_period,
+            track=lambda p, r, lim, s: TrackingNMPC(p, r, spec=s.nmpc, tau_max=lim),
         ),
         ControllerEntry(
             "nmpc_sqp",
@@ -159,6 +186,9 @@ CONTROLLERS: dict[str, ControllerEntry] = {
                 p, m.q_target, spec=dataclasses.replace(s.nmpc, solver="sqp"), tau_max=lim
             ),
             period=_nmpc_period,
+            track=lambda p, r, lim, s: TrackingNMPC(
+                p, r, spec=dataclasses.replace(s.nmpc, solver="sqp"), tau_max=lim
+            ),
         ),
         ControllerEntry(
             "one_step_of",

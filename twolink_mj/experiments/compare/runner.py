@@ -13,12 +13,14 @@ import dataclasses
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from twolink_mj.control.log import ControlRecord
 from twolink_mj.control.nmpc import NMPCSpec
+from twolink_mj.control.reference import start_state
 from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS, Maneuver
 from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
@@ -85,6 +87,9 @@ class RunSummary:
         compute_p99_us: 99th percentile of it [µs].
         period_ms: control period [ms].
         final_error: largest |θd - θ| at the end [rad].
+        track_rms: a tracking task's RMS error θd - θ per joint [rad] (NaN for a set point).
+        track_max: its largest |θd - θ| per joint [rad].
+        tip_rms: its tip's RMS distance from the reference tip [m].
     """
 
     maneuver: str
@@ -103,6 +108,9 @@ class RunSummary:
     compute_p99_us: float
     period_ms: float
     final_error: float
+    track_rms: tuple[float, float] = (float("nan"), float("nan"))
+    track_max: tuple[float, float] = (float("nan"), float("nan"))
+    tip_rms: float = float("nan")
 
     @property
     def settle(self) -> float:
@@ -123,6 +131,8 @@ def summarize(run: CompareRun) -> RunSummary:
     at_limit = float(100.0 * np.mean(np.any(rec.at_limit, axis=1))) if rec.n else float("nan")
     us = rec.compute_s * 1e6
     final = np.abs(traj.q_target[-1] - traj.q[-1])
+    tr = run.metrics.tracking
+    nan2 = (float("nan"), float("nan"))
     return RunSummary(
         maneuver=run.maneuver.name,
         limit=limit_label(run.limits),
@@ -140,6 +150,9 @@ def summarize(run: CompareRun) -> RunSummary:
         compute_p99_us=float(np.percentile(us, 99)) if rec.n else float("nan"),
         period_ms=1e3 * traj.timestep * traj.control_every,
         final_error=float(np.max(final)),
+        track_rms=nan2 if tr is None else tr.rms,
+        track_max=nan2 if tr is None else tr.max,
+        tip_rms=float("nan") if tr is None else tr.tip_rms,
     )
 
 
@@ -153,7 +166,7 @@ def run_one(
     model_path: str | Path | None = None,
     plant: mujoco.MjModel | None = None,
 ) -> CompareRun:
-    """Run one controller on one maneuver under one limit.
+    """Run one controller on one maneuver under one limit (its tracking version on a task).
 
     Args:
         base: the unlimited plant (options such as gravity already applied).
@@ -169,7 +182,16 @@ def run_one(
     entry = CONTROLLERS[controller]
     model = plant if plant is not None else limited_model(limits, base=base, path=model_path)
     params = ArmParams.from_model(model)
-    ctrl = entry.build(params, maneuver, limits, settings)
+    target: Any = maneuver.q_target
+    initial = InitialState(maneuver.q0)
+    if maneuver.tracking:
+        if entry.track is None:
+            raise ConfigError(f"controller {controller!r} has no tracking version")
+        target = maneuver.reference_for(params)
+        initial = InitialState(*start_state(target))
+        ctrl = entry.track(params, target, limits, settings)
+    else:
+        ctrl = entry.build(params, maneuver, limits, settings)
     every = 1
     if entry.period is not None:
         every = NMPCSpec(period=entry.period(settings)).control_every(model.opt.timestep)
@@ -179,9 +201,9 @@ def run_one(
         traj = simulate(
             model,
             ctrl,
-            InitialState(maneuver.q0),
+            initial,
             duration=settings.duration,
-            target=maneuver.q_target,
+            target=target,
             control_every=every,
         )
     except SimulationDiverged as exc:
@@ -253,13 +275,20 @@ def run_comparison(
     """
     chosen_m = select(maneuvers, catalog, "maneuver")
     chosen_c = select(controllers, CONTROLLERS, "controller")
-    total = len(chosen_m) * len(limits) * len(chosen_c)
+    total = len(limits) * sum(
+        1
+        for m in chosen_m
+        for c in chosen_c
+        if not (catalog[m].tracking and CONTROLLERS[c].track is None)
+    )
     runs: list[CompareRun] = []
     try:
         for m_name in chosen_m:
             for lim in limits:
                 plant = limited_model(lim, base=base, path=model_path)
                 for c_name in chosen_c:
+                    if catalog[m_name].tracking and CONTROLLERS[c_name].track is None:
+                        continue  # no tracking version (the offset-free controllers)
                     run = run_one(
                         base,
                         catalog[m_name],

@@ -30,6 +30,11 @@ COLUMNS = (
     ("compute_p99_us", "compute p99 [µs]", ".1f"),
     ("period_ms", "period [ms]", "g"),
     ("final_error", "final error (abs) [rad]", ".1e"),
+    ("track_rms1", "track RMS 1 [rad]", ".2e"),
+    ("track_rms2", "track RMS 2 [rad]", ".2e"),
+    ("track_max1", "track max 1 [rad]", ".2e"),
+    ("track_max2", "track max 2 [rad]", ".2e"),
+    ("tip_rms", "tip RMS [m]", ".2e"),
 )
 
 
@@ -56,6 +61,11 @@ def row_values(s: RunSummary) -> dict[str, object]:
         "compute_p99_us": s.compute_p99_us,
         "period_ms": s.period_ms,
         "final_error": s.final_error,
+        "track_rms1": s.track_rms[0],
+        "track_rms2": s.track_rms[1],
+        "track_max1": s.track_max[0],
+        "track_max2": s.track_max[1],
+        "tip_rms": s.tip_rms,
     }
 
 

@@ -177,14 +177,17 @@ def _lqi_pd():
     return (k1, k2, k1)
 
 
-@pytest.mark.parametrize("name", ["one_step_of", "lqi"])
-def test_coulomb_friction_hunting_is_detected_not_called_settled(name):
+@pytest.mark.parametrize(("name", "duration"), [("one_step_of", 60.0), ("lqi", 100.0)])
+def test_coulomb_friction_hunting_is_detected_not_called_settled(name, duration):
     # Integral action against Coulomb friction (MuJoCo's frictionloss, 2 N m a joint) on a
     # mis-modelled arm: the estimate charges until the joint breaks away, overshoots and sticks
     # again, a slow stick-slip cycle about θd. The ±5 % band calls it settled; hunting() does not.
     model = build_plant(perturbation=PlantPerturbation.parse("friction1=2,friction2=2,mass2=1.5"))
-    # The cycle is slow (about 20 s), so the run is long enough for its last half to hold one.
-    traj = simulate(model, _build(name), InitialState(PAPER_Q0), duration=60.0, target=PAPER_QD)
+    # The cycle is slow (20-40 s a swing pair), so each run is long enough for its last half
+    # to hold two swings, which is what the metric needs to call it sustained.
+    traj = simulate(
+        model, _build(name), InitialState(PAPER_Q0), duration=duration, target=PAPER_QD
+    )
     joints = run_metrics(traj).joints
     # Inside the ±5 % band at the end, but the metrics see the cycle and do not call it settled.
     assert all(np.isfinite(j.settling_time) for j in joints)

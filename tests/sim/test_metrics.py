@@ -245,6 +245,11 @@ def test_hunting_is_a_sustained_cycle_not_a_decaying_transient_or_jitter():
     assert _hunting_of(jitter, dt) == [False, False]
     creep = target + 0.1 * np.exp(-t)[:, None] * np.ones((1, 2))
     assert _hunting_of(creep, dt) == [False, False]
+    # A slow arrival: a small wobble, then the big swing into the target within the last half.
+    arrival = np.tile(target, (t.size, 1))
+    arrival[: t.size // 2 + 2000] += 0.6
+    arrival[t.size // 2 + 1000 : t.size // 2 + 1500] += 8e-3
+    assert _hunting_of(arrival, dt) == [False, False]
 
 
 def test_a_hunting_joint_in_the_band_is_not_settled():

@@ -34,7 +34,8 @@ Array = NDArray[np.float64]
 # The steady-state offset is the mean error over this last fraction of the rows.
 OFFSET_FRACTION = 0.1
 # Hunting: over the last half of the run, at least HUNTING_SWINGS swings of θ, each found with
-# a hysteresis of HUNTING_AMPLITUDE [rad], the last at least HUNTING_DECAY of the first.
+# a hysteresis of HUNTING_AMPLITUDE [rad], the last within a factor 1/HUNTING_DECAY of the
+# first either way (a sustained cycle: neither decaying nor the growing swing of an arrival).
 HUNTING_AMPLITUDE = 1e-3
 HUNTING_SWINGS = 2
 HUNTING_DECAY = 0.5
@@ -331,10 +332,10 @@ def hunting(y: Array, w: Array) -> bool:
     Over the last half of the rows, the swings of θ are found with a hysteresis of
     ``HUNTING_AMPLITUDE``: an extreme counts once θ has come back from it by that much, so
     jitter smaller than that makes no swing. The joint hunts when there are at least
-    ``HUNTING_SWINGS`` swings and the last is at least ``HUNTING_DECAY`` of the first. A
-    transient still ringing at the end decays faster than that (the paper's loop, ζ w0 =
-    2.8 1/s, by 10x in 0.8 s) or swings fewer times, and sensor-noise jitter is far below the
-    amplitude. The last half must hold more than a cycle, so a slow cycle needs a long run.
+    ``HUNTING_SWINGS`` swings and the last is within a factor 1 / ``HUNTING_DECAY`` of the
+    first, either way: the cycle is sustained. A transient still ringing at the end decays
+    faster than that (the paper's loop, ζ w0 = 2.8 1/s, by 10x in 0.8 s), a slow arrival's
+    last swing is far larger than the first, and sensor-noise jitter is below the amplitude. The last half must hold more than a cycle, so a slow cycle needs a long run.
 
     Args:
         y: angle of one joint [rad], (n,).
@@ -346,20 +347,28 @@ def hunting(y: Array, w: Array) -> bool:
         return False
     extremes = _zigzag(tail, HUNTING_AMPLITUDE)
     swings = np.abs(np.diff(extremes))
-    return bool(swings.size >= HUNTING_SWINGS and swings[-1] >= HUNTING_DECAY * swings[0])
+    if swings.size < HUNTING_SWINGS:
+        return False
+    ratio = swings[-1] / swings[0]
+    return bool(HUNTING_DECAY <= ratio <= 1.0 / HUNTING_DECAY)
 
 
 def _zigzag(y: Array, threshold: float) -> Array:
-    """The alternating extremes of ``y`` that it leaves by at least ``threshold``."""
+    """The turning points of ``y`` that it leaves by at least ``threshold`` (not its start)."""
     extremes: list[float] = []
     hi = lo = float(y[0])
     direction = 0  # +1 rising from the last minimum, -1 falling from the last maximum
     for x in y.tolist():
         hi, lo = max(hi, x), min(lo, x)
-        if direction >= 0 and hi - x >= threshold:
+        if direction == 0:  # the start is no turning point: only find the first direction
+            if x - lo >= threshold:
+                direction, hi = 1, x
+            elif hi - x >= threshold:
+                direction, lo = -1, x
+        elif direction > 0 and hi - x >= threshold:
             extremes.append(hi)
             direction, lo = -1, x
-        elif direction <= 0 and x - lo >= threshold:
+        elif direction < 0 and x - lo >= threshold:
             extremes.append(lo)
             direction, hi = 1, x
     return np.array(extremes)

@@ -34,7 +34,7 @@ from twolink_mj.plant.mjcf import READOUT_SIZE
 from twolink_mj.sim.arm_bank import ArmBank, bank_of, group_plants
 from twolink_mj.sim.disturbance import DIVERGENCE_RATE, Disturbances
 from twolink_mj.sim.mujoco_warnings import captured_warnings
-from twolink_mj.sim.trajectory import InitialState, Trajectory, check_rows
+from twolink_mj.sim.trajectory import BATCH_ROW_BYTES, InitialState, Trajectory, check_rows
 
 Array = NDArray[np.float64]
 
@@ -129,7 +129,7 @@ def simulate_batch(
         idx = np.array(group, dtype=np.intp)
         bank = bank_of([plants[i] for i in group], spec=spec)
         dt = float(bank.model.opt.timestep)
-        check_rows(duration / dt + 1, runs=len(group), what="the batch")
+        check_rows(duration / dt + 1, runs=len(group), what="the batch", row_bytes=BATCH_ROW_BYTES)
         n_steps = max(1, round(duration / dt))
         inputs = _Inputs.of([dists[i] for i in group], [seed_list[i] for i in group], n_steps)
         run = _run(bank, law.take(idx), q0[idx], w0[idx], inputs, n_steps, int(control_every))
@@ -216,15 +216,19 @@ class _RecordPool:
     KEEP_BYTES = 2 << 30  # larger records are not kept [bytes]
 
     def __init__(self) -> None:
-        self._buffer: Array | None = None
         self._lock = threading.Lock()
+        # The count of a buffer nothing else references, as take() sees it (the pool's
+        # reference, its local's and getrefcount's own; measured, not assumed).
+        self._buffer: Array | None = np.empty(0)
+        buf = self._buffer
+        self._free_refs = sys.getrefcount(buf)
+        self._buffer = None
 
     def take(self, size: int) -> Array:
         """A float64 buffer of ``size`` values that nothing else uses (uninitialized)."""
         with self._lock:
             buf = self._buffer
-            # references to buf: the pool's, this local's and getrefcount's argument
-            if buf is not None and buf.size >= size and sys.getrefcount(buf) <= 3:
+            if buf is not None and buf.size >= size and sys.getrefcount(buf) <= self._free_refs:
                 return buf[:size]
             del buf
             fresh = np.empty(size)

@@ -42,12 +42,14 @@ ORDER = 40
 HELP = (
     "compare MPC, LQ, computed-torque PD and nonlinear MPC under torque limits (table, plots, .rrd)"
 )
+_N_TRACKING = sum(1 for e in CONTROLLERS.values() if e.track is not None)
 DESCRIPTION = (
     "Run every controller on each maneuver under each torque limit (plant limits through the "
     "MJCF actuators), then write table.md, table.csv, four PNG figures and compare.rrd. "
     f"Defaults: all {len(CONTROLLERS)} controllers x 4 maneuvers x limits 50,100,200,none N m, "
-    f"4 s each ({len(CONTROLLERS) * 16} runs, about a minute on 2 cores). --quick: the "
-    "paper's maneuver, limits 50 and none, 2 s (a few seconds)."
+    f"4 s each ({len(CONTROLLERS) * 16} runs), and the {_N_TRACKING} controllers with a tracking "
+    f"version x 3 tracking tasks x the same limits ({_N_TRACKING * 12} runs); a few minutes on "
+    "2 cores. --quick: the paper's maneuver, limits 50 and none, 2 s (a few seconds)."
 )
 TABLE_MD = "table.md"
 TABLE_CSV = "table.csv"

@@ -13,6 +13,7 @@ from twolink_mj.cli.options import add_metrics, add_plant, number
 from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
+from twolink_mj.experiments.compare.overlays import write_overlays
 from twolink_mj.experiments.compare.plots import write_figures
 from twolink_mj.experiments.compare.recording import write_compare_recording
 from twolink_mj.experiments.compare.registry import (
@@ -258,6 +259,7 @@ def run(args: argparse.Namespace) -> int:
             write_text(out / TABLE_MD, md),
             write_text(out / TABLE_CSV, table_csv(summaries)),
             *write_figures(out, summaries),
+            *write_overlays(out, runs),
         ]
         if not args.no_recording:
             files.append(write_compare_recording(out / RECORDING, runs))

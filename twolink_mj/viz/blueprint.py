@@ -32,7 +32,8 @@ def entity(prefix: str, path: str) -> str:
     return f"/{prefix}/{path}" if prefix else f"/{path}"
 
 
-def _eye(scene: ArmScene | None) -> rrb.EyeControls3D | None:
+def eye_controls(scene: ArmScene | None) -> rrb.EyeControls3D | None:
+    """The 3D view's initial eye: the model's first camera, or None (rerun's default)."""
     if scene is None or scene.eye is None:
         return None
     position, target, up = (np.asarray(v, dtype=np.float32) for v in scene.eye)
@@ -41,7 +42,7 @@ def _eye(scene: ArmScene | None) -> rrb.EyeControls3D | None:
     )
 
 
-def _trail_ranges(prefixes: Sequence[str]) -> Mapping[Any, Any]:
+def trail_ranges(prefixes: Sequence[str]) -> Mapping[Any, Any]:
     """Show each trail from the start up to the cursor, so it grows as the run plays."""
     since_start = rrb.VisibleTimeRanges(
         timeline=TIMELINE,
@@ -70,7 +71,7 @@ def recording_blueprint(
     prefixes = list(prefixes)
     labels = list(labels) if labels is not None else [p.strip("/") or "run" for p in prefixes]
     spatial = rrb.Spatial3DView(
-        origin="/", name="arm", eye_controls=_eye(scene), overrides=_trail_ranges(prefixes)
+        origin="/", name="arm", eye_controls=eye_controls(scene), overrides=trail_ranges(prefixes)
     )
     plots = [
         rrb.TimeSeriesView(

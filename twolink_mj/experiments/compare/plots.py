@@ -5,7 +5,8 @@ group per controller, one bar per torque limit.
 
 * ``settling_overshoot.png``: settling time of the slower joint and the larger overshoot;
 * ``torque.png``: peak applied |τ| and the share of control calls at the limit;
-* ``violation.png``: the largest commanded and applied |τ| past the limit;
+* ``violation.png``: the largest commanded and applied |τ| past the limit, or the words "no
+  violation in any run" when no run went past its limit;
 * ``compute.png``: compute time per control call, median and 99th percentile, with each
   controller's control period.
 """
@@ -20,6 +21,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from twolink_mj.experiments.compare.runner import RunSummary  # noqa: E402
 from twolink_mj.runs.folder import atomic_write  # noqa: E402
@@ -47,12 +49,17 @@ def _bars(
     width = 0.8 / max(len(limits), 1)
     x = np.arange(len(controllers))
     by_key = {(s.limit, s.controller): s for s in summaries if s.maneuver == maneuver}
+    drawn: list[float] = []
     for i, lim in enumerate(limits):
         vals = [metric(by_key[(lim, c)]) if (lim, c) in by_key else np.nan for c in controllers]
+        drawn += vals
         ax.bar(x + (i - (len(limits) - 1) / 2) * width, vals, width, label=f"τmax {lim}")
     ax.set_xticks(x, controllers, rotation=30, ha="right", fontsize=8)
-    if log:
+    # A log axis needs a positive bar (only "none" limits leave the violation panels empty).
+    if log and any(np.isfinite(v) and v > 0 for v in drawn):
         ax.set_yscale("log")
+    elif log:
+        ax.text(0.5, 0.5, "none", transform=ax.transAxes, ha="center", va="center", color="0.4")
     ax.grid(axis="y", alpha=0.3)
 
 
@@ -91,9 +98,47 @@ def _or(value: float, fill: float) -> float:
     return value if np.isfinite(value) else fill
 
 
-def _floored(value: float, floor: float) -> float:
-    """NaN stays NaN (no limit: no bar); 0 and tiny values sit at the log axis' floor."""
-    return value if not np.isfinite(value) else max(value, floor)
+def _past(value: float) -> float:
+    """A violation as a bar: NaN (no limit) and 0 (none) draw none; a log axis has no 0."""
+    return value if np.isfinite(value) and value > 0 else np.nan
+
+
+def violated(summaries: Sequence[RunSummary]) -> bool:
+    """True when some run commanded or applied a torque past its limit."""
+    return any(
+        np.isfinite(v) and v > 0 for s in summaries for v in (s.violation_cmd, s.violation_applied)
+    )
+
+
+def no_violation_figure(summaries: Sequence[RunSummary]) -> Figure:
+    """The violation figure when no run went past its limit: words instead of empty bars."""
+    limited = sum(1 for s in summaries if np.isfinite(s.violation_cmd))
+    fig = plt.figure(figsize=(7, 2.4))
+    fig.text(0.5, 0.62, "no violation in any run", ha="center", va="center", fontsize=20)
+    fig.text(
+        0.5,
+        0.3,
+        f"commanded and applied |τ| stayed within the limit in all {limited} runs with one "
+        f"({len(summaries) - limited} without a limit)",
+        ha="center",
+        va="center",
+        fontsize=9,
+        color="0.3",
+    )
+    fig.suptitle("Constraint violation")
+    return fig
+
+
+def _no_violation(path: Path, summaries: Sequence[RunSummary]) -> Path:
+    fig = no_violation_figure(summaries)
+
+    def write(tmp: Path) -> None:
+        fig.savefig(tmp, dpi=100, format="png")
+
+    try:
+        return atomic_write(path, write)
+    finally:
+        plt.close(fig)
 
 
 def write_figures(out: Path, summaries: Sequence[RunSummary]) -> list[Path]:
@@ -101,7 +146,6 @@ def write_figures(out: Path, summaries: Sequence[RunSummary]) -> list[Path]:
 
     A run that did not settle has no bar in the settling panel.
     """
-    floor = 1e-12  # violations are drawn on a log axis; 0 (no violation) sits at the floor
     by_period: dict[float, list[str]] = {}
     for c, p in dict((s.controller, s.period_ms) for s in summaries).items():
         by_period.setdefault(p, []).append(c)
@@ -138,19 +182,13 @@ def write_figures(out: Path, summaries: Sequence[RunSummary]) -> list[Path]:
             out / "violation.png",
             summaries,
             (
-                (
-                    f"commanded |τ| past limit [N·m] (floor {floor:g})",
-                    lambda s: _floored(s.violation_cmd, floor),
-                    True,
-                ),
-                (
-                    f"applied |τ| past limit [N·m] (floor {floor:g})",
-                    lambda s: _floored(s.violation_applied, floor),
-                    True,
-                ),
+                ("commanded |τ| past limit [N·m]", lambda s: _past(s.violation_cmd), True),
+                ("applied |τ| past limit [N·m]", lambda s: _past(s.violation_applied), True),
             ),
-            "Constraint violation (no bar: no limit)",
-        ),
+            "Constraint violation (no bar: none, or no limit)",
+        )
+        if violated(summaries)
+        else _no_violation(out / "violation.png", summaries),
         _figure(
             out / "compute.png",
             summaries,

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import time
 from pathlib import Path
 
 from twolink_mj.cli.config_file import add_config_arguments, load_toml
 from twolink_mj.cli.options import add_metrics, add_plant, number
+from twolink_mj.cli.progress import Progress
 from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
@@ -117,6 +117,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--quick", action="store_true", help="a small comparison for smoke tests (see above)"
     )
     parser.add_argument("--no-recording", action="store_true", help="skip compare.rrd")
+    parser.add_argument(
+        "--quiet", action="store_true", help="no progress on stderr (the table is still printed)"
+    )
     g = parser.add_argument_group("multi-step MPC (mpc, mpc_pred)")
     g.add_argument(
         "--mpc-horizon",
@@ -190,16 +193,15 @@ def settings_from_args(args: argparse.Namespace) -> CompareSettings:
     )
 
 
-def _progress(k: int, total: int, run: CompareRun) -> None:
+def _note(run: CompareRun) -> str:
+    """One finished run in a line: settling, offset, peak torque, compute time."""
     s = run.summary()
     settle = f"{s.settle:6.3f} s" if s.settle == s.settle else "  not settled"
     offset = max(abs(x) for x in s.offset)
-    print(
-        f"[{k:3d}/{total}] {run.name:<36} settle {settle}  offset {offset:8.2e} rad  "
+    return (
+        f"{run.name:<36} settle {settle}  offset {offset:8.2e} rad  "
         f"peak {max(s.peak_tau):7.1f} N·m  "
-        f"median {s.compute_median_us:8.1f} µs  ({run.wall_s:.2f} s)",
-        file=sys.stderr,
-        flush=True,
+        f"median {s.compute_median_us:8.1f} µs  ({run.wall_s:.2f} s)"
     )
 
 
@@ -237,6 +239,7 @@ def run(args: argparse.Namespace) -> int:
         start = time.perf_counter()
         status = "complete"
         failure: Exception | None = None
+        shown = Progress("compare", "runs", quiet=args.quiet)
         try:
             runs = run_comparison(
                 base,
@@ -245,11 +248,13 @@ def run(args: argparse.Namespace) -> int:
                 controllers=controllers,
                 settings=settings,
                 model_path=args.model,
-                progress=_progress,
+                progress=lambda k, total, run: shown(k, total, _note(run)),
                 catalog=catalog,
             )
         except Interrupted as exc:
             runs, failure, status = list(exc.trajectory), exc, "interrupted"
+        finally:
+            shown.close()
         elapsed = time.perf_counter() - start
         if not runs:
             raise ConfigError("no run finished; nothing written") if failure is None else failure

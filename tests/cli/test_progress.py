@@ -1,0 +1,67 @@
+"""Progress on stderr: a bar with count, rate and time left on a terminal, plain lines
+elsewhere, nothing with ``quiet``; and ``twolink compare`` using it."""
+
+from __future__ import annotations
+
+import io
+import re
+
+from twolink_mj.cli.main import main
+from twolink_mj.cli.progress import Progress
+
+
+class Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_terminal_gets_a_bar_with_count_rate_and_time_left():
+    out = Terminal()
+    progress = Progress("compare", "runs", stream=out)
+    for k in range(1, 5):
+        progress(k, 4, f"run {k} done")
+    text = out.getvalue()
+    assert "\r" in text  # a bar redrawn in place
+    assert re.search(r"compare: 100%\|.*\| 4/4 \[.*<00:00", text), text
+    assert "runs/s" in text
+    assert [ln for ln in text.splitlines() if ln.startswith("  run ")] == [
+        f"  run {k} done" for k in range(1, 5)
+    ]
+
+
+def test_elsewhere_plain_lines_with_count_rate_and_time_left():
+    out = io.StringIO()
+    progress = Progress("render", "frames", stream=out)
+    for k in range(1, 101):
+        progress(k, 100)
+    lines = out.getvalue().splitlines()
+    assert "\r" not in out.getvalue()
+    assert len(lines) == 11  # every 10 % and the first
+    assert all(
+        re.fullmatch(r"  render \[ *\d+/100\] \S+ frames/s, (\d+ s|…) left", ln) for ln in lines
+    )
+    assert lines[-1].startswith("  render [100/100]") and lines[-1].endswith(" 0 s left")
+
+
+def test_a_note_gets_its_line_and_quiet_prints_nothing():
+    out = io.StringIO()
+    progress = Progress("compare", stream=out)
+    progress(1, 3, "paper/tau_50/mpc settle 0.9 s")
+    assert re.fullmatch(
+        r"  compare \[1/3\] .* left  paper/tau_50/mpc settle 0.9 s\n", out.getvalue()
+    )
+    for stream in (io.StringIO(), Terminal()):
+        quiet = Progress("compare", quiet=True, stream=stream)
+        quiet(1, 3, "x")
+        quiet(3, 3, "y")
+        assert stream.getvalue() == ""
+
+
+def test_compare_prints_progress_lines_and_none_with_quiet(tmp_path, capsys):
+    args = ["compare", "--quick", "--controllers", "lq", "--no-recording"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert re.search(r"compare \[1/2\] .* runs/s, .* left  paper/tau_50/lq", err), err
+    assert main([*args, "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    captured = capsys.readouterr()
+    assert "compare [" not in captured.err and "| paper | 50 | lq |" in captured.out

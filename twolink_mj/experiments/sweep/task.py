@@ -306,12 +306,10 @@ def failed_row(message: str) -> dict[str, Any]:
 BatchRunner = Callable[[SweepSettings, Sequence[SampleSetup]], list[tuple[Trajectory, str]]]
 
 
-def _batch_runner() -> BatchRunner | None:
-    """The batch engine's entry, or None where it cannot run these controllers."""
-    try:
-        from twolink_mj.experiments.sweep.batched import run_batched
-    except ImportError:  # pragma: no cover - the engine ships with the package
-        return None
+def _batch_runner() -> BatchRunner:
+    """The batch engine's entry (imported here: the batch engine imports this module's types)."""
+    from twolink_mj.experiments.sweep.batched import run_batched
+
     return run_batched
 
 

@@ -114,7 +114,7 @@ def test_missing_and_malformed_files(tmp_path):
 def test_the_readout_block_reads_the_plant_state_force_and_points(tmp_path):
     # A user's arm with unnamed actuators and a sensor of its own in front still gets the one
     # contiguous block, and each value is MuJoCo's own quantity.
-    from twolink_mj.plant.mjcf import READOUT_SIZE, _with_readout, plant_spec, readout_sensors
+    from twolink_mj.plant.mjcf import READOUT_SIZE, plant_spec, readout_sensors, with_readout
 
     spec = plant_spec()
     for actuator in spec.actuators:
@@ -139,5 +139,5 @@ def test_the_readout_block_reads_the_plant_state_force_and_points(tmp_path):
     np.testing.assert_array_equal(block[4:6], [7.0, -5.0])
     # A file that already holds the block (saved from a compiled plant) keeps one, not two.
     again = tmp_path / "again.xml"
-    again.write_text(_with_readout(plant_spec()).to_xml())
+    again.write_text(with_readout(plant_spec()).to_xml())
     assert load_model(again).nsensordata == READOUT_SIZE

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from twolink_mj.control.baselines import LinearLawController
 from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.dynamics import _float_constants
+from twolink_mj.plant.dynamics import float_constants
 
 Array = NDArray[np.float64]
 
@@ -39,7 +39,7 @@ class VectorLaw:
         k1: position gains [1/s^2], (N, 2).
         k2: velocity gains [1/s], (N, 2).
         r: the reference terms k3 θd [rad/s^2], (N, 2).
-        consts: (a, b, d, g1, g2) of each nominal model (see ``dynamics._float_constants``):
+        consts: (a, b, d, g1, g2) of each nominal model (see ``dynamics.float_constants``):
             M11 = a + 2 b cos θ2, M12 = d + b cos θ2, M22 = d [kg m^2], g1, g2 [N m], (5, N).
         printed: the arm's controller uses the paper's printed Coriolis vector, (N,).
         tau_max: torque box [N m], (N, 2); ``inf`` where the controller does not clip.
@@ -284,7 +284,7 @@ def _row(c: object) -> Row | None:
             (a1, b1),
             (a2, b2),
             (a3 * d1, b3 * d2),
-            _float_constants(c.params),
+            float_constants(c.params),
             False,
             box,
             c.limits is not None,
@@ -299,7 +299,7 @@ def _row(c: object) -> Row | None:
             (j1.k1, j2.k1),
             (j1.k2, j2.k2),
             r,
-            _float_constants(c.params),
+            float_constants(c.params),
             printed,
             (np.inf, np.inf),
             False,

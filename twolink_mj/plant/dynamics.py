@@ -177,7 +177,7 @@ def forward_kinematics(p: ArmParams, q: ArrayLike) -> tuple[Array, Array]:
     return pos[..., 0:2], pos[..., 2:4]
 
 
-def _float_constants(p: ArmParams) -> tuple[float, float, float, float, float]:
+def float_constants(p: ArmParams) -> tuple[float, float, float, float, float]:
     """(a, b, d, g1, g2): M11 = a + 2 b cos q2, M12 = d + b cos q2, M22 = d; G from g1, g2."""
     a = (p.m1 + p.m2) * p.l1**2 + p.m2 * p.l2**2
     b = p.m2 * p.l1 * p.l2
@@ -196,7 +196,7 @@ def float_terms(p: ArmParams, variant: CoriolisVariant = "lagrangian") -> TermsF
     """
     if variant not in CORIOLIS_VARIANTS:
         raise ConfigError(f"coriolis variant = {variant!r}; valid: {CORIOLIS_VARIANTS}")
-    a, b, d4, g1, g2 = _float_constants(p)
+    a, b, d4, g1, g2 = float_constants(p)
     printed = variant == "printed"
     cos, sin = math.cos, math.sin
 
@@ -222,16 +222,27 @@ def float_inverse_dynamics(
 ) -> InverseDynamicsFn:
     """τ = M(q) v + C(q, q̇) + G(q) on plain floats, in one call (the hot path of the loop).
 
-    The same floating-point operations, in the same order, as ``M v + bias`` over
-    :func:`float_terms`, so both give bit-identical torques; fused, it saves two Python
-    calls per physics step.
+    The Lagrangian C is fused: the same floating-point operations, in the same order, as
+    ``M v + bias`` over :func:`float_terms`, so both give bit-identical torques, and it saves
+    two Python calls per physics step. The printed C (an ablation, off the hot path) is
+    ``M v + bias`` over :func:`float_terms` itself.
 
     Returns:
         (q1, q2, q̇1, q̇2, v1, v2) -> (τ1, τ2) [N m], v being the joint accelerations [rad/s^2].
     """
     if variant not in CORIOLIS_VARIANTS:
         raise ConfigError(f"coriolis variant = {variant!r}; valid: {CORIOLIS_VARIANTS}")
-    a, b, d4, g1, g2 = _float_constants(p)
+    if variant == "printed":
+        terms = float_terms(p, variant)
+
+        def unfused(
+            q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
+        ) -> tuple[float, float]:
+            m11, m12, m22, b1, b2 = terms(q1, q2, w1, w2)
+            return m11 * v1 + m12 * v2 + b1, m12 * v1 + m22 * v2 + b2
+
+        return unfused
+    a, b, d4, g1, g2 = float_constants(p)
     cos, sin = math.cos, math.sin
 
     def lagrangian(
@@ -246,16 +257,4 @@ def float_inverse_dynamics(
             m12 * v1 + d4 * v2 + (h * w1 * w1 + g_2),
         )
 
-    def printed(
-        q1: float, q2: float, w1: float, w2: float, v1: float, v2: float
-    ) -> tuple[float, float]:
-        bc = b * cos(q2)
-        h = b * sin(q2)
-        g_2 = -g2 * sin(q1 + q2)
-        m12 = d4 + bc
-        return (
-            (a + 2.0 * bc) * v1 + m12 * v2 + (-h * (2.0 * w1 * w2 + w1 * w1) - g1 * sin(q1) + g_2),
-            m12 * v1 + d4 * v2 + (-h * w1 * w2 + g_2),
-        )
-
-    return printed if variant == "printed" else lagrangian
+    return lagrangian

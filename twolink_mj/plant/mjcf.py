@@ -124,7 +124,7 @@ READOUT_SENSORS = (
 READOUT_SIZE = 12
 
 
-def _with_readout(spec: mujoco.MjSpec) -> mujoco.MjSpec:
+def with_readout(spec: mujoco.MjSpec) -> mujoco.MjSpec:
     """``spec`` with the readout block at the end of its sensors (any old copy removed).
 
     The sensors are MuJoCo's own readings of the plant; ``mj_step`` evaluates them at the
@@ -194,7 +194,7 @@ def compile_plant(
         ModelError: if the spec does not compile or is not the two-link arm.
         ConfigError: if an override is out of range.
     """
-    spec = _with_readout(spec.copy())
+    spec = with_readout(spec.copy())
     try:
         model = spec.compile()
     except ValueError as exc:

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.mjcf import _with_readout, plant_spec, readout_sensors
+from twolink_mj.plant.mjcf import plant_spec, readout_sensors, with_readout
 
 # Model fields copied per arm, by prefix: (count in one plant, leading entries shared by all).
 _KINDS = {"body_": ("nbody", 1), "jnt_": ("njnt", 0), "dof_": ("nv", 0)}
@@ -184,7 +184,7 @@ def _compile_bank(n: int, spec: mujoco.MjSpec) -> mujoco.MjModel:
     Attaching one spec after another costs O(n) each; attaching doubled banks (1, 2, 4, …
     arms) costs O(n log n) in all: 0.4 s for 1000 arms instead of 30 s.
     """
-    arm = _with_readout(spec.copy())
+    arm = with_readout(spec.copy())
     pieces = {1: arm}
     size = 1
     while 2 * size <= n:

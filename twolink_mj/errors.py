@@ -40,3 +40,21 @@ class Interrupted(TwolinkError):
     def __init__(self, message: str, trajectory: Any) -> None:
         super().__init__(message)
         self.trajectory = trajectory
+
+
+class WriteFailed(TwolinkError):
+    """A file of the run could not be written (a full disk, an I/O error); exit code 1.
+
+    Attributes:
+        reason: one line, e.g. ``"No space left on device (writing run.rrd)"``; the manifest's
+            status is ``failed: <reason>`` where it still fits.
+        note: what the output folder holds now (set by the code that staged the run).
+    """
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.note = ""
+
+    def __str__(self) -> str:
+        return f"{self.reason}; {self.note}" if self.note else self.reason

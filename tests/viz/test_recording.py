@@ -485,21 +485,17 @@ _KILLED_WRITER = textwrap.dedent(
 )
 
 
-def test_a_killed_writers_file_is_repaired_by_rrd_merge(tmp_path, paper_run):
+def test_a_killed_writer_leaves_no_file(tmp_path, paper_run):
+    # The recording is encoded in memory and written by this process after: a writer killed
+    # while logging leaves neither the final name nor a partial temporary file.
     npz = save_trajectory(tmp_path / "traj.npz", paper_run.trajectory)
     target = tmp_path / "run.rrd"
     killed = subprocess.run(
         [sys.executable, "-c", _KILLED_WRITER, str(npz), str(target), "3"], env=ENV, timeout=60
     )
     assert killed.returncode == -signal.SIGKILL
-    assert not target.exists()  # the final name never holds a partial file
-    (partial,) = tmp_path.glob(".run.tmp-*.rrd")
-    assert verify(partial).returncode != 0
-    repaired = repair(partial, tmp_path / "repaired.rrd")
-    traj = paper_run.trajectory
-    for name, column in (("angle/joint1", traj.q[:, 0]), ("angle/joint2", traj.q[:, 1])):
-        _, values = scalars(repaired, f"/plots/{name}")
-        np.testing.assert_array_equal(values[:, 0], column)
+    assert not target.exists()
+    assert list(tmp_path.glob(".run.tmp-*.rrd")) == []
 
 
 def test_a_truncated_file_is_repaired_by_rrd_merge(tmp_path, rrd, paper_run):

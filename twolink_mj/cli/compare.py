@@ -33,8 +33,10 @@ from twolink_mj.runs.folder import (
     manifest,
     output_lock,
     prepare_output_dir,
+    staged_run,
     write_json,
 )
+from twolink_mj.sim.trajectory import check_rows
 
 COMMAND = "compare"
 # Tables of a --config file that are not options: [maneuvers.NAME] q0 = [..], q_target = [..].
@@ -234,6 +236,7 @@ def run(args: argparse.Namespace) -> int:
     )
     if "nmpc" in controllers:
         settings.nmpc.control_every(base.opt.timestep)  # refuse a bad period before any run
+    check_rows(settings.duration / base.opt.timestep + 1, what="each run")
     out = prepare_output_dir(args.out)
     with output_lock(out):
         start = time.perf_counter()
@@ -260,27 +263,29 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("no run finished; nothing written") if failure is None else failure
         summaries = [r.summary() for r in runs]
         md = table_markdown(summaries)
-        files = [
-            write_text(out / TABLE_MD, md),
-            write_text(out / TABLE_CSV, table_csv(summaries)),
-            *write_figures(out, summaries),
-            *write_overlays(out, runs),
-        ]
-        if not args.no_recording:
-            files.append(write_compare_recording(out / RECORDING, runs))
-        info = manifest(
-            settings.as_dict(),
-            status=status,
-            runs=len(runs),
-            wall_time_s=round(elapsed, 3),
-            maneuvers={
-                m: catalog[m].description for m in dict.fromkeys(r.maneuver.name for r in runs)
-            },
-            limits=[limit_label(lim) for lim in limits],
-            controllers=controllers,
-            files=[p.name for p in files],
-        )
-        files.append(write_json(out / MANIFEST, info))
+        with staged_run(out, parameters=settings.as_dict()) as stage:
+            staged = [
+                write_text(stage.dir / TABLE_MD, md),
+                write_text(stage.dir / TABLE_CSV, table_csv(summaries)),
+                *write_figures(stage.dir, summaries),
+                *write_overlays(stage.dir, runs),
+            ]
+            if not args.no_recording:
+                staged.append(write_compare_recording(stage.dir / RECORDING, runs))
+            info = manifest(
+                settings.as_dict(),
+                status=status,
+                runs=len(runs),
+                wall_time_s=round(elapsed, 3),
+                maneuvers={
+                    m: catalog[m].description for m in dict.fromkeys(r.maneuver.name for r in runs)
+                },
+                limits=[limit_label(lim) for lim in limits],
+                controllers=controllers,
+                files=[p.name for p in staged],
+            )
+            write_json(stage.dir / MANIFEST, info)
+            files = stage.commit()
     print(md)
     diverged = sum(1 for r in runs if r.status != "complete")
     print(

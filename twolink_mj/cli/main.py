@@ -16,13 +16,16 @@ import sys
 from collections.abc import Sequence
 
 import twolink_mj
+from twolink_mj import signals
 from twolink_mj.cli.argv import attach_negative_values
 from twolink_mj.cli.commands import COMMANDS, find
-from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError
+from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError, WriteFailed
 
+EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -58,8 +61,19 @@ def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.Argume
     return choices[command]
 
 
+def _interrupted() -> int:
+    import signal
+
+    return EXIT_TERMINATED if signals.received() == signal.SIGTERM else EXIT_INTERRUPTED
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``twolink``; returns the exit code (0 ok, 2 bad input, 3 diverged, 130 interrupted)."""
+    """Run ``twolink``; returns the exit code.
+
+    0 ok, 1 a file could not be written (``failed: <reason>``), 2 bad input, 3 diverged,
+    130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
+    """
+    signals.install()
     os.environ.setdefault("RERUN_ANALYTICS", "0")
     words = list(sys.argv[1:] if argv is None else argv)
     command = next((w for w in words if not w.startswith("-")), None)
@@ -76,13 +90,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_DIVERGED
     except Interrupted as exc:
         print(f"twolink {args.command}: {exc}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted()
+    except WriteFailed as exc:
+        print(f"twolink {args.command}: failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except TwolinkError as exc:
         print(f"twolink {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"twolink {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted()
 
 
 def _with_files(

@@ -78,6 +78,17 @@ def non_negative_number(text: str) -> float:
     return x
 
 
+def seed_number(text: str) -> int:
+    """A seed: a whole number >= 0 (numpy's generators take no negative seed)."""
+    try:
+        n = int(text.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 0") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a whole number >= 0")
+    return n
+
+
 def periods(text: str) -> int:
     """A whole number of control periods >= 0."""
     try:
@@ -222,7 +233,8 @@ def add_maneuver(parser: argparse.ArgumentParser) -> None:
         "--duration",
         type=number,
         default=PAPER_DURATION,
-        help=f"simulated time [s] [default: {PAPER_DURATION:g}]",
+        help=f"simulated time [s]; a run may hold at most 2 GiB of rows (about 4.2e6 rows, "
+        f"4194 s at a 1 ms timestep), a longer one is refused [default: {PAPER_DURATION:g}]",
     )
 
 
@@ -290,7 +302,10 @@ def add_run_extras(parser: argparse.ArgumentParser) -> None:
         help="std of noise on measured angles [rad] [default: 0]",
     )
     g.add_argument(
-        "--seed", type=int, default=0, help="seed of all randomness in the run [default: 0]"
+        "--seed",
+        type=seed_number,
+        default=0,
+        help="seed of all randomness in the run, a whole number >= 0 [default: 0]",
     )
     add_metrics(parser, g)
 
@@ -359,7 +374,7 @@ def run_config_from_args(args: argparse.Namespace) -> RunConfig:
         qdot0=(0.0, 0.0) if args.qdot0 is None else args.qdot0,
         q_target=args.qd,
         duration=args.duration,
-        model_path=None if args.model is None else str(args.model),
+        model_path=None if args.model is None else str(args.model.resolve()),
         gravity=args.gravity,
         timestep=args.timestep,
         integrator=args.integrator,

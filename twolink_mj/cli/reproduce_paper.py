@@ -9,7 +9,10 @@ from pathlib import Path
 
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.experiments.paper.reproduce import CHOSEN_DIR, reproduce
-from twolink_mj.runs.folder import output_lock, prepare_output_dir
+from twolink_mj.plant.mjcf import load_model
+from twolink_mj.runs.config import PAPER_DURATION
+from twolink_mj.runs.folder import list_in_manifest, output_lock, prepare_output_dir, staged_run
+from twolink_mj.viz.video import check_before_run
 
 COMMAND = "reproduce-paper"
 ORDER = 30
@@ -38,19 +41,29 @@ def _log(line: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Reproduce everything into ``--out`` and print where it went and how long it took."""
+    """Reproduce everything into ``--out`` and print where it went and how long it took.
+
+    Everything, the video included, is staged and swapped into ``--out`` at the end
+    (``runs/folder.py``): an interrupt or a failed write leaves the previous folder as it was.
+    """
     args.video_output = Path(args.out) / VIDEO_NAME
-    video_options_from_args(args)  # refuse bad video options or MUJOCO_GL before any work
+    options = video_options_from_args(args)  # refuse bad video options or MUJOCO_GL first
+    if options is not None:
+        check_before_run(options, load_model(), duration=PAPER_DURATION)
     out = prepare_output_dir(args.out)
     start = time.perf_counter()
-    with output_lock(out):
-        result = reproduce(out, log=_log)
+    with output_lock(out), staged_run(out) as stage:
+        result = reproduce(stage.dir, log=_log)
+        args.video_output = stage.dir / VIDEO_NAME
+        video = render_from_args(stage.dir / CHOSEN_DIR, args)
+        if video:
+            list_in_manifest(stage.dir, video)
+        paths = stage.commit()
     elapsed = time.perf_counter() - start
     fit = result.findings.fit
     print(
         f"reproduced Table I and Figs. 4-9 in {elapsed:.2f} s "
         f"(g = {fit.gravity:g} m/s² fits {fit.n_within} of {len(fit.cells)} torque cells)"
     )
-    print(f"wrote into {out}: " + ", ".join(str(p.relative_to(out)) for p in result.files))
-    render_from_args(out / CHOSEN_DIR, args)
+    print(f"wrote into {out}: " + ", ".join(str(p.relative_to(out)) for p in paths))
     return 0

@@ -3,25 +3,30 @@
 They keep the names of ``rr.script_add_args`` but not its default: with no flag the recording is
 written to the output folder and no viewer is ever spawned (a headless machine has none).
 ``--connect`` and ``--serve`` stream the finished (or interrupted) run in addition to the file.
+``--serve`` listens on 127.0.0.1 only unless ``--bind`` opens it wider (with a warning); every
+flag is checked (the viewer answers, the ports are free on that address, --save names a .rrd in
+a writable folder) before anything is written or any folder is made.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import ipaddress
 import socket
 import sys
 import time
 from pathlib import Path
-from urllib.parse import quote, urlparse
+from urllib.parse import urlparse
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.runs.folder import prepare_output_dir
+from twolink_mj.runs.folder import check_writable
 from twolink_mj.viz.recording import RunContent, serve_recording, stream_recording
 
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
 DEFAULT_GRPC_PORT = 9876
 DEFAULT_WEB_PORT = 9090
+DEFAULT_BIND = "127.0.0.1"
 
 
 def add_rerun_args(parser: argparse.ArgumentParser) -> None:
@@ -62,6 +67,13 @@ def add_rerun_args(parser: argparse.ArgumentParser) -> None:
         help=f"web viewer port for --serve [default: {DEFAULT_WEB_PORT}]",
     )
     g.add_argument(
+        "--bind",
+        default=DEFAULT_BIND,
+        metavar="ADDRESS",
+        help="address --serve listens on; 0.0.0.0 (or ::) lets anyone on the network read the "
+        f"run [default: {DEFAULT_BIND}, this machine only]",
+    )
+    g.add_argument(
         "--headless",
         action="store_true",
         help="never open a window or a browser (with --serve: only print the address)",
@@ -77,12 +89,14 @@ class RecordingTargets:
         connect: viewer URL to stream to, or None.
         serve: (gRPC port, web port) to host the run on, or None.
         open_browser: open the web viewer in a browser when serving.
+        bind: the address --serve listens on.
     """
 
     path: Path
     connect: str | None = None
     serve: tuple[int, int] | None = None
     open_browser: bool = False
+    bind: str = DEFAULT_BIND
 
 
 def _listening(host: str, port: int) -> bool:
@@ -93,10 +107,11 @@ def _listening(host: str, port: int) -> bool:
         return False
 
 
-def _free(port: int) -> bool:
-    with socket.socket() as s:
+def _free(port: int, bind: str) -> bool:
+    family = socket.AF_INET6 if ":" in bind else socket.AF_INET
+    with socket.socket(family) as s:
         try:
-            s.bind(("0.0.0.0", port))  # noqa: S104 - the server binds all interfaces too
+            s.bind((bind, port))
         except OSError:
             return False
     return True
@@ -113,7 +128,7 @@ def recording_targets(args: argparse.Namespace, default: Path) -> RecordingTarge
     if args.save is not None:
         if args.save.suffix != ".rrd":
             raise ConfigError(f"--save {str(args.save)!r} must name a .rrd file")
-        prepare_output_dir(args.save.parent)
+        check_writable(args.save.parent, flag="--save")
         path = args.save
     connect = None
     if args.connect:
@@ -130,15 +145,33 @@ def recording_targets(args: argparse.Namespace, default: Path) -> RecordingTarge
             )
         connect = args.url
     serve = None
+    bind = getattr(args, "bind", DEFAULT_BIND)
     if args.serve:
+        try:
+            socket.getaddrinfo(bind, None, flags=socket.AI_NUMERICHOST)
+        except (socket.gaierror, UnicodeError):
+            raise ConfigError(
+                f"--bind {bind!r} is not an IP address; give e.g. {DEFAULT_BIND} or 0.0.0.0"
+            ) from None
+        if args.grpc_port == args.web_port:
+            raise ConfigError(f"--grpc-port and --web-port are both {args.grpc_port}")
         for flag in ("grpc_port", "web_port"):
             port = getattr(args, flag)
-            if not 0 < port < 65536 or not _free(port):
+            if not 0 < port < 65536 or not _free(port, bind):
                 raise ConfigError(
-                    f"--{flag.replace('_', '-')} {port} is not a free port; choose another"
+                    f"--{flag.replace('_', '-')} {port} is not a free port on {bind}; "
+                    "choose another"
                 )
         serve = (args.grpc_port, args.web_port)
-    return RecordingTargets(path, connect, serve, open_browser=args.serve and not args.headless)
+        if not ipaddress.ip_address(bind).is_loopback:
+            print(
+                f"warning: --bind {bind}: the served run can be read by anyone who can reach "
+                "this address",
+                file=sys.stderr,
+            )
+    return RecordingTargets(
+        path, connect, serve, open_browser=args.serve and not args.headless, bind=bind
+    )
 
 
 def publish_live(targets: RecordingTargets, content: RunContent) -> None:
@@ -154,19 +187,23 @@ def publish_live(targets: RecordingTargets, content: RunContent) -> None:
     if targets.serve is None:
         return
     grpc_port, web_port = targets.serve
-    rec, url = serve_recording(
-        content, grpc_port=grpc_port, web_port=web_port, open_browser=targets.open_browser
-    )
-    web = f"http://127.0.0.1:{web_port}/?url={quote(url, safe='')}"
-    print(
-        f"serving the recording: web viewer {web} , native viewer `rerun --connect {url}`; "
-        "Ctrl-C to stop",
-        flush=True,
+    server = serve_recording(
+        content,
+        grpc_port=grpc_port,
+        web_port=web_port,
+        bind=targets.bind,
+        open_browser=targets.open_browser,
     )
     try:
-        while True:
-            time.sleep(0.5)
+        print(
+            f"serving the recording: web viewer {server.web_url} , native viewer "
+            f"`rerun --connect {server.url}`; Ctrl-C to stop",
+            flush=True,
+        )
+        while server.process.poll() is None:
+            time.sleep(0.2)
+        print("the rerun server stopped", file=sys.stderr)
     except KeyboardInterrupt:
         print("stopped serving", file=sys.stderr)
     finally:
-        rec.disconnect()
+        server.stop()

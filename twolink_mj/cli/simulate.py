@@ -19,12 +19,14 @@ from twolink_mj.cli.options import (
 from twolink_mj.cli.reference_options import add_reference, run_config_with_reference
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.cli.rerun_options import add_rerun_args, publish_live, recording_targets
-from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError
+from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError, WriteFailed
 from twolink_mj.plant.params import unmodeled
 from twolink_mj.runs.config import result_of
-from twolink_mj.runs.folder import output_lock, prepare_output_dir, write_run
+from twolink_mj.runs.folder import output_lock, prepare_output_dir, staged_run, write_run
 from twolink_mj.sim.metrics import RunMetrics
+from twolink_mj.sim.trajectory import check_rows
 from twolink_mj.viz.recording import RunContent, write_recording
+from twolink_mj.viz.video import check_before_run
 
 COMMAND = "simulate"
 ORDER = 10
@@ -106,11 +108,14 @@ def print_summary(metrics: RunMetrics) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Validate everything, then simulate and write the outputs."""
+    """Validate everything, then simulate and write the outputs (see ``runs/folder.py``)."""
     config = run_config_with_reference(args)
-    video_options_from_args(args)  # refuse bad video options or MUJOCO_GL before simulating
+    video_options = video_options_from_args(args)  # refuse bad options or MUJOCO_GL first
     model = config.load()
+    check_rows(config.duration / model.opt.timestep + 1)
     config.controller(model)  # refuse a bad design before anything is written
+    if video_options is not None:
+        check_before_run(video_options, model, duration=config.duration)
     left_out = unmodeled(model)
     if left_out:
         terms = ", ".join(f"{k} {v}" for k, v in left_out.items())
@@ -119,8 +124,8 @@ def run(args: argparse.Namespace) -> int:
             "of this plant (stated in manifest.json under plant.unmodeled)",
             file=sys.stderr,
         )
+    targets = recording_targets(args, Path(args.out) / RECORDING)  # before the folder is made
     out = prepare_output_dir(args.out)
-    targets = recording_targets(args, out / RECORDING)
     n_steps = round(config.duration / model.opt.timestep)
     progress = _progress if n_steps >= _PROGRESS_MIN_STEPS else None
     with output_lock(out):
@@ -137,38 +142,48 @@ def run(args: argparse.Namespace) -> int:
         elapsed = time.perf_counter() - start
         result = result_of(config, model, traj)
         metrics = result.metrics
+        with staged_run(out, parameters=config.as_dict()) as stage:
+            rrd = stage.dir / RECORDING if args.save is None else targets.path
 
-        def recording(_out: Path) -> Path:
-            return write_recording(
-                targets.path,
-                traj,
-                model=model,
-                parameters=config.as_dict(),
-                metrics=metrics,
-                ideal=result.q_linear,
-            )
+            def recording(_out: Path) -> Path:
+                if args.save is not None:  # checked writable; made only now, with the run
+                    try:
+                        rrd.parent.mkdir(parents=True, exist_ok=True)
+                    except OSError as exc:
+                        raise WriteFailed(f"{exc.strerror or exc} (creating {rrd.parent})") from exc
+                return write_recording(
+                    rrd,
+                    traj,
+                    model=model,
+                    parameters=config.as_dict(),
+                    metrics=metrics,
+                    ideal=result.q_linear,
+                )
 
-        def video(_out: Path) -> list[Path]:
-            return _render(out, args, diverged=failure is not None)
+            def video(_out: Path) -> list[Path]:
+                return _render(stage.dir, args, diverged=failure is not None)
 
-        def write(extras: list[Callable[[Path], Path | list[Path]]]) -> list[Path]:
-            return write_run(
-                out,
-                result,
-                status=status,
-                elapsed=elapsed,
-                extras=extras,
-                options=replay_options(args),
-            )
+            def write(extras: list[Callable[[Path], Path | list[Path]]]) -> list[Path]:
+                return write_run(
+                    stage.dir,
+                    result,
+                    status=status,
+                    elapsed=elapsed,
+                    extras=extras,
+                    options=replay_options(args),
+                )
 
-        paths = write([recording])
-        written = paths[2]
-        print(f"simulated {traj.t[-1]:.3f} s ({traj.n} rows) in {elapsed:.3f} s: {status}")
+            staged = write([recording])
+            if not isinstance(failure, Interrupted) and _wants_video(args):
+                # The video renders from the staged folder, whose manifest then lists it too.
+                staged = write([lambda _out: staged[2], video])
+            paths = stage.commit()
+        if args.save is not None:
+            paths.insert(2, targets.path)
+        simulated = traj.t[-1] if traj.n else 0.0
+        print(f"simulated {simulated:.3f} s ({traj.n} rows) in {elapsed:.3f} s: {status}")
         print_summary(metrics)
         print("wrote " + ", ".join(str(p) for p in paths))
-        if not isinstance(failure, Interrupted) and _wants_video(args):
-            # The video renders from the written folder, then the manifest is rewritten to list it.
-            write([lambda _out: written, video])
     if not isinstance(failure, Interrupted):
         # Last, since --serve keeps serving until Ctrl-C.
         publish_live(

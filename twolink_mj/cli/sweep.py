@@ -17,7 +17,7 @@ from twolink_mj.cli.options import (
     disturbances_from_args,
     number,
 )
-from twolink_mj.errors import ConfigError
+from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS
 from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
 from twolink_mj.experiments.compare.runner import parse_limits
@@ -36,7 +36,17 @@ from twolink_mj.experiments.sweep.store import PLAN, RESULTS, check_plan
 from twolink_mj.experiments.sweep.summary import summary_markdown
 from twolink_mj.experiments.sweep.task import SweepSettings
 from twolink_mj.experiments.sweep.worst import WORST, write_worst
-from twolink_mj.runs.folder import MANIFEST, manifest, output_lock, prepare_output_dir, write_json
+from twolink_mj.plant.mjcf import load_model
+from twolink_mj.runs.folder import (
+    MANIFEST,
+    check_writable,
+    manifest,
+    output_lock,
+    prepare_output_dir,
+    staged_run,
+    write_json,
+)
+from twolink_mj.sim.trajectory import BATCH_ROW_BYTES, check_rows
 
 COMMAND = "sweep"
 ORDER = 45
@@ -168,7 +178,7 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
         compare=CompareSettings(
             duration=args.duration, band=args.band, band_reference=args.band_reference
         ),
-        model_path=None if args.model is None else str(args.model),
+        model_path=None if args.model is None else str(args.model.resolve()),
         gravity=args.gravity,
         timestep=args.timestep,
         integrator=args.integrator,
@@ -221,20 +231,32 @@ def run(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     check_executor(args.executor, args.workers, args.scheduler)
     plan_tasks(spec)  # refuse bad samples before the folder is made
+    timestep = args.timestep if args.timestep is not None else load_model(args.model).opt.timestep
+    rows = args.duration / timestep + 1
+    check_rows(rows, what="each run")
+    check_rows(rows, runs=max(1, args.batch_samples), what="each batch", row_bytes=BATCH_ROW_BYTES)
+    check_writable(args.out)
+    if (Path(args.out) / PLAN).exists():
+        check_plan(Path(args.out), spec.plan())  # another sweep's folder is refused untouched
     out = prepare_output_dir(args.out)
     with output_lock(out):
-        check_plan(out, spec.plan())  # another sweep's folder is refused untouched
+        check_plan(out, spec.plan())
         start = time.perf_counter()
-        outcome: SweepOutcome | None = None
-        try:
+        # The plan and the parts are written as the sweep goes (what a rerun resumes from);
+        # the outputs are staged and swapped in together at the end (runs/folder.py).
+        with staged_run(out, parameters=spec.plan(), keep=(PLAN,)) as stage:
             outcome = run_sweep(
                 spec, out, executor=args.executor, workers=args.workers, scheduler=args.scheduler,
-                progress=_Progress(),
+                progress=_Progress(), results_dir=stage.dir,
             )  # fmt: skip
-        finally:
-            # An interrupt still leaves a folder that says what it holds.
-            _write_outputs(out, spec, outcome, args, time.perf_counter() - start)
-    assert outcome is not None
+            _write_outputs(stage.dir, spec, outcome, args, time.perf_counter() - start)
+            stage.commit()
+    if outcome.interrupted:
+        raise Interrupted(
+            f"interrupted after {outcome.tasks_done} of {outcome.tasks_total} tasks; the "
+            "finished ones are kept, run the same command to resume",
+            None,
+        )
     print(
         f"{outcome.table.num_rows} runs of {outcome.n_samples} samples in {outcome.wall_s:.1f} s"
         + (f" ({outcome.resumed} tasks resumed)" if outcome.resumed else "")

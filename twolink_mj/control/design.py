@@ -81,8 +81,16 @@ def gains(h: float, rho: float) -> tuple[float, float, float]:
     """
     h = positive("h", h)
     rho = non_negative("rho", rho)
-    k1 = 2.0 / (h * h + 4.0 * rho)
-    k2 = (2.0 * h * h + 4.0 * rho) / (h**3 + 4.0 * rho * h)
+    try:
+        k1 = 2.0 / (h * h + 4.0 * rho)
+        k2 = (2.0 * h * h + 4.0 * rho) / (h**3 + 4.0 * rho * h)
+    except (ZeroDivisionError, OverflowError):
+        k1 = k2 = math.inf
+    if not (math.isfinite(k1) and math.isfinite(k2) and k1 > 0 and k2 > 0):
+        raise ConfigError(
+            f"h = {h:g} s, rho = {rho:g} s^2 give gains k1 = {k1:g}, k2 = {k2:g} that are not "
+            "finite floats; give a larger h or rho (a smaller w0), e.g. the paper's h = 0.354 s"
+        )
     return k1, k2, k1
 
 

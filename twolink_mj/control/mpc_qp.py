@@ -41,6 +41,7 @@ import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from twolink_mj import signals
 from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.mpc_problem import CondensedProblem, MPCSpec
 from twolink_mj.errors import ConfigError
@@ -363,6 +364,7 @@ class ConstrainedMPC(BoxedController):
             # OSQP refuses non-finite data (a NaN measurement, say) by raising.
             solver.update(q=q, l=lo, u=hi, Ax=a.T[self._pattern_t])
             result = solver.solve(raise_error=False)
+            signals.check()  # OSQP's own SIGINT handler turns a Ctrl-C into a stopped solve
             status = _STATUS.get(result.info.status_val, "failed")
             iterations = int(result.info.iter)
             x = result.x

@@ -38,6 +38,7 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
+from twolink_mj import signals
 from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.saturation import AT_LIMIT_TOL
 from twolink_mj.errors import ConfigError
@@ -299,6 +300,7 @@ class NonlinearMPC(BoxedController):
             args["lam_x0"] = self._lam_x
             args["lam_g0"] = self._lam_g
         sol = self._solver(**args)
+        signals.check()  # CasADi turns a Ctrl-C inside IPOPT into a failed solve
         stats = self._solver.stats()
         status = _STATUS.get(str(stats.get("return_status")), "failed")
         if status == "failed" and stats.get("success"):

@@ -119,6 +119,8 @@ class RunConfig:
         positive("duration", self.duration)
         positive("band", self.band)
         non_negative("q_noise_std", self.q_noise_std)
+        if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
+            raise ConfigError(f"seed = {self.seed!r} must be a whole number >= 0")
         if self.timestep is not None:
             positive("timestep", self.timestep)
         if int(self.control_every) != self.control_every or self.control_every < 1:

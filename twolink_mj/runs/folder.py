@@ -4,9 +4,28 @@
 such as the recording, then ``manifest.json`` last) and :func:`read_run` reads one back; every
 command that writes or reads a run goes through these two.
 
-Files are written under a temporary name in the same folder and renamed into place, so a crash
-or a second writer never leaves a truncated file under a final name. A lock file refuses a
-second run writing into the same folder at the same time.
+The three-state rule. Every command writes a run through :class:`StagedRun`: its files go into
+a hidden staging folder ``OUT/.staging-<pid>/`` and :meth:`StagedRun.commit` swaps them in
+together, the manifest last. Whatever happens, ``OUT`` then holds one of three things, named by
+its ``manifest.json``:
+
+1. the previous run, untouched (a refusal, an interrupt or a failed write before the swap);
+2. a new complete run (``"status": "complete"``);
+3. a new partial run (``"interrupted"``, ``"diverged"``, or ``"failed: <reason>"`` when a file
+   could not be written and there was no previous complete run to keep).
+
+The swap: the staging folder's file list (and the previous manifest's files that the new run
+does not have) go into a journal, ``.staging-<pid>/.commit``; then, with SIGINT and SIGTERM held
+back, the old manifest is removed, the old files that the new run lacks are removed, each new
+file is renamed over its final name (a rename in one file system, which needs no free space),
+and the new manifest is renamed in last. A process killed in the middle (SIGKILL, a power cut)
+leaves the journal: the next command that locks the folder finishes the swap (roll forward);
+a staging folder of a dead process with no journal is removed.
+
+Every file is written under a temporary name in its folder and renamed into place
+(:func:`atomic_write`), so no file is ever truncated under its final name; an ``OSError``
+(ENOSPC, EIO, ...) while writing becomes :class:`~twolink_mj.errors.WriteFailed` (exit 1). A
+lock file refuses a second run writing into the same folder at the same time.
 """
 
 from __future__ import annotations
@@ -18,6 +37,7 @@ import hashlib
 import json
 import os
 import platform
+import shutil
 import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from importlib import metadata
@@ -27,7 +47,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from twolink_mj.errors import ConfigError
+from twolink_mj import signals
+from twolink_mj.errors import ConfigError, WriteFailed
 from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH
 from twolink_mj.plant.params import unmodeled
 from twolink_mj.runs.config import RunResult
@@ -39,6 +60,34 @@ TRAJECTORY = "trajectory.npz"
 METRICS = "metrics.json"
 MANIFEST = "manifest.json"
 LOCK = ".twolink.lock"
+STAGING = ".staging-"
+JOURNAL = ".commit"
+COMPLETE = "complete"
+
+
+def check_writable(path: str | Path, *, flag: str = "--out") -> Path:
+    """Refuse a folder that could not be made and written, without creating anything.
+
+    Raises:
+        ConfigError: naming the folder and the reason.
+    """
+    out = Path(path)
+    probe = out
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    reason = None
+    if probe.exists() and not probe.is_dir():
+        reason = f"{str(probe)!r} is not a folder"
+    elif not os.access(probe, os.W_OK | os.X_OK):
+        reason = f"{str(probe)!r} is not writable"
+    if reason is not None:
+        raise ConfigError(
+            f"output dir {str(out)!r} cannot be written ({reason}); pass {flag} with a writable "
+            "folder"
+        )
+    return out
 
 
 def prepare_output_dir(path: str | Path) -> Path:
@@ -48,6 +97,7 @@ def prepare_output_dir(path: str | Path) -> Path:
         ConfigError: naming the folder and the reason it cannot be written.
     """
     out = Path(path)
+    check_writable(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / f".write-probe-{os.getpid()}"
@@ -97,15 +147,24 @@ def output_lock(out: Path) -> Iterator[None]:
                 ) from None
             lock.unlink(missing_ok=True)
             continue
-        with os.fdopen(fd, "w") as fh:
-            fh.write(str(os.getpid()))
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(str(os.getpid()))
+        except OSError as exc:
+            lock.unlink(missing_ok=True)
+            raise WriteFailed(f"{_reason(exc)} (locking {out})") from exc
         break
     else:  # pragma: no cover - lost a race twice
         raise ConfigError(f"could not lock output dir {str(out)!r}")
     try:
+        recover_staging(out)
         yield
     finally:
         lock.unlink(missing_ok=True)
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc) or type(exc).__name__
 
 
 def temporary_sibling(path: Path) -> Path:
@@ -122,9 +181,11 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
     try:
         write(tmp)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
+        if isinstance(exc, OSError):
+            raise WriteFailed(f"{_reason(exc)} (writing {path.name})") from exc
         raise
     return path
 
@@ -190,16 +251,29 @@ def _load_arrays(path: Path) -> tuple[Trajectory, dict[str, Array]]:
     if not path.is_file():
         raise ConfigError(f"no trajectory file at {str(path)!r}")
     try:
-        with np.load(path) as z:
+        with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"{str(path)!r} is not a readable .npz: {exc}") from exc
-    traj = Trajectory.from_arrays(
-        arrays,
-        timestep=float(arrays.get("timestep", np.diff(arrays["t"][:2]).item())),
-        control_every=int(arrays.get("control_every", 1)),
-        complete=bool(arrays.get("complete", True)),
-    )
+    except Exception as exc:  # a truncated zip raises BadZipFile, EOFError, ...
+        raise ConfigError(
+            f"{str(path)!r} is not a readable .npz ({type(exc).__name__}: {exc}); "
+            "write it again with twolink simulate"
+        ) from exc
+    try:
+        if "timestep" in arrays:
+            timestep = float(arrays["timestep"])
+        else:
+            timestep = float(np.diff(np.asarray(arrays["t"], dtype=float)[:2]).item())
+        traj = Trajectory.from_arrays(
+            arrays,
+            timestep=timestep,
+            control_every=int(arrays.get("control_every", 1)),
+            complete=bool(arrays.get("complete", True)),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(
+            f"{str(path)!r} is not a trajectory written by twolink ({exc}); "
+            "write it again with twolink simulate"
+        ) from exc
     meta = {"timestep", "control_every", "complete", *Trajectory.ARRAYS}
     return traj, {k: v for k, v in arrays.items() if k not in meta}
 
@@ -338,3 +412,201 @@ def manifest(parameters: dict[str, Any], **extra: Any) -> dict[str, Any]:
         "parameters": parameters,
         **extra,
     }
+
+
+def _staged_files(folder: Path) -> list[str]:
+    """Every file under ``folder`` as a relative POSIX path, the journal and lock left out."""
+    names = []
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and p.name not in (JOURNAL, LOCK):
+            names.append(p.relative_to(folder).as_posix())
+    return names
+
+
+def _manifest_files(path: Path) -> tuple[list[str], str | None]:
+    """The files a manifest lists (relative paths inside its folder only) and its status."""
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return [], None
+    if not isinstance(info, dict):
+        return [], None
+    files = info.get("files") or []
+    inside = [
+        f for f in files
+        if isinstance(f, str) and not Path(f).is_absolute() and ".." not in Path(f).parts
+    ]  # fmt: skip
+    status = info.get("status")
+    return inside, status if isinstance(status, str) else None
+
+
+def list_in_manifest(folder: Path, paths: Sequence[Path]) -> Path:
+    """Add ``paths`` (files written after the manifest, e.g. a video) to ``folder``'s manifest."""
+    path = folder / MANIFEST
+    info = json.loads(path.read_text())
+    names = [str(p.relative_to(folder)) if p.is_relative_to(folder) else str(p) for p in paths]
+    info["files"] = [*info.get("files", []), *(n for n in names if n not in info.get("files", []))]
+    return write_json(path, info)
+
+
+def previous_status(out: Path) -> str | None:
+    """The status of the run now in ``out`` (its manifest's), or None if there is none."""
+    return _manifest_files(out / MANIFEST)[1]
+
+
+def _apply(out: Path, staging: Path) -> None:
+    """Swap a journaled staging folder into ``out``, manifest last; safe to repeat."""
+    journal = json.loads((staging / JOURNAL).read_text())
+    files: list[str] = journal["files"]
+    (out / MANIFEST).unlink(missing_ok=True)
+    for name in journal["remove"]:
+        (out / name).unlink(missing_ok=True)
+    for name in [*(f for f in files if f != MANIFEST), MANIFEST]:
+        src = staging / name
+        if src.is_file():
+            (out / name).parent.mkdir(parents=True, exist_ok=True)
+            os.replace(src, out / name)
+    shutil.rmtree(staging, ignore_errors=True)
+
+
+def recover_staging(out: Path) -> None:
+    """Finish the swap of a dead process's journaled staging folder; remove unjournaled ones.
+
+    Called with the folder's lock held (:func:`output_lock`).
+    """
+    for folder in out.glob(f"{STAGING}*"):
+        pid_text = folder.name[len(STAGING) :]
+        if not folder.is_dir() or not pid_text.isdigit():
+            continue
+        pid = int(pid_text)
+        if pid == os.getpid() or _pid_alive(pid):
+            continue
+        if (folder / JOURNAL).is_file():
+            with contextlib.suppress(OSError, ValueError, KeyError):
+                _apply(out, folder)
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+class StagedRun:
+    """A run being written: files go into ``OUT/.staging-<pid>/``, :meth:`commit` swaps them in.
+
+    Use it as a context manager, with ``OUT``'s lock held; leaving the block without a commit
+    (an exception, an interrupt) removes the staging folder and leaves ``OUT`` as it was. See the
+    module docstring for the three-state rule it keeps.
+
+    Attributes:
+        out: the output folder.
+        dir: the staging folder; write the run's files here (its layout is ``OUT``'s).
+        keep: files of ``OUT`` that belong to every run there and are never removed (a sweep's
+            plan and parts).
+    """
+
+    def __init__(self, out: Path, *, keep: Sequence[str] = ()) -> None:
+        self.out = Path(out)
+        self.dir = self.out / f"{STAGING}{os.getpid()}"
+        self.keep = tuple(keep)
+        self.committed = False
+
+    def __enter__(self) -> StagedRun:
+        shutil.rmtree(self.dir, ignore_errors=True)
+        try:
+            self.dir.mkdir(parents=True)
+        except OSError as exc:
+            raise WriteFailed(f"{_reason(exc)} (creating {self.dir})") from exc
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if not self.committed:
+            self.discard()
+
+    def discard(self) -> None:
+        """Remove the staging folder; ``OUT`` keeps what it had."""
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+    def files(self) -> list[str]:
+        """The files staged so far, relative to the staging folder."""
+        return _staged_files(self.dir)
+
+    def commit(self) -> list[Path]:
+        """Swap the staged files into ``OUT``, the manifest last, with signals held back.
+
+        Returns:
+            The final paths, the manifest last.
+
+        Raises:
+            WriteFailed: the journal could not be written (nothing in ``OUT`` has changed).
+        """
+        files = self.files()
+        if MANIFEST not in files:
+            raise ValueError("a staged run needs its manifest before the commit")
+        new_listed, _ = _manifest_files(self.dir / MANIFEST)
+        # In the manifest's order (the order the run wrote them), the manifest last.
+        rank = {f: i for i, f in enumerate(new_listed)}
+        files = sorted((f for f in files if f != MANIFEST), key=lambda f: rank.get(f, len(rank)))
+        files.append(MANIFEST)
+        old_listed, _ = _manifest_files(self.out / MANIFEST)
+        remove = sorted(set(old_listed) - set(files) - set(new_listed) - set(self.keep))
+        try:
+            (self.dir / JOURNAL).write_text(json.dumps({"files": files, "remove": remove}))
+        except OSError as exc:
+            raise WriteFailed(f"{_reason(exc)} (writing the commit journal)") from exc
+        with signals.deferred():
+            try:
+                _apply(self.out, self.dir)
+            except OSError as exc:  # pragma: no cover - a rename failed in one file system
+                raise WriteFailed(f"{_reason(exc)} (swapping the run into {self.out})") from exc
+            self.committed = True
+        return [self.out / f for f in files]
+
+    def fail(self, reason: str, parameters: Mapping[str, Any] | None = None) -> list[Path]:
+        """After a failed write: keep a previous complete run, else commit what was staged.
+
+        The staged files are complete (each was written atomically), so the new partial run is
+        them with a manifest whose status is ``failed: <reason>``, when that manifest still fits.
+
+        Returns:
+            The paths committed; none when the previous complete run was kept or nothing fit.
+        """
+        if previous_status(self.out) == COMPLETE:
+            self.discard()
+            return []
+        staged = [f for f in self.files() if f != MANIFEST]
+        info = manifest(dict(parameters or {}), status=f"failed: {reason}", files=staged, rows=None)
+        try:
+            write_json(self.dir / MANIFEST, info)
+            return self.commit()
+        except WriteFailed:
+            self.discard()
+            return []
+
+
+@contextlib.contextmanager
+def staged_run(
+    out: Path, *, parameters: Mapping[str, Any] | None = None, keep: Sequence[str] = ()
+) -> Iterator[StagedRun]:
+    """A :class:`StagedRun` of ``out`` that turns a failed write into one of the three states.
+
+    The block writes into ``stage.dir`` and calls ``stage.commit()``. On
+    :class:`~twolink_mj.errors.WriteFailed` the previous complete run is kept, or else what was
+    staged is committed with the status ``failed: <reason>`` (:meth:`StagedRun.fail`); the error
+    is raised again with ``note`` saying which. Any other exception (an interrupt) leaves ``out``
+    as it was.
+
+    Args:
+        out: the output folder, locked by the caller.
+        parameters: the run's parameters, for the manifest of a failed run.
+        keep: see :class:`StagedRun`.
+    """
+    with StagedRun(out, keep=keep) as stage:
+        try:
+            yield stage
+        except WriteFailed as exc:
+            had_complete = previous_status(out) == COMPLETE
+            committed = stage.fail(exc.reason, parameters)
+            if had_complete:
+                exc.note = f"kept the previous complete run in {out}"
+            elif committed:
+                exc.note = f"wrote the partial run to {out} (status 'failed' in its manifest)"
+            else:
+                exc.note = f"nothing new could be written to {out}"
+            raise

@@ -48,7 +48,7 @@ from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
 from twolink_mj.plant.mjcf import READOUT_SIZE, readout_sensors
 from twolink_mj.sim.disturbance import DIVERGENCE_RATE, Disturbances, TorqueDisturbance, quantize
 from twolink_mj.sim.mujoco_warnings import captured_warnings
-from twolink_mj.sim.trajectory import InitialState, Trajectory
+from twolink_mj.sim.trajectory import InitialState, Trajectory, check_rows
 from twolink_mj.validate import non_negative, pair, positive
 
 Array = NDArray[np.float64]
@@ -134,6 +134,7 @@ def simulate(
             "give the angle noise once, as Disturbances(q_noise=...)"
         )
     dist = disturbances if disturbances else Disturbances(q_noise=q_noise_std)
+    check_rows(duration / dt + 1)
     n_steps = max(1, round(duration / dt))
 
     data = mujoco.MjData(model)

@@ -12,6 +12,45 @@ from twolink_mj.validate import pair
 
 Array = NDArray[np.float64]
 
+MEMORY_BUDGET = 2 * 1024**3
+"""What one run's rows may take in memory [bytes]; a longer run is refused before it starts."""
+ROW_BYTES = 512
+"""Memory of one recorded row while the run is held [bytes]: the sensor block, the control
+output, the noise draws and the final arrays, with Python's overhead (measured about 400)."""
+MAX_ROWS = MEMORY_BUDGET // ROW_BYTES
+BATCH_ROW_BYTES = 192
+"""The same for one run of the batch engine, which holds plain (steps, runs, 2) arrays [bytes]."""
+
+
+def check_rows(
+    rows: float, *, runs: int = 1, what: str = "the run", row_bytes: int = ROW_BYTES
+) -> int:
+    """Refuse a run (or ``runs`` runs held at once) whose rows would pass :data:`MEMORY_BUDGET`.
+
+    Args:
+        rows: rows of one run, round(duration / timestep) + 1.
+        runs: runs held in memory together (a batch).
+        what: how the message names it.
+        row_bytes: memory of one row of one run [bytes].
+
+    Returns:
+        ``rows`` as an int.
+
+    Raises:
+        ConfigError: naming the rows, the budget and what to change.
+    """
+    most = MEMORY_BUDGET // (row_bytes * max(1, runs))
+    if not np.isfinite(rows) or rows > most:
+        shown = f"{rows:.3g}" if np.isfinite(rows) else str(rows)
+        raise ConfigError(
+            f"{what} would hold {shown} rows"
+            + (f" x {runs} runs" if runs > 1 else "")
+            + f" (duration / timestep + 1), over the memory budget of "
+            f"{MEMORY_BUDGET / 1024**3:g} GiB (at most {most} rows, {most // 1000} s at a "
+            "1 ms timestep); shorten --duration or lengthen --timestep"
+        )
+    return int(rows)
+
 
 @dataclasses.dataclass(frozen=True)
 class Trajectory:

@@ -17,10 +17,16 @@ Entity layout of a run logged under ``prefix`` (empty for a single run):
 from __future__ import annotations
 
 import dataclasses
+import os
+import socket
+import subprocess
+import time
 import uuid
+import webbrowser
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import mujoco
 import numpy as np
@@ -28,7 +34,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
-from twolink_mj.errors import ConfigError, TwolinkError
+from twolink_mj.errors import ConfigError, TwolinkError, WriteFailed
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.folder import atomic_write
 from twolink_mj.sim.metrics import RunMetrics
@@ -50,6 +56,7 @@ from twolink_mj.viz.scene_log import (
 __all__ = [
     "APPLICATION_ID",
     "TIMELINE",
+    "RecordingServer",
     "RunContent",
     "Series",
     "log_text",
@@ -338,6 +345,10 @@ def _stream() -> rr.RecordingStream:
     return rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
 
 
+FLUSH_TIMEOUT = 60.0
+"""How long rerun may take to encode a recording [s] before the write is reported as failed."""
+
+
 REFERENCE_PATH = "reference_path"
 """Entity of a tracking run's reference tip path under ``world/``."""
 REFERENCE_PATH_POINTS = 2000
@@ -345,13 +356,28 @@ REFERENCE_PATH_COLOR = (40, 170, 90, 255)
 
 
 def _write(path: Path, blueprint: rrb.Blueprint, log: Callable[[rr.RecordingStream], None]) -> Path:
-    def write(tmp: Path) -> None:
-        rec = _stream()
-        rec.save(tmp, default_blueprint=blueprint)
+    # rerun's file sink writes from its own thread; on a full disk that thread fails and a plain
+    # flush() waits for it for ever, in native code that ignores Ctrl-C. So the recording is
+    # encoded into memory (which cannot fail that way) under a timeout, and this process writes
+    # the bytes itself: a full disk is then an ordinary OSError, reported and cleaned up.
+    rec = _stream()
+    stream = rr.binary_stream(rec)
+    try:
+        rec.send_blueprint(blueprint, make_active=False, make_default=True)
         log(rec)
-        rec.flush()
-        # Closes the file (and writes its footer) before the rename makes it visible.
+        try:
+            data = stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT)
+        except RuntimeError as exc:
+            raise WriteFailed(f"rerun could not encode {path.name}: {exc}") from exc
+    finally:
         rec.disconnect()
+    payload = data or b""
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(payload)
+            fh.flush()
+            os.fsync(fh.fileno())
 
     return atomic_write(path, write)
 
@@ -404,26 +430,113 @@ def stream_recording(url: str, content: RunContent, *, timeout: float = 30.0) ->
         rec.disconnect()
 
 
+SERVER_START_TIMEOUT = 15.0
+"""How long the rerun server may take to listen [s]."""
+
+
+@dataclasses.dataclass
+class RecordingServer:
+    """A ``rerun --serve-web`` process hosting one run (gRPC and the web viewer).
+
+    Attributes:
+        url: the gRPC URL viewers connect to.
+        web_url: the web viewer's URL, already pointed at ``url``.
+        process: the server; :meth:`stop` ends it.
+    """
+
+    url: str
+    web_url: str
+    process: subprocess.Popen[bytes]
+
+    def stop(self) -> None:
+        """End the server (SIGTERM, then SIGKILL after 5 s)."""
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+
+
+def _rerun_binary() -> str:
+    """The ``rerun`` executable itself, as ``rerun_cli`` finds it (``RERUN_CLI_PATH`` first).
+
+    ``python -m rerun`` is a wrapper whose child would outlive a terminate.
+    """
+    if "RERUN_CLI_PATH" in os.environ:
+        return os.environ["RERUN_CLI_PATH"]
+    import rerun_cli
+
+    bare = Path(rerun_cli.__file__).with_name("rerun")
+    return str(bare) if bare.exists() else "rerun"
+
+
+def _connectable(host: str, port: int) -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
 def serve_recording(
-    content: RunContent, *, grpc_port: int, web_port: int, open_browser: bool = False
-) -> tuple[rr.RecordingStream, str]:
-    """Host one run on a gRPC server and a web viewer; they live as long as the returned stream.
+    content: RunContent,
+    *,
+    grpc_port: int,
+    web_port: int,
+    bind: str = "127.0.0.1",
+    open_browser: bool = False,
+) -> RecordingServer:
+    """Host one run on a gRPC server and a web viewer, listening on ``bind`` only.
+
+    The rerun SDK's own ``serve_grpc`` always listens on every interface, so the server is the
+    ``rerun`` CLI (``--serve-web --bind``) in a child process, and the run is streamed into it.
 
     Args:
         content: what to show.
         grpc_port: port of the gRPC server that viewers connect to.
         web_port: port of the web viewer.
+        bind: the address both listen on; ``0.0.0.0`` or ``::`` opens them to the network.
         open_browser: open the web viewer in the default browser.
 
     Returns:
-        (the stream, to ``disconnect()`` when done; the gRPC URL viewers connect to).
+        The server; call :meth:`RecordingServer.stop` when done.
+
+    Raises:
+        TwolinkError: the server did not start, or did not take the run.
     """
-    rec = _stream()
-    url = rec.serve_grpc(grpc_port=grpc_port, default_blueprint=content.blueprint())
-    rr.serve_web_viewer(web_port=web_port, open_browser=open_browser, connect_to=url)
-    content.log(rec)
-    rec.flush()
-    return rec, url
+    host = "127.0.0.1" if bind in ("0.0.0.0", "::", "") else bind  # noqa: S104 - a comparison
+    shown = f"[{host}]" if ":" in host else host
+    process = subprocess.Popen(
+        [
+            _rerun_binary(), "--serve-web", "--bind", bind,
+            "--port", str(grpc_port), "--web-viewer-port", str(web_port),
+        ],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    url = f"rerun+http://{shown}:{grpc_port}/proxy"
+    server = RecordingServer(url, f"http://{shown}:{web_port}/?url={quote(url, safe='')}", process)
+    try:
+        deadline = time.monotonic() + SERVER_START_TIMEOUT
+        while not (_connectable(host, grpc_port) and _connectable(host, web_port)):
+            if process.poll() is not None:
+                err = process.stderr.read().decode(errors="replace") if process.stderr else ""
+                last = (err.strip().splitlines() or ["no message"])[-1]
+                raise TwolinkError(f"the rerun server did not start on {bind}: {last}")
+            if time.monotonic() > deadline:
+                raise TwolinkError(
+                    f"the rerun server did not listen on {bind}:{grpc_port} within "
+                    f"{SERVER_START_TIMEOUT:g} s"
+                )
+            time.sleep(0.05)
+        stream_recording(url, content)
+    except BaseException:
+        server.stop()
+        raise
+    if open_browser:
+        webbrowser.open(server.web_url)
+    return server
 
 
 def run_prefix(name: str) -> str:

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from twolink_mj.errors import ConfigError
+from twolink_mj.errors import ConfigError, WriteFailed
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.folder import (
     output_lock,
@@ -46,11 +46,14 @@ from twolink_mj.viz.render_scene import (
     TextOverlay,
     backdrop_geom,
     ghost_geoms,
+    make_camera,
     quality_preset,
     tip_positions,
 )
 
 VIDEO = "video.mp4"
+# What ffmpeg says when the file system, not the video, is at fault.
+_IO_REASONS = ("No space left on device", "Disk quota exceeded", "Input/output error")
 MAX_FPS = 240.0
 # How far the drawn trail may depart from the tip's recorded path [m]: about a fifth of a pixel
 # at 640x480 from the front camera.
@@ -175,6 +178,10 @@ def frame_rows(
     Raises:
         ConfigError: if the span is outside the run or shorter than one frame.
     """
+    if traj.n < 2:
+        raise ConfigError(f"the run has {traj.n} rows; a video needs at least 2")
+    if not np.isfinite(traj.q).any(axis=1).any() or not np.isfinite(traj.t).all():
+        raise ConfigError("the run has no finite joint angles to draw; nothing to render")
     t0, t_end = float(traj.t[0]), float(traj.t[-1])
     dt = float(traj.timestep)
     start = t0 if options.start is None else options.start
@@ -193,6 +200,29 @@ def frame_rows(
     times = start + np.arange(n_frames) / options.fps
     rows = np.clip(np.rint((times - t0) / dt).astype(np.int64), 0, traj.n - 1)
     return times, rows
+
+
+def check_before_run(options: VideoOptions, model: mujoco.MjModel, *, duration: float) -> None:
+    """Refuse a camera the model lacks or a span past a run of ``duration``, before it runs.
+
+    Args:
+        options: the video asked for.
+        model: the plant the run will use.
+        duration: the run's simulated time [s] (rounded to whole timesteps, as the run is).
+
+    Raises:
+        ConfigError: naming the camera or the span, and what would be valid.
+    """
+    make_camera(model, options.camera)
+    dt = float(model.opt.timestep)
+    t_end = max(1, round(duration / dt)) * dt
+    start = 0.0 if options.start is None else options.start
+    end = t_end if options.end is None else options.end
+    if start >= t_end or end > t_end + 0.5 * dt:
+        raise ConfigError(
+            f"video span {start:g}..{end:g} s is outside the run, which will cover "
+            f"0..{t_end:g} s; give --video-start and --video-end within it"
+        )
 
 
 def trail_rows(
@@ -325,8 +355,17 @@ def iter_frames(
 class _FfmpegPipe:
     """One ffmpeg process reading raw RGB frames on stdin and writing ``path``."""
 
-    def __init__(self, path: Path, size: tuple[int, int], fps: float, output_args: Sequence[str]):
+    def __init__(
+        self,
+        path: Path,
+        size: tuple[int, int],
+        fps: float,
+        output_args: Sequence[str],
+        *,
+        name: str | None = None,
+    ):
         self.path = path
+        self.name = name or path.name
         self._log: IO[bytes] = tempfile.TemporaryFile()
         rate = Fraction(fps).limit_denominator(1001)
         cmd = [
@@ -338,20 +377,25 @@ class _FfmpegPipe:
             cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log
         )
 
+    def _error(self, what: str, message: str) -> Exception:
+        """A full disk or an I/O error as :class:`WriteFailed`; anything else a RenderError."""
+        for reason in _IO_REASONS:
+            if reason.lower() in message.lower():
+                return WriteFailed(f"{reason} (writing {self.name})")
+        return RenderError(f"ffmpeg {what} {self.name}: {message}")
+
     def write(self, frame: NDArray[np.uint8]) -> None:
         assert self._proc.stdin is not None
         try:
             self._proc.stdin.write(np.ascontiguousarray(frame).data)
         except (BrokenPipeError, OSError) as exc:
-            raise RenderError(
-                f"ffmpeg stopped while writing {self.path.name}: {self._close(kill=True)}"
-            ) from exc
+            raise self._error("stopped while writing", self._close(kill=False)) from exc
 
     def finish(self) -> None:
         """Flush and wait for ffmpeg; raise if it failed."""
         message = self._close(kill=False)
         if message:
-            raise RenderError(f"ffmpeg could not write {self.path.name}: {message}")
+            raise self._error("could not write", message)
 
     def abort(self) -> None:
         """Stop ffmpeg without waiting for the file to be finished."""
@@ -414,7 +458,7 @@ def encode(
     report_every = max(1, (total or 0) // 10)
     try:
         for final, args in targets:
-            pipes.append(_FfmpegPipe(temporary_sibling(final), size, fps, args))
+            pipes.append(_FfmpegPipe(temporary_sibling(final), size, fps, args, name=final.name))
         for frame in frames:
             if frame.shape != (size[1], size[0], 3):
                 raise ConfigError(
@@ -430,7 +474,10 @@ def encode(
         for pipe in pipes:
             pipe.finish()
         for pipe, (final, _) in zip(pipes, targets, strict=True):
-            os.replace(pipe.path, final)
+            try:
+                os.replace(pipe.path, final)
+            except OSError as exc:
+                raise WriteFailed(f"{exc.strerror or exc} (writing {final.name})") from exc
         done = True
     finally:
         close = getattr(frames, "close", None)

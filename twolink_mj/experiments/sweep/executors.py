@@ -16,6 +16,7 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import os
+import signal
 from collections.abc import Iterator, Sequence
 from typing import Any
 
@@ -72,15 +73,38 @@ def run_tasks(
         yield from _dask(tasks, n, scheduler)
 
 
+def _ignore_interrupts() -> None:
+    """A worker's initializer: leave Ctrl-C to the parent.
+
+    A terminal's Ctrl-C reaches the whole process group; the parent stops the sweep and ends
+    the workers, which must not print tracebacks meanwhile.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _processes(tasks: Sequence[SweepTask], workers: int) -> Iterator[Done]:
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, max(1, len(tasks))))
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=min(workers, max(1, len(tasks))), initializer=_ignore_interrupts
+    )
+    finished = False
     try:
         futures = {pool.submit(run_task, t): t for t in tasks}
         for future in concurrent.futures.as_completed(futures):
             yield futures[future], future.result()
+        finished = True
     finally:
-        # On an interrupt or an error, drop what has not started and do not wait for it.
-        pool.shutdown(wait=False, cancel_futures=True)
+        # On an interrupt or an error, drop what has not started and end what is running: the
+        # finished parts are on disk, and a running task would hold the exit until it ends.
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=finished, cancel_futures=True)
+        if not finished:
+            for process in processes:
+                with contextlib.suppress(OSError, ValueError, AttributeError):
+                    process.terminate()
+            for process in processes:
+                with contextlib.suppress(OSError, ValueError, AttributeError):
+                    process.join(timeout=5)
 
 
 def _dask(tasks: Sequence[SweepTask], workers: int, scheduler: str | None) -> Iterator[Done]:

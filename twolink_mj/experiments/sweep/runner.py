@@ -108,6 +108,7 @@ class SweepOutcome:
         resumed: tasks found finished on disk at the start.
         wall_s: wall time of this invocation [s].
         complete: every task finished.
+        interrupted: a Ctrl-C or SIGTERM stopped it (its finished parts are kept).
     """
 
     table: pa.Table
@@ -118,6 +119,7 @@ class SweepOutcome:
     resumed: int
     wall_s: float
     complete: bool
+    interrupted: bool = False
 
 
 def plan_tasks(spec: SweepSpec) -> tuple[tuple[str, ...], np.ndarray, list[SweepTask]]:
@@ -146,6 +148,7 @@ def run_sweep(
     workers: int | None = None,
     scheduler: str | None = None,
     progress: Progress | None = None,
+    results_dir: Path | None = None,
 ) -> SweepOutcome:
     """Run (or resume) a sweep into ``out``; see the module docstring.
 
@@ -157,6 +160,7 @@ def run_sweep(
         scheduler: address of a running Dask scheduler (``dask`` only).
         progress: called with (samples done, samples in total, seconds since start) after
             each task.
+        results_dir: where ``results.parquet`` goes (a staging folder); None: ``out``.
 
     Raises:
         ConfigError: a bad spec, or ``out`` holding another sweep.
@@ -171,7 +175,7 @@ def run_sweep(
     total_runs = sum(len(t.samples) for t in tasks)
     count = sum(len(tasks[i].samples) for i in done)
     start = time.perf_counter()
-    complete = False
+    complete = interrupted = False
     try:
         if progress is not None:
             progress(count, total_runs, 0.0)
@@ -182,11 +186,13 @@ def run_sweep(
             if progress is not None:
                 progress(count, total_runs, time.perf_counter() - start)
         complete = True
+    except KeyboardInterrupt:
+        interrupted = True  # the caller writes the partial outputs, then reports it
     finally:
         finished = sorted(done)
         results = _sorted(read_parts(out, finished), spec)
         if results.num_rows:
-            write_results(out, results)
+            write_results(out if results_dir is None else results_dir, results)
     return SweepOutcome(
         table=results,
         keys=keys,
@@ -196,6 +202,7 @@ def run_sweep(
         resumed=resumed,
         wall_s=time.perf_counter() - start,
         complete=complete,
+        interrupted=interrupted,
     )
 
 

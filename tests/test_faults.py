@@ -1,0 +1,551 @@
+"""Fault injection: every fault ends in one of the three states of ``runs/folder.py``.
+
+Each case runs the real ``twolink`` command in a subprocess and checks what a user would see:
+the exit code, the one-line message, and what the output folder holds (a previous complete
+run untouched, a new complete run, or a new partial run whose manifest says ``interrupted``,
+``diverged`` or ``failed: <reason>``; never a mix, a staging folder, a lock or a temporary
+file). Signals are sent when a marker shows up (a progress line, a file), never after a sleep.
+
+A full disk is a real tmpfs where root can mount one, and an ENOSPC injected at the write
+call (a wrapper of ``atomic_write``) everywhere.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twolink_mj.runs.folder import output_lock
+
+ENV = {**os.environ, "RERUN_ANALYTICS": "0", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+TIMEOUT = 60
+
+# Runs one command, or a list of commands in one process (the imports are paid once), each with
+# its fault injected; a fault is MODE:FILE:
+#   enospc:NAME  writing NAME fails with ENOSPC after writing its bytes to the temporary file;
+#   slow:NAME    writing NAME touches $MARKER, then waits (a signal arrives meanwhile);
+#   kill-commit: SIGKILL in the middle of the swap, after the first file is renamed in.
+HARNESS = r"""
+import contextlib, errno, io, json, os, signal, sys, time, traceback
+from pathlib import Path
+import twolink_mj.runs.folder as folder
+
+FAULT = [os.environ.get("FAULT", "")]
+atomic_write, apply = folder.atomic_write, folder._apply
+
+def faulty(path, write):
+    mode, _, target = FAULT[0].partition(":")
+    if Path(path).name == target and mode == "enospc":
+        def failing(tmp):
+            write(tmp)
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp))
+        return atomic_write(path, failing)
+    if Path(path).name == target and mode == "slow":
+        Path(os.environ["MARKER"]).touch()
+        time.sleep(30)
+    return atomic_write(path, write)
+
+def dying(out, staging):
+    if not FAULT[0].startswith("kill-commit"):
+        return apply(out, staging)
+    journal = json.loads((staging / folder.JOURNAL).read_text())
+    (out / folder.MANIFEST).unlink(missing_ok=True)
+    first = journal["files"][0]
+    os.replace(staging / first, out / first)
+    os.kill(os.getpid(), signal.SIGKILL)
+
+folder.atomic_write, folder._apply = faulty, dying
+from twolink_mj.cli.main import main
+
+if os.environ.get("CASES"):
+    results = []
+    for case in json.loads(os.environ["CASES"]):
+        FAULT[0] = case.get("fault") or ""
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            try:
+                rc = main(case["argv"])
+            except SystemExit as exc:
+                rc = exc.code
+            except Exception:
+                rc = "traceback"
+                traceback.print_exc(file=err)
+        results.append({"rc": rc, "stderr": err.getvalue()})
+    print(json.dumps(results))
+else:
+    sys.exit(main(sys.argv[1:]))
+"""
+
+
+def cases(*items: tuple[Sequence[str], str | None]) -> list[dict]:
+    """Run (argv, fault) cases one after another in one subprocess; their exit codes and stderr.
+
+    An exception that escapes ``main`` is reported as the exit code ``"traceback"``.
+    """
+    payload = json.dumps([{"argv": list(a), "fault": f} for a, f in items])
+    r = subprocess.run(
+        [sys.executable, "-c", HARNESS], env={**ENV, "CASES": payload}, capture_output=True,
+        text=True, timeout=TIMEOUT,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def _cmd(*args: str, fault: str | None = None) -> list[str]:
+    if fault is None:
+        return [sys.executable, "-m", "twolink_mj", *args]
+    return [sys.executable, "-c", HARNESS, *args]
+
+
+def _env(fault: str | None = None, **extra: str) -> dict[str, str]:
+    return {**ENV, **({"FAULT": fault} if fault else {}), **extra}
+
+
+def run(*args: str, fault: str | None = None, **extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        _cmd(*args, fault=fault), env=_env(fault, **extra), capture_output=True, text=True,
+        timeout=TIMEOUT,
+    )  # fmt: skip
+
+
+def start(*args: str, fault: str | None = None, **extra: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        _cmd(*args, fault=fault), env=_env(fault, **extra), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+
+
+def wait_for(what: str, ready, timeout: float = TIMEOUT) -> None:
+    deadline = time.monotonic() + timeout
+    while not ready():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.02)
+
+
+def read_stderr_until(proc: subprocess.Popen, marker: str) -> str:
+    """Read the child's stderr (progress lines end in \\r) until ``marker`` shows."""
+    assert proc.stderr is not None
+    seen = ""
+    while marker not in seen:
+        ch = proc.stderr.read(1)
+        assert ch, f"ended before {marker!r}: {seen[-500:]}"
+        seen += ch
+    return seen
+
+
+def status(out: Path) -> str:
+    return json.loads((out / "manifest.json").read_text())["status"]
+
+
+def snapshot(out: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(out)): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+
+
+def assert_clean(out: Path, *, ignore: set[str] = frozenset()) -> None:  # type: ignore[assignment]
+    """No staging folder, lock or temporary file; the manifest lists what is there."""
+    names = {p.name for p in out.iterdir()}
+    assert not [n for n in names if n.startswith(".")], names
+    assert not list(out.rglob("*.tmp-*")), list(out.rglob("*.tmp-*"))
+    info = json.loads((out / "manifest.json").read_text())
+    on_disk = {
+        str(p.relative_to(out)) for p in out.rglob("*")
+        if p.is_file() and p.relative_to(out).parts[0] not in ignore
+    } - {"manifest.json"}  # fmt: skip
+    listed = {f for f in info["files"] if not os.path.isabs(f)} - ignore
+    assert on_disk == listed, (on_disk, listed)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def simulate_here(out: Path, *args: str) -> Path:
+    """A complete run made in this process (the faulty runs are the subprocesses)."""
+    from twolink_mj.cli.main import main
+
+    with contextlib.redirect_stdout(None):
+        assert main(["simulate", "--out", str(out), *args]) == 0
+    assert status(out) == "complete"
+    return out
+
+
+@pytest.fixture(scope="module")
+def complete_run(tmp_path_factory) -> Path:
+    return simulate_here(tmp_path_factory.mktemp("faults") / "complete", "--duration", "0.5")
+
+
+def copy_of(run_dir: Path, dest: Path) -> Path:
+    dest.mkdir(parents=True)
+    for name, data in snapshot(run_dir).items():
+        (dest / name).write_bytes(data)
+    return dest
+
+
+# -- bad input: exit 2, the value named, nothing written -------------------------------------
+
+
+def test_bad_input_is_refused_before_anything_is_written(tmp_path):
+    taken = socket.socket()
+    taken.bind(("127.0.0.1", 0))
+    taken.listen()
+    closed = free_port()
+    simulate = [
+        (["--w0", "1e308"], "h = 1.41421e-308 s"),
+        (["--h", "1e-200"], "h = 1e-200 s"),
+        (["--seed=-1", "--q-noise", "0.01"], "--seed: '-1' must be a whole number >= 0"),
+        (["--duration", "1e9"], "memory budget of 2 GiB"),
+        (["--timestep", "1e-9"], "memory budget of 2 GiB"),
+        (["--q-noise", "0.01", "--duration", "1e9"], "would hold 1e+12 rows"),
+        (["--video", "--video-end", "5"], "video span 0..5 s is outside the run"),
+        (["--video", "--video-camera", "nope"], "camera 'nope' is not in the model"),
+        (["--save", str(tmp_path / "x.txt")], "must name a .rrd file"),
+        (["--connect", "--url", f"rerun+http://127.0.0.1:{closed}/proxy"], "no rerun viewer"),
+        (["--serve", "--grpc-port", str(taken.getsockname()[1])], "is not a free port"),
+        (["--serve", "--bind", "nowhere"], "--bind 'nowhere' is not an IP address"),
+    ]
+    others = [
+        (["compare", "--out", str(tmp_path / "c"), "--duration", "1e9"], "memory budget"),
+        (["sweep", "--out", str(tmp_path / "s"), "--vary", "mass2=1,2", "--duration", "1e9"],
+         "memory budget"),
+        (["reproduce-paper", "--out", str(tmp_path / "p"), "--video", "--video-end", "9"],
+         "outside the run"),
+    ]  # fmt: skip
+    argvs = [
+        ["simulate", "--out", str(tmp_path / f"o{i}"), *a] for i, (a, _) in enumerate(simulate)
+    ]
+    try:
+        results = cases(*((a, None) for a in argvs + [a for a, _ in others]))
+    finally:
+        taken.close()
+    for r, (_, message) in zip(results, simulate + others, strict=True):
+        assert r["rc"] == 2, r
+        assert message in r["stderr"], r
+        assert len(r["stderr"].strip().splitlines()[-1]) < 400
+    assert list(tmp_path.iterdir()) == []  # not even an empty output folder
+
+
+# -- divergence at the first step: exit 3, status diverged -----------------------------------
+
+
+def test_divergence_at_the_first_step_is_a_diverged_run(tmp_path):
+    flags = [
+        ["--q-noise", "1e300"],
+        ["--gains", "1e308", "1e308"],
+        ["--qdot0", "1e300"],
+        ["--gains", "1e9", "1e9", "--video"],
+    ]
+    outs = [tmp_path / f"d{i}" for i in range(len(flags))]
+    results = cases(
+        *((["simulate", "--out", str(o), *f], None) for o, f in zip(outs, flags, strict=False)),
+        (["render", str(outs[-1])], None),  # the one-row run: a message, not a crash
+    )
+    for r, out in zip(results, outs, strict=False):
+        assert r["rc"] == 3, r
+        assert status(out) == "diverged"
+        assert_clean(out)
+        assert json.loads((out / "manifest.json").read_text())["rows"] <= 1
+    assert "no video of the diverged run" in results[3]["stderr"]
+    assert not (outs[-1] / "video.mp4").exists()
+    assert results[4]["rc"] == 2 and "a video needs at least 2" in results[4]["stderr"]
+
+
+# -- render of corrupt inputs ----------------------------------------------------------------
+
+
+def test_render_refuses_corrupt_trajectories(tmp_path, complete_run):
+    truncated = copy_of(complete_run, tmp_path / "truncated")
+    data = (truncated / "trajectory.npz").read_bytes()
+    (truncated / "trajectory.npz").write_bytes(data[: len(data) // 3])
+    shaped = copy_of(complete_run, tmp_path / "shaped")
+    arrays = dict(np.load(complete_run / "trajectory.npz"))
+    np.savez(shaped / "trajectory.npz", **{**arrays, "q": arrays["q"][:, :1]})
+    nan = copy_of(complete_run, tmp_path / "nan")
+    np.savez(nan / "trajectory.npz", **{**arrays, "q": np.full_like(arrays["q"], np.nan)})
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    dirs = (truncated, shaped, nan, empty)
+    results = cases(*((["render", str(d)], None) for d in dirs))
+    expected = ["not a readable .npz", "q must have shape", "no finite joint angles", "no manifest"]
+    for r, d, message in zip(results, dirs, expected, strict=True):
+        assert r["rc"] == 2 and message in r["stderr"], r
+        assert not (d / "video.mp4").exists()
+
+
+# -- a full disk: exit 1, failed: <reason>, the previous complete run kept --------------------
+
+
+@contextlib.contextmanager
+def tmpfs(size: str) -> Iterator[Path]:
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root (the injected ENOSPC cases still run)")
+    folder = Path(tempfile.mkdtemp(prefix="twolink-tmpfs-"))
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)], capture_output=True
+    )
+    if mounted.returncode != 0:
+        folder.rmdir()
+        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.decode().strip()}")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", str(folder)], check=False)
+        folder.rmdir()
+
+
+def test_a_full_tmpfs_fails_with_a_message_never_a_hang():
+    with tmpfs("530k") as disk:
+        out = disk / "run"
+        # The hang was about 1 try in 4; a hang here is the subprocess' timeout.
+        for r in cases(*[(["simulate", "--out", str(out)], None)] * 4):
+            assert r["rc"] == 1, r
+            assert "failed: No space left on device" in r["stderr"]
+            if (out / "manifest.json").exists():
+                assert status(out).startswith("failed: No space left on device")
+                assert_clean(out)
+
+
+def test_a_full_tmpfs_keeps_the_previous_complete_run():
+    with tmpfs("700k") as disk:
+        out = simulate_here(disk / "run", "--duration", "0.5")
+        before = snapshot(out)
+        (r,) = cases((["simulate", "--out", str(out), "--duration", "0.5", "--w0", "8"], None))
+        assert r["rc"] == 1 and "kept the previous complete run" in r["stderr"], r
+        assert snapshot(out) == before
+
+
+SIMULATE = ["simulate", "--duration", "0.3"]
+COMPARE = ["compare", "--controllers", "one_step", "--limits", "50", "--maneuvers", "paper",
+           "--duration", "0.3"]  # fmt: skip
+SWEEP = ["sweep", "--vary", "mass2=1,1.5", "--controllers", "one_step", "--duration", "0.2",
+         "--executor", "local", "--no-plots", "--worst", "0"]  # fmt: skip
+WRITES = [
+    (SIMULATE, "trajectory.npz"),
+    (SIMULATE, "metrics.json"),
+    (SIMULATE, "run.rrd"),
+    (SIMULATE, "manifest.json"),
+    (COMPARE, "torque.png"),
+    (COMPARE, "table.csv"),
+    (SWEEP, "results.parquet"),
+    (SWEEP, "summary.md"),
+]
+RESUMABLE = {"sweep.json", "parts"}  # a sweep's plan and parts stay for the resume
+
+
+def test_an_injected_enospc_keeps_the_previous_run_or_says_failed(tmp_path):
+    from twolink_mj.cli.main import main
+
+    kept, fresh = [], []
+    for i, (command, _) in enumerate(WRITES):
+        out = tmp_path / f"kept{i}"
+        with contextlib.redirect_stdout(None):
+            assert main([*command, "--out", str(out)]) == 0
+        kept.append((out, snapshot(out)))
+        fresh.append(tmp_path / f"fresh{i}")
+    results = cases(
+        *(
+            ([*c, "--out", str(o)], f"enospc:{n}")
+            for (c, n), (o, _) in zip(WRITES, kept, strict=False)
+        ),
+        *(([*c, "--out", str(o)], f"enospc:{n}") for (c, n), o in zip(WRITES, fresh, strict=False)),
+    )
+    for r, (_, name), (out, before) in zip(results, WRITES, kept, strict=False):
+        assert r["rc"] == 1, r
+        last = r["stderr"].strip().splitlines()[-1]
+        assert f"failed: No space left on device (writing {name})" in last, last
+        assert "kept the previous complete run" in last
+        assert snapshot(out) == before
+    # With no previous run, the staged files go in with a failed manifest, where it fits.
+    for r, (_, name), out in zip(results[len(WRITES) :], WRITES, fresh, strict=False):
+        assert r["rc"] == 1, r
+        if name == "manifest.json":
+            assert not (out / "manifest.json").exists()
+            continue
+        assert status(out) == f"failed: No space left on device (writing {name})"
+        assert_clean(out, ignore=RESUMABLE)
+
+
+# -- signals: before, during, while writing ----------------------------------------------------
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_during_the_run_writes_the_partial_run(tmp_path, complete_run, sig, code):
+    out = copy_of(complete_run, tmp_path / "run")
+    proc = start("simulate", "--out", str(out), "--duration", "600")
+    read_stderr_until(proc, "simulating:")
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == code, err
+    assert status(out) == "interrupted"
+    assert_clean(out)  # the lock is released, the old run.rrd replaced, nothing mixed
+
+
+def test_a_signal_before_the_run_leaves_the_folder_untouched(tmp_path, complete_run):
+    out = copy_of(complete_run, tmp_path / "run")
+    before = snapshot(out)
+    proc = start("simulate", "--out", str(out))
+    proc.send_signal(signal.SIGTERM)  # during the imports
+    proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode in (-signal.SIGTERM, 143)
+    assert snapshot(out) == before
+
+
+def test_a_signal_while_writing_keeps_the_previous_run(tmp_path, complete_run):
+    out = copy_of(complete_run, tmp_path / "run")
+    before = snapshot(out)
+    marker = tmp_path / "writing"
+    proc = start(
+        "simulate", "--out", str(out), "--w0", "8", fault="slow:run.rrd", MARKER=str(marker)
+    )
+    wait_for("the write to start", marker.exists)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 143, err
+    assert snapshot(out) == before
+    assert_clean(out)
+
+
+def test_a_run_killed_in_the_swap_is_rolled_forward(tmp_path, complete_run):
+    out = copy_of(complete_run, tmp_path / "run")
+    r = run("simulate", "--out", str(out), "--w0", "8", "--duration", "0.5", fault="kill-commit:")
+    assert r.returncode == -signal.SIGKILL
+    assert not (out / "manifest.json").exists()  # mid-swap: not one of the three states yet
+    with output_lock(out):  # what the next command into the folder does first
+        pass
+    assert status(out) == "complete"
+    assert json.loads((out / "manifest.json").read_text())["parameters"]["joints"][0]["w0"] == 8
+    assert_clean(out)
+
+
+def test_ctrl_c_inside_the_nmpc_solver_stops_compare(tmp_path):
+    out = tmp_path / "compare"
+    proc = start(
+        "compare", "--controllers", "one_step,nmpc", "--limits", "none", "--maneuvers", "paper",
+        "--duration", "20", "--no-recording", "--out", str(out),
+    )  # fmt: skip
+    read_stderr_until(proc, "one_step")
+    time.sleep(0.5)  # into IPOPT's first solves (the NMPC run takes about 10 s)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 130, err
+    info = json.loads((out / "manifest.json").read_text())
+    assert info["status"] == "interrupted" and info["runs"] == 1
+    assert_clean(out)
+
+
+def test_ctrl_c_in_a_process_pool_stops_the_sweep_and_keeps_its_parts(tmp_path):
+    out = tmp_path / "sweep"
+    args = [
+        "sweep", "--out", str(out), "--vary", "mass2=0.5:1.5:40", "--controllers", "mpc_n1",
+        "--duration", "1", "--executor", "processes", "--workers", "2", "--worst", "0",
+        "--no-plots",
+    ]  # fmt: skip
+    proc = start(*args)
+    wait_for("a finished part", lambda: any((out / "parts").glob("task-*.parquet")))
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
+    _, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    info = json.loads((out / "manifest.json").read_text())
+    assert info["status"] == "interrupted"
+    assert 1 <= info["tasks"]["done"] < info["tasks"]["total"]
+    with pytest.raises(ProcessLookupError):  # the workers are gone too
+        for _ in range(100):
+            os.killpg(proc.pid, 0)
+            time.sleep(0.05)
+
+
+# -- concurrent runs into one folder -------------------------------------------------------------
+
+
+def test_a_second_run_into_a_busy_folder_is_refused(tmp_path):
+    out = tmp_path / "busy"
+    first = start("simulate", "--out", str(out), "--duration", "600")
+    read_stderr_until(first, "simulating:")
+    (second,) = cases((["simulate", "--out", str(out), "--duration", "0.2"], None))
+    first.send_signal(signal.SIGINT)
+    first.communicate(timeout=TIMEOUT)
+    assert second["rc"] == 2 and "is in use by another run" in second["stderr"]
+    assert first.returncode == 130 and status(out) == "interrupted"
+    assert_clean(out)
+
+
+# -- the listening address -----------------------------------------------------------------------
+
+
+def _listening(port: int) -> set[str]:
+    """The local addresses listening on TCP ``port`` (from /proc/net/tcp and tcp6)."""
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with contextlib.suppress(OSError):
+            for line in Path(table).read_text().splitlines()[1:]:
+                local, state = line.split()[1], line.split()[3]
+                address, hex_port = local.split(":")
+                if state == "0A" and int(hex_port, 16) == port:
+                    found.add(socket.inet_ntop(
+                        socket.AF_INET if len(address) == 8 else socket.AF_INET6,
+                        bytes.fromhex(address)[::-1] if len(address) == 8
+                        else b"".join(bytes.fromhex(address[i:i + 8])[::-1]
+                                      for i in range(0, 32, 8)),
+                    ))  # fmt: skip
+    return found
+
+
+@pytest.mark.parametrize(("bind", "expected"), [(None, "127.0.0.1"), ("0.0.0.0", "0.0.0.0")])
+def test_serve_listens_on_loopback_unless_bind_opens_it(tmp_path, bind, expected):
+    grpc, web = free_port(), free_port()
+    extra = [] if bind is None else ["--bind", bind]
+    proc = start(
+        "simulate", "--out", str(tmp_path / "run"), "--duration", "0.2", "--serve", "--headless",
+        "--grpc-port", str(grpc), "--web-port", str(web), *extra,
+    )  # fmt: skip
+    try:
+        assert proc.stdout is not None
+        seen = ""
+        while "serving the recording" not in seen:
+            line = proc.stdout.readline()
+            assert line, proc.communicate()[1]
+            seen += line
+        assert _listening(grpc) == {expected} and _listening(web) == {expected}
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 0 and "stopped serving" in err
+    assert ("warning: --bind" in err) == (bind is not None)
+    wait_for("the server to close", lambda: not _listening(grpc))
+
+
+# -- a relative --model, read from another folder --------------------------------------------------
+
+
+def test_a_relative_model_is_stored_resolved(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    model = Path(__file__).parents[1] / "models" / "twolink.xml"
+    (tmp_path / "a" / "arm.xml").write_bytes(model.read_bytes())
+    r = subprocess.run(
+        _cmd("simulate", "--model", "arm.xml", "--duration", "0.2", "--out", "run"),
+        cwd=tmp_path / "a", env=ENV, capture_output=True, text=True, timeout=TIMEOUT,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    info = json.loads((tmp_path / "a" / "run" / "manifest.json").read_text())
+    assert info["parameters"]["model_path"] == str(tmp_path / "a" / "arm.xml")
+    again = subprocess.run(
+        _cmd("simulate", "--replay", str(tmp_path / "a" / "run" / "manifest.json"), "--out", "r2"),
+        cwd=tmp_path / "b", env=ENV, capture_output=True, text=True, timeout=TIMEOUT,
+    )  # fmt: skip
+    assert again.returncode == 0, again.stderr
+    assert status(tmp_path / "b" / "r2") == "complete"

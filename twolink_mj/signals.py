@@ -1,0 +1,65 @@
+"""Ctrl-C and SIGTERM as one interrupt that no solver or worker can swallow.
+
+:func:`install` (called by the ``twolink`` entry point) routes SIGINT and SIGTERM to one
+handler that records the signal and raises ``KeyboardInterrupt``. Native solvers (CasADi with
+IPOPT, OSQP) may catch that exception inside their callbacks and return a "stopped" status
+instead, so every solve is followed by :func:`check`, which raises ``KeyboardInterrupt`` again
+while a signal is pending. :func:`received` tells the entry point which signal stopped the run
+(exit 130 for SIGINT, 143 for SIGTERM), and :func:`deferred` holds both signals back while a
+run folder's files are swapped into place, so that the swap is never cut in half.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator
+from types import FrameType
+
+HANDLED = (signal.SIGINT, signal.SIGTERM)
+_received: int | None = None
+
+
+def _handler(signum: int, _frame: FrameType | None) -> None:
+    global _received
+    _received = signum
+    raise KeyboardInterrupt
+
+
+def install() -> None:
+    """Route SIGINT and SIGTERM to the interrupt handler (main thread only; else a no-op)."""
+    global _received
+    _received = None
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in HANDLED:
+        signal.signal(sig, _handler)
+
+
+def received() -> int | None:
+    """The signal that interrupted the run (``signal.SIGINT`` or ``signal.SIGTERM``), or None."""
+    return _received
+
+
+def check() -> None:
+    """Raise ``KeyboardInterrupt`` if a signal arrived; call after every native solve.
+
+    Raises:
+        KeyboardInterrupt: while a SIGINT or SIGTERM is pending.
+    """
+    if _received is not None:
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back for the block; one that arrived meanwhile is raised after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, HANDLED)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)

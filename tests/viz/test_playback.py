@@ -114,7 +114,16 @@ def shot(client: ViewerClient, view: str, t: float) -> np.ndarray:
     ns = int(round(t * 1e9))
     client.set_time("sim_time", duration=np.timedelta64(ns, "ns"), play_state="paused")
     wait_for("the cursor", lambda: any(r.current_time == ns for r in client.get_state().recordings))
-    return iio.imread(io.BytesIO(client.take_screenshot(view)), extension=".png")[..., :3]
+    # On a loaded machine the first frame after a seek may still show the last one: take frames
+    # until two in a row agree.
+    last = None
+    for _ in range(8):
+        image = iio.imread(io.BytesIO(client.take_screenshot(view)), extension=".png")[..., :3]
+        if last is not None and np.array_equal(image, last):
+            break
+        last = image
+        time.sleep(0.25)
+    return image
 
 
 def material_mask(image: np.ndarray, rgba) -> np.ndarray:

@@ -134,3 +134,21 @@ def test_recording_has_a_tab_per_maneuver_and_limit_with_coloured_runs(runs, tmp
         (table,) = static[f"/runs/{m}/tau_none/table"]["TextDocument:text"][0]
         assert "settle 1 [s]" in table and "peak τ1 (abs) [N·m]" in table
         assert f"/runs/{m}/tau_none/limit/joint1" not in entities
+
+
+def test_tracking_tasks_get_their_own_figure_and_stay_out_of_settling(model, runs, tmp_path):
+    track = run_comparison(
+        model,
+        maneuvers=["track_circle"],
+        limits=parse_limits(["none"]),
+        controllers=["one_step", "lq"],
+        settings=CompareSettings(duration=1.0),
+    )
+    summaries = [r.summary() for r in track]
+    assert all(np.isfinite(max(s.track_rms)) and max(s.track_rms) < 0.01 for s in summaries)
+    files = {p.name for p in write_figures(tmp_path, summaries + [r.summary() for r in runs])}
+    assert "tracking.png" in files
+    only_moves = tmp_path / "moves"
+    only_moves.mkdir()
+    names = {p.name for p in write_figures(only_moves, [r.summary() for r in runs])}
+    assert "tracking.png" not in names and "settling_overshoot.png" in names

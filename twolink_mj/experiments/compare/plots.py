@@ -3,7 +3,10 @@
 One figure per question, each a grid with one panel row per maneuver and grouped bars: one
 group per controller, one bar per torque limit.
 
-* ``settling_overshoot.png``: settling time of the slower joint and the larger overshoot;
+* ``settling_overshoot.png``: settling time of the slower joint and the larger overshoot, for
+  the point-to-point moves;
+* ``tracking.png``: RMS and largest tracking error of the worse joint, for the tracking tasks
+  (written only when some ran);
 * ``torque.png``: peak applied |τ| and the share of control calls at the limit;
 * ``violation.png``: the largest commanded and applied |τ| past the limit, or the words "no
   violation in any run" when no run went past its limit;
@@ -155,10 +158,12 @@ def write_figures(out: Path, summaries: Sequence[RunSummary]) -> list[Path]:
         [f"{', '.join(cs)}: {p:g} ms" for p, cs in by_period.items() if p != common]
         + [f"{'others' if len(by_period) > 1 else 'all'}: {common:g} ms"]
     )
-    return [
+    moves = [s for s in summaries if not np.any(np.isfinite(s.track_rms))]
+    tracks = [s for s in summaries if np.any(np.isfinite(s.track_rms))]
+    files = [
         _figure(
             out / "settling_overshoot.png",
-            summaries,
+            moves or summaries,
             (
                 (
                     "settling time, slower joint [s] (no bar: not settled)",
@@ -199,3 +204,17 @@ def write_figures(out: Path, summaries: Sequence[RunSummary]) -> list[Path]:
             f"Controller compute time per call (control periods: {periods})",
         ),
     ]
+    if tracks:
+        files.insert(
+            1,
+            _figure(
+                out / "tracking.png",
+                tracks,
+                (
+                    ("RMS tracking error, worse joint [rad]", lambda s: max(s.track_rms), True),
+                    ("largest tracking error, worse joint [rad]", lambda s: max(s.track_max), True),
+                ),
+                "Tracking error (after the transient window)",
+            ),
+        )
+    return files

@@ -11,6 +11,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from twolink_mj.experiments.compare.colors import controller_color, controller_colors, mpl
+from twolink_mj.experiments.compare.maneuvers import TRACKING_TASKS
 from twolink_mj.experiments.compare.overlays import overlay_figure, overlay_panels, write_overlays
 from twolink_mj.experiments.compare.plots import no_violation_figure, violated, write_figures
 from twolink_mj.experiments.compare.recording import compare_blueprint, write_compare_recording
@@ -143,6 +144,7 @@ def test_tracking_tasks_get_their_own_figure_and_stay_out_of_settling(model, run
         limits=parse_limits(["none"]),
         controllers=["one_step", "lq"],
         settings=CompareSettings(duration=1.0),
+        catalog=TRACKING_TASKS,
     )
     summaries = [r.summary() for r in track]
     assert all(np.isfinite(max(s.track_rms)) and max(s.track_rms) < 0.01 for s in summaries)

@@ -65,3 +65,55 @@ def test_compare_prints_progress_lines_and_none_with_quiet(tmp_path, capsys):
     assert main([*args, "--out", str(tmp_path / "b"), "--quiet"]) == 0
     captured = capsys.readouterr()
     assert "compare [" not in captured.err and "| paper | 50 | lq |" in captured.out
+
+
+def _progress_lines(err: str, what: str) -> list[str]:
+    return [ln for ln in err.splitlines() if ln.startswith(f"  {what} [")]
+
+
+def test_sweep_prints_plain_lines_with_count_rate_and_time_left_and_none_with_quiet(
+    tmp_path, capsys
+):
+    args = ["sweep", "--vary", "mass2=1,1.5", "--controllers", "one_step", "--duration", "0.2"]
+    args += ["--executor", "local", "--worst", "0", "--no-plots"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    lines = _progress_lines(capsys.readouterr().err, "sweep")
+    assert lines and all(
+        re.fullmatch(r"  sweep \[ *\d+/2\] \S+ runs/s, (\d+ s|…) left", ln) for ln in lines
+    ), lines
+    assert lines[-1].startswith("  sweep [2/2]")
+    assert main([*args, "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    captured = capsys.readouterr()
+    assert "sweep [" not in captured.err and "2 runs of 2 samples" in captured.out
+
+
+def test_reproduce_paper_counts_its_stages_and_is_silent_with_quiet(tmp_path, capsys):
+    from twolink_mj.experiments.paper.reproduce import STAGES
+
+    assert main(["reproduce-paper", "--out", str(tmp_path / "a")]) == 0
+    lines = _progress_lines(capsys.readouterr().err, "reproduce-paper")
+    assert [int(re.search(r"\[(\d+)/", ln)[1]) for ln in lines] == list(range(STAGES + 1))
+    assert "running the 4 designs under g = 9.81" in lines[0]
+    assert re.fullmatch(
+        rf"  reproduce-paper \[{STAGES}/{STAGES}\] .* stages/s, 0 s left", lines[-1]
+    )
+    assert main(["reproduce-paper", "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == "" and "reproduced Table I" in captured.out
+
+
+def test_render_counts_frames_and_is_silent_with_quiet(tmp_path, capsys, require_system):
+    require_system("egl")
+    run = tmp_path / "run"
+    assert main(["simulate", "--out", str(run), "--duration", "0.5"]) == 0
+    args = ["render", str(run), "--fps", "20", "--resolution", "64x48"]
+    assert main([*args, "-o", str(tmp_path / "a.mp4")]) == 0
+    captured = capsys.readouterr()
+    lines = _progress_lines(captured.err, "render")
+    frames = int(re.search(r"rendered (\d+) frames", captured.out)[1])
+    assert frames == 10  # 0.5 s at 20 fps
+    assert [int(re.search(r"\[ *(\d+)/", ln)[1]) for ln in lines] == list(range(1, frames + 1))
+    assert all(re.search(rf"/{frames}\] \S+ frames/s, (\d+ s|…) left$", ln) for ln in lines)
+    assert main([*args, "-o", str(tmp_path / "b.mp4"), "--quiet"]) == 0
+    captured = capsys.readouterr()
+    assert "render [" not in captured.err and "rendered 10 frames" in captured.out

@@ -3,11 +3,12 @@
 On a terminal, a tqdm bar with the count, the rate and the time left, and each finished item's
 note printed above it. Elsewhere (a log file, CI, a pipe), one plain line per item that has a
 note, or one every 10 % for those without, each with the count, the rate and the time left.
-With ``quiet`` nothing at all.
+With ``quiet`` nothing at all. :func:`add_quiet` adds the ``--quiet`` flag to a command.
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 import time
@@ -33,6 +34,14 @@ class Progress:
         self.start = time.perf_counter()
         self.bar = None
         self.decile = -1
+        self.base = 0
+
+    def begin(self, done: int) -> None:
+        """Start counting from ``done`` items already finished (a resumed sweep's), now.
+
+        The rate and the time left then count only the items finished from here on.
+        """
+        self.base, self.start = done, time.perf_counter()
 
     def _bar(self, total: int):
         if self.bar is None:
@@ -40,14 +49,14 @@ class Progress:
 
             self.bar = tqdm(
                 total=total, desc=f"  {self.what}", unit=f" {self.unit}", file=self.stream,
-                dynamic_ncols=True, leave=True,
+                dynamic_ncols=True, leave=True, initial=self.base,
             )  # fmt: skip
         return self.bar
 
     def line(self, done: int, total: int) -> str:
         """The plain line's count, rate and time left, e.g. ``[ 3/24] 1.2 runs/s, 18 s left``."""
         elapsed = time.perf_counter() - self.start
-        rate = done / elapsed if elapsed > 0 else math.nan
+        rate = (done - self.base) / elapsed if elapsed > 0 else math.nan
         left = (total - done) / rate if rate > 0 else math.nan
         eta = f"{left:.0f} s left" if math.isfinite(left) else "… left"
         width = len(str(total))
@@ -76,3 +85,8 @@ class Progress:
         if self.bar is not None:
             self.bar.close()
             self.bar = None
+
+
+def add_quiet(parser: argparse.ArgumentParser) -> None:
+    """``--quiet``: no progress on stderr (what the command prints on stdout stays)."""
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")

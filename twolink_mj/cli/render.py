@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from twolink_mj.cli.options import number
+from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.viz.gl_backend import resolve_backend
 from twolink_mj.viz.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, CameraSpec
 from twolink_mj.viz.video import MAX_FPS, VIDEO, VideoOptions, render_run
@@ -28,7 +29,6 @@ DESCRIPTION = (
     "used unless MUJOCO_GL is set."
 )
 FREE_CAMERA = "free"
-_PROGRESS_MIN_FRAMES = 300
 
 
 def resolution(text: str) -> tuple[int, int]:
@@ -218,16 +218,11 @@ def video_options_from_args(args: argparse.Namespace) -> VideoOptions | None:
     return options
 
 
-def _progress(done: int, total: int) -> None:
-    if total >= _PROGRESS_MIN_FRAMES:
-        end = "\n" if done == total else ""
-        print(f"\r  rendering: {100 * done / total:5.1f} %", end=end, file=sys.stderr, flush=True)
-
-
 def render_from_args(run_dir: str | Path, args: argparse.Namespace) -> list[Path]:
     """Render ``run_dir`` as the video options in ``args`` ask; nothing without ``--video``.
 
-    Prints a note on stderr when the size is evened, progress for long videos, and a summary.
+    Prints a note on stderr when the size is evened, the frames' progress (none with
+    ``args.quiet``), and a summary.
 
     Returns:
         The files written (none when ``--video`` was not given).
@@ -244,7 +239,8 @@ def render_from_args(run_dir: str | Path, args: argparse.Namespace) -> list[Path
             f"instead of {options.width}x{options.height}",
             file=sys.stderr,
         )
-    result = render_run(run_dir, options, progress=_progress)
+    shown = Progress("render", "frames", quiet=getattr(args, "quiet", False))
+    result = render_run(run_dir, options, progress=shown)
     width, height = result.size
     print(
         f"rendered {result.frames} frames ({width}x{height}, {result.fps:g} fps, from "
@@ -269,6 +265,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"the mp4 to write (a GIF goes next to it) [default: RUN_DIR/{VIDEO}]",
     )
     add_video_arguments(parser, switch=False)
+    add_quiet(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
+from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
-from twolink_mj.experiments.paper.reproduce import CHOSEN_DIR, reproduce
+from twolink_mj.experiments.paper.reproduce import CHOSEN_DIR, STAGES, reproduce
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.config import PAPER_DURATION
 from twolink_mj.runs.folder import list_in_manifest, output_lock, prepare_output_dir, staged_run
@@ -34,10 +35,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out", type=Path, default=Path("runs/paper"), help="output folder [default: runs/paper]"
     )
     add_video_arguments(parser)
+    add_quiet(parser)
 
 
-def _log(line: str) -> None:
-    print(f"  {line}", file=sys.stderr, flush=True)
+def _stages(quiet: bool) -> Callable[[str], None]:
+    """``reproduce``'s log as progress: a line starts a stage, so the ones before it are done."""
+    shown = Progress("reproduce-paper", "stages", quiet=quiet)
+    done = 0
+
+    def log(line: str) -> None:
+        nonlocal done
+        shown(done, STAGES, line)
+        done += 1
+
+    return log
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,12 +64,14 @@ def run(args: argparse.Namespace) -> int:
     out = prepare_output_dir(args.out)
     start = time.perf_counter()
     with output_lock(out), staged_run(out) as stage:
-        result = reproduce(stage.dir, log=_log)
+        log = _stages(args.quiet)
+        result = reproduce(stage.dir, log=log)
         args.video_output = stage.dir / VIDEO_NAME
         video = render_from_args(stage.dir / CHOSEN_DIR, args)
         if video:
             list_in_manifest(stage.dir, video)
         paths = stage.commit()
+    log("")  # the last stage done
     elapsed = time.perf_counter() - start
     fit = result.findings.fit
     print(

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from twolink_mj.cli.compare import _names, write_text
@@ -17,6 +17,7 @@ from twolink_mj.cli.options import (
     disturbances_from_args,
     number,
 )
+from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS
 from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
@@ -150,6 +151,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--worst", type=int, default=5, help="runs replayed into worst.rrd [default: 5; 0: none]"
     )
     g.add_argument("--no-plots", action="store_true", help="skip plots/")
+    add_quiet(parser)
     add_plant(parser)
     add_disturbances(parser)
     add_run_extras(parser)
@@ -197,33 +199,19 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
     )
 
 
-class _Progress:
-    """Runs done, rate and time left on stderr.
+def _progress(quiet: bool) -> Callable[[int, int, float], None]:
+    """The sweep's progress: runs done, rate and time left (:class:`Progress`)."""
+    shown = Progress("sweep", "runs", quiet=quiet)
+    first = True
 
-    One updating line on a terminal; elsewhere (a log file, CI) a line every 10 %.
-    """
+    def progress(done: int, total: int, _elapsed: float) -> None:
+        nonlocal first
+        if first:  # the runs a resumed sweep already has do not count towards the rate
+            shown.begin(done)
+            first = False
+        shown(done, total)
 
-    def __init__(self) -> None:
-        self.tty = sys.stderr.isatty()
-        self.last = -1
-        self.first: int | None = None
-
-    def __call__(self, done: int, total: int, elapsed: float) -> None:
-        if self.first is None:
-            self.first = done
-        new = done - self.first
-        rate = new / elapsed if elapsed > 0 else 0.0
-        left = (total - done) / rate if rate > 0 else float("nan")
-        eta = f"{left:.0f} s left" if left == left else "…"
-        text = (
-            f"  sweep: {done}/{total} runs ({100 * done / total:5.1f} %), {rate:.0f} runs/s, {eta}"
-        )
-        decile = int(10 * done / total)
-        if self.tty:
-            print("\r" + text, end="\n" if done == total else "", file=sys.stderr, flush=True)
-        elif decile != self.last or done == total:
-            print(text, file=sys.stderr, flush=True)
-        self.last = decile
+    return progress
 
 
 def run(args: argparse.Namespace) -> int:
@@ -247,7 +235,7 @@ def run(args: argparse.Namespace) -> int:
         with staged_run(out, parameters=spec.plan(), keep=(PLAN,)) as stage:
             outcome = run_sweep(
                 spec, out, executor=args.executor, workers=args.workers, scheduler=args.scheduler,
-                progress=_Progress(), results_dir=stage.dir,
+                progress=_progress(args.quiet), results_dir=stage.dir,
             )  # fmt: skip
             _write_outputs(stage.dir, spec, outcome, args, time.perf_counter() - start)
             stage.commit()

@@ -58,6 +58,9 @@ TABLE_CSV = "table1.csv"
 ERRATA = "errata.md"
 RECORDING = "chosen-design.rrd"
 CHOSEN_DIR = "chosen-design"
+STAGES = len(GRAVITIES) + 3
+"""How many lines ``reproduce`` logs: one as each stage starts (the designs under each g, the
+variants, the ablation, the writing)."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -35,8 +35,15 @@
   </asset>
 
   <worldbody>
-    <light name="key" pos="0 -4 4" dir="0 1 -1" diffuse="0.8 0.8 0.8"/>
-    <camera name="front" pos="0 -7 0" xyaxes="1 0 0 0 0 1" fovy="45"/>
+    <!-- Visual only. The key light shines straight down, so the arm's shadow falls on the floor
+         the video draws, as a thin streak, never on the backdrop beside the arm; the fill
+         light, from the camera's side, casts none. The camera, square to the arm's plane at the
+         shoulder's height (the paper's x-y view), frames the workspace (the 2 m reach, up and
+         down) and, below it, the floor. -->
+    <light name="key" pos="0 -1 6" dir="0 0 -1" type="directional" diffuse="0.6 0.6 0.6"/>
+    <light name="fill" pos="0 -6 1" dir="0 1 0" type="directional" diffuse="0.35 0.35 0.35"
+           castshadow="false"/>
+    <camera name="front" pos="0 -6.04 0" xyaxes="1 0 0 0 0 1" fovy="45"/>
     <geom name="base" type="box" pos="0 0 -0.08" size="0.12 0.12 0.08" material="base"/>
     <body name="link1">
       <joint name="shoulder"/>

@@ -124,9 +124,11 @@ def test_free_camera_with_the_front_cameras_pose_gives_the_same_picture(default_
     model, traj, _ = load_run(default_run)
     common = dict(width=160, height=120, fps=2, start=0.0, end=1.0, text=False)
     front = list(iter_frames(model, traj, VideoOptions(**common)))
-    # The front camera sits at (0, -7, 0) looking along +y; the model's free-camera fovy is 45.
+    # The front camera sits at (0, -6.04, 0) looking along +y; the model's free-camera fovy
+    # is 45, as its.
     assert model.vis.global_.fovy == model.cam_fovy[0]
-    free = CameraSpec(name=None, lookat=(0, 0, 0), distance=7, azimuth=90, elevation=0)
+    assert model.cam_pos[0].tolist() == [0, -6.04, 0]
+    free = CameraSpec(name=None, lookat=(0, 0, 0), distance=6.04, azimuth=90, elevation=0)
     other = list(iter_frames(model, traj, VideoOptions(camera=free, **common)))
     tilted = list(
         iter_frames(model, traj, VideoOptions(camera=CameraSpec(name=None, azimuth=60), **common))
@@ -296,3 +298,27 @@ def test_span_outside_the_run_and_unknown_camera_are_refused(default_run, tmp_pa
     assert "not a run folder" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
     assert load_trajectory(default_run / "trajectory.npz").n == 3001
+
+
+def test_a_tracking_runs_reference_path_is_drawn_where_its_tip_path_projects(tmp_path):
+    out = tmp_path / "circle"
+    assert main(["simulate", "--reference", "circle", "--duration", "2", "--out", str(out)]) == 0
+    model, traj, _ = load_run(out)
+    assert traj.tip_target is not None
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "front")
+    common = dict(width=320, height=240, fps=4, start=0.0, end=0.5, text=False, ghost=False)
+    _, drawn = list(iter_frames(model, traj, VideoOptions(**common)))
+    bare, _ = list(iter_frames(model, traj, VideoOptions(trail=False, **common)))
+
+    def green(image):
+        r, g, b = (image[..., i].astype(float) for i in range(3))
+        return (g > r + 40) & (g > b + 25)
+
+    # Ahead of the tip (t > 0.25 s, the frame's instant), where no trail has been yet.
+    for t in (0.6, 0.9, 1.2, 1.5):
+        x, y = traj.tip_target[round(t / traj.timestep)]
+        u, v = project(model, data, cam, (x, 0.0, y), 320, 240)
+        assert green(drawn)[int(v) - 2 : int(v) + 3, int(u) - 2 : int(u) + 3].any(), (t, u, v)
+    assert green(drawn).sum() > 100 and not green(bare).any()

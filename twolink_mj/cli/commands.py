@@ -32,6 +32,11 @@ COMMANDS: tuple[Command, ...] = (
         "render", "render", "render a saved run folder to video.mp4 (and video.gif), headlessly"
     ),
     Command(
+        "view",
+        "view",
+        "replay a saved run folder in MuJoCo's interactive viewer (needs a display)",
+    ),
+    Command(
         "reproduce-paper",
         "reproduce_paper",
         "reproduce the paper's Table I and Figs. 4-9, and write errata.md",

@@ -28,7 +28,7 @@ else:  # pragma: no cover
 # replay, and not taken from one.
 NOT_REPLAYED = frozenset(
     {"out", "config", "replay", "save", "connect", "url", "serve", "grpc_port", "web_port",
-     "headless", "command", "quiet"}
+     "headless", "command", "quiet", "viewer", "realtime"}
 )  # fmt: skip
 
 

@@ -7,6 +7,10 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
 
 from twolink_mj.cli.config_file import add_config_arguments, replay_options
 from twolink_mj.cli.options import (
@@ -15,16 +19,25 @@ from twolink_mj.cli.options import (
     add_maneuver,
     add_plant,
     add_run_extras,
+    number,
 )
 from twolink_mj.cli.reference_options import add_reference, run_config_with_reference
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.cli.rerun_options import add_rerun_args, publish_live, recording_targets
-from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError, WriteFailed
+from twolink_mj.errors import (
+    ConfigError,
+    Interrupted,
+    SimulationDiverged,
+    TwolinkError,
+    WriteFailed,
+)
 from twolink_mj.plant.params import unmodeled
-from twolink_mj.runs.config import result_of
+from twolink_mj.runs.config import RunConfig, result_of
 from twolink_mj.runs.folder import output_lock, prepare_output_dir, staged_run, write_run
+from twolink_mj.sim.closed_loop import reference_tip
 from twolink_mj.sim.metrics import RunMetrics
 from twolink_mj.sim.trajectory import check_rows
+from twolink_mj.validate import positive
 from twolink_mj.viz.recording import RunContent, write_recording
 from twolink_mj.viz.video import check_before_run
 
@@ -55,6 +68,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_disturbances(parser)
     add_reference(parser)
     add_video_arguments(parser)
+    g = parser.add_argument_group("live viewer (MuJoCo's own; needs a display)")
+    g.add_argument(
+        "--viewer",
+        action="store_true",
+        help="show the run in MuJoCo's viewer as it runs, paced to real time, then write it "
+        "as usual (replay it later with twolink view)",
+    )
+    g.add_argument(
+        "--realtime",
+        type=number,
+        default=None,
+        metavar="FACTOR",
+        help="with --viewer: simulated seconds per wall-clock second, > 0 [default: 1]",
+    )
     add_rerun_args(parser)
     add_config_arguments(parser, replay=True)
 
@@ -107,9 +134,35 @@ def print_summary(metrics: RunMetrics) -> None:
         )
 
 
+def _live_view(args: argparse.Namespace, config: RunConfig, model: mujoco.MjModel) -> Any:
+    """The --viewer window (a ``LiveView``), or None; refuses a bad --realtime."""
+    if not args.viewer:
+        return None
+    from twolink_mj.viz.viewer import LiveView
+
+    realtime = positive("--realtime", 1.0 if args.realtime is None else args.realtime)
+    reference = config.reference
+    if reference is None:
+        q_target = tuple(config.q_target)
+        return LiveView(model, realtime=realtime, target_at=lambda _t: q_target)
+    times = np.linspace(0.0, config.duration, 2001)
+    return LiveView(
+        model,
+        realtime=realtime,
+        target_at=lambda t: reference.sample([t])[0][0],
+        reference=reference_tip(model, reference, times)[1],
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Validate everything, then simulate and write the outputs (see ``runs/folder.py``)."""
     config = run_config_with_reference(args)
+    if args.realtime is not None and not args.viewer:
+        raise ConfigError(f"--realtime {args.realtime:g} paces the --viewer; give --viewer too")
+    if args.viewer:
+        from twolink_mj.viz.viewer import check_display
+
+        check_display()  # first: mujoco.viewer would end the process without a display
     video_options = video_options_from_args(args)  # refuse bad options or MUJOCO_GL first
     model = config.load()
     check_rows(config.duration / model.opt.timestep + 1)
@@ -125,6 +178,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     targets = recording_targets(args, Path(args.out) / RECORDING)  # before the folder is made
+    live = _live_view(args, config, model)
     out = prepare_output_dir(args.out)
     n_steps = round(config.duration / model.opt.timestep)
     progress = _progress if n_steps >= _PROGRESS_MIN_STEPS else None
@@ -133,7 +187,13 @@ def run(args: argparse.Namespace) -> int:
         status = "complete"
         failure: Exception | None = None
         try:
-            traj = config.simulate(model, progress=progress)
+            if live is None:
+                traj = config.simulate(model, progress=progress)
+            else:
+                with live:
+                    traj = config.simulate(
+                        model, progress=progress, watch=live.watch, watch_every=live.every
+                    )
         except (SimulationDiverged, Interrupted) as exc:
             traj, failure = exc.trajectory, exc
             status = "diverged" if isinstance(exc, SimulationDiverged) else "interrupted"

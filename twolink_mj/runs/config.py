@@ -185,7 +185,12 @@ class RunConfig:
         return FeedbackLinearizedMPC(self.nominal(), self.joints, self.q_target, self.coriolis)
 
     def simulate(
-        self, model: mujoco.MjModel, *, progress: Callable[[float], None] | None = None
+        self,
+        model: mujoco.MjModel,
+        *,
+        progress: Callable[[float], None] | None = None,
+        watch: Callable[[float, mujoco.MjData], None] | None = None,
+        watch_every: int = 1,
     ) -> Trajectory:
         """Run this config's closed loop on ``model`` (see :func:`simulate`)."""
         controller = self.controller()
@@ -201,6 +206,8 @@ class RunConfig:
             seed=self.seed,
             disturbances=self.measurement,
             progress=progress,
+            watch=watch,
+            watch_every=watch_every,
         )
 
     def as_dict(self) -> dict[str, object]:

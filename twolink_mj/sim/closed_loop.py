@@ -75,6 +75,8 @@ def simulate(
     seed: int = 0,
     disturbances: Disturbances | None = None,
     progress: Callable[[float], None] | None = None,
+    watch: Callable[[float, mujoco.MjData], None] | None = None,
+    watch_every: int = 1,
 ) -> Trajectory:
     """Run the closed loop for ``duration`` seconds.
 
@@ -98,6 +100,9 @@ def simulate(
         disturbances: noise, quantization, delay and an external torque, with the semantics
             of :mod:`twolink_mj.sim.disturbance`; None or empty for none.
         progress: called with the fraction done, about every 10 %.
+        watch: called with (t [s], the MjData at t) every ``watch_every`` steps and at the
+            end, e.g. to show the run live; it must not change the data.
+        watch_every: physics steps between calls of ``watch``, >= 1.
 
     Returns:
         The trajectory, n = round(duration / timestep) + 1 rows.
@@ -113,6 +118,8 @@ def simulate(
     if int(control_every) != control_every or control_every < 1:
         raise ConfigError(f"control_every = {control_every!r} must be a whole number >= 1")
     control_every = int(control_every)
+    if int(watch_every) != watch_every or watch_every < 1:
+        raise ConfigError(f"watch_every = {watch_every!r} must be a whole number >= 1")
     if hold not in HOLDS:
         raise ConfigError(f"hold = {hold!r}; valid: {HOLDS}")
     if hold == "synthetic" and linearizing_torque is None:
@@ -167,7 +174,15 @@ def simulate(
     try:
         with captured_warnings() as caught:
             failure, interrupted = _loop(
-                model, data, control, readout, (rows, outs), caught, n_steps, progress
+                model,
+                data,
+                control,
+                readout,
+                (rows, outs),
+                caught,
+                n_steps,
+                progress,
+                (watch, int(watch_every)),
             )
     finally:
         mujoco.set_mjcb_control(previous_cb)
@@ -362,6 +377,7 @@ def _loop(
     caught: list[str],
     n_steps: int,
     progress: Callable[[float], None] | None,
+    watching: tuple[Callable[[float, mujoco.MjData], None] | None, int] = (None, 1),
 ) -> tuple[str | None, bool]:
     """The hot loop: returns (why the run diverged or None, interrupted).
 
@@ -382,6 +398,9 @@ def _loop(
     append_row, append_out = record[0].append, record[1].append
     dt = float(model.opt.timestep)
     chunk = max(1, n_steps // 10) if progress is not None else n_steps
+    watch = watching[0]
+    if watch is not None:
+        chunk = min(chunk, watching[1])
     rate = DIVERGENCE_RATE
     try:
         start = 0
@@ -404,6 +423,8 @@ def _loop(
             start = stop
             if progress is not None:
                 progress(stop / n_steps)
+            if watch is not None:
+                watch(float(np.float64(stop) * dt), data)
         # The last row: the state reached, and what the controller would apply from it.
         q1, q2 = qpos.tolist()
         w1, w2 = qvel.tolist()
@@ -474,10 +495,21 @@ def _assemble(
 
 def _with_reference(traj: Trajectory, model: mujoco.MjModel, reference: Reference) -> Trajectory:
     """``traj`` with θd(t_k) on every row and the reference's tip beside the plant's."""
-    q_target = reference.sample(traj.t)[0]
-    tip_at = getattr(reference, "tip_at", None)
-    tip_target = tip_at(traj.t) if tip_at is not None else plant_points(model, q_target)[1]
+    q_target, tip_target = reference_tip(model, reference, traj.t)
     return dataclasses.replace(traj, q_target=q_target, tip_target=tip_target)
+
+
+def reference_tip(model: mujoco.MjModel, reference: Reference, t: ArrayLike) -> tuple[Array, Array]:
+    """θd(t) [rad], (n, 2), and the reference's tip (x, y) [m], (n, 2), at times ``t`` [s], (n,).
+
+    The tip is the path itself for a tip path (one with ``tip_at``), MuJoCo's kinematics of
+    θd(t) on ``model`` otherwise.
+    """
+    times = np.atleast_1d(np.asarray(t, dtype=float))
+    q_target = reference.sample(times)[0]
+    tip_at = getattr(reference, "tip_at", None)
+    tip = tip_at(times) if tip_at is not None else plant_points(model, q_target)[1]
+    return q_target, tip
 
 
 def plant_points(model: mujoco.MjModel, q: ArrayLike) -> tuple[Array, Array]:

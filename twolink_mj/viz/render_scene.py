@@ -24,6 +24,15 @@ Array = NDArray[np.float64]
 
 GHOST_RGBA = (0.2, 0.75, 0.35, 0.35)
 TRAIL_RGBA = (0.85, 0.2, 0.75, 1.0)
+# The reference's tip path: the recording's colour for it (viz/recording.py), a darker green
+# than the ghost, whose tip runs along it.
+REFERENCE_RGBA = (40 / 255, 170 / 255, 90 / 255, 1.0)
+FLOOR_RGBA = (0.66, 0.68, 0.72, 1.0)
+GRID_RGBA = (0.48, 0.5, 0.56, 1.0)
+SCALE_RGBA = (0.12, 0.12, 0.15, 1.0)
+GRID_SPACING = 0.5  # [m]
+PATH_WIDTH = 2.5  # a reference path's width, in trail widths
+SCALE_LENGTH = 0.5  # [m]
 GHOST_INSET = 0.15
 # Geoms whose size[0] is a radius and size[1] a half-length.
 _RADIUS_FIRST = (
@@ -155,6 +164,7 @@ class ExtraGeom:
         mat: orientation, row-major rotation matrix, (9,).
         rgba: colour and opacity, (4,).
         matte: no specular highlight, and lit partly by itself, for an evenly lit surface.
+        label: text drawn by MuJoCo at the geom's centre; empty for none.
     """
 
     type: int
@@ -163,6 +173,7 @@ class ExtraGeom:
     mat: Array
     rgba: NDArray[np.float32]
     matte: bool = False
+    label: str = ""
 
 
 def arm_geoms(model: mujoco.MjModel) -> list[int]:
@@ -212,6 +223,153 @@ def backdrop_geom(model: mujoco.MjModel, *, rgba: Sequence[float] = BACKDROP_RGB
         np.asarray(rgba, dtype=np.float32),
         matte=True,
     )
+
+
+@dataclasses.dataclass(frozen=True)
+class Workspace:
+    """The disk the arm can sweep in its x-z plane, its geoms' thickness included.
+
+    Attributes:
+        centre: the shoulder's anchor in world coordinates [m], (3,).
+        radius: the farthest any arm geom reaches from it [m].
+    """
+
+    centre: Array
+    radius: float
+
+
+def workspace(model: mujoco.MjModel) -> Workspace:
+    """The arm's reach from the model: stretched out (joints at 0), plus its thickest geom."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    centre = data.xanchor[0].copy()
+    arm = arm_geoms(model)
+    far = max(
+        float(np.linalg.norm(data.geom_xpos[g] - centre)) + float(model.geom_rbound[g]) for g in arm
+    )
+    return Workspace(centre, far)
+
+
+def _box(
+    size: Sequence[float], pos: Sequence[float], rgba: Sequence[float], **kw: object
+) -> ExtraGeom:
+    return ExtraGeom(
+        int(mujoco.mjtGeom.mjGEOM_BOX),
+        np.asarray(size, dtype=float),
+        np.asarray(pos, dtype=float),
+        np.eye(3).ravel(),
+        np.asarray(rgba, dtype=np.float32),
+        **kw,  # type: ignore[arg-type]
+    )
+
+
+def floor_geoms(model: mujoco.MjModel) -> list[ExtraGeom]:
+    """A floor just below the lowest reach, its 0.5 m grid, and a 0.5 m scale mark.
+
+    The floor runs from in front of the arm back to the backdrop; the scale bar lies in the
+    arm's plane, in the workspace's lower-right corner where the arm never reaches, labelled.
+    """
+    ws = workspace(model)
+    cx, cy, cz = (float(v) for v in ws.centre)
+    r = ws.radius
+    wall = float(backdrop_geom(model).pos[1]) - 0.01
+    top = cz - r - 0.1
+    front = cy - r
+    half_x = 3.0 * r  # past the sides of a 16:9 window too
+    out = [
+        _box(
+            [half_x, 0.5 * (wall - front), 0.01],
+            [cx, 0.5 * (wall + front), top - 0.01],
+            FLOOR_RGBA,
+            matte=True,
+        )
+    ]
+    line = 0.006  # half-width [m]
+    lifted = top + 0.003  # 1 mm clear of the floor: no depth fighting with it
+    n = int(half_x // GRID_SPACING)
+    for k in range(-n, n + 1):
+        out.append(
+            _box(
+                [line, 0.5 * (wall - front), 0.002],
+                [cx + k * GRID_SPACING, 0.5 * (wall + front), lifted],
+                GRID_RGBA,
+                matte=True,
+            )
+        )
+    y = cy + GRID_SPACING * np.ceil((front - cy) / GRID_SPACING)
+    while y < wall:
+        out.append(_box([half_x, line, 0.002], [cx, y, lifted], GRID_RGBA, matte=True))
+        y += GRID_SPACING
+    # The scale mark: outside the disk (its nearest point is 1.12 r from the shoulder).
+    x0, z0 = cx + 0.6 * r, cz - 0.95 * r
+    half = 0.5 * SCALE_LENGTH
+    out.append(_box([half, 0.01, 0.012], [x0 + half, cy, z0], SCALE_RGBA))
+    # The label on an invisible geom above the bar: MuJoCo writes it at the geom's centre.
+    clear = (0.0, 0.0, 0.0, 0.0)
+    out.append(
+        _box([0.01] * 3, [x0 + 0.3 * half, cy, z0 + 0.1], clear, label=f"{SCALE_LENGTH:g} m")
+    )
+    for x in (x0, x0 + SCALE_LENGTH):
+        out.append(_box([0.012, 0.01, 0.05], [x, cy, z0], SCALE_RGBA))
+    return out
+
+
+def scenery_geoms(model: mujoco.MjModel) -> list[ExtraGeom]:
+    """What every picture of the arm shows around it: backdrop, floor with grid, scale mark."""
+    return [backdrop_geom(model), *floor_geoms(model)]
+
+
+def add_geoms(scene: mujoco.MjvScene, geoms: Sequence[ExtraGeom]) -> None:
+    """Append ``geoms`` to ``scene`` (after ``mjv_updateScene``, or to a viewer's ``user_scn``).
+
+    Raises:
+        RuntimeError: if the scene has no room left.
+    """
+    for g in geoms:
+        geom = _next_geom(scene)
+        mujoco.mjv_initGeom(geom, g.type, g.size, g.pos, g.mat, g.rgba)
+        if g.matte:
+            geom.specular = 0.0
+            geom.emission = 0.25
+        if g.label:
+            geom.label = g.label
+        scene.ngeom += 1
+
+
+def add_polyline(
+    scene: mujoco.MjvScene, points: Array, *, width: float, rgba: Sequence[float]
+) -> None:
+    """Append lines joining ``points`` [m], (m, 3), ``width`` [px] wide, to ``scene``.
+
+    Raises:
+        RuntimeError: if the scene has no room left.
+    """
+    # Lines, not capsules: a capsule is ~1000 triangles, and 40 of them cost a software
+    # renderer more than the arm itself.
+    line = int(mujoco.mjtGeom.mjGEOM_LINE)
+    colour = np.asarray(rgba, dtype=np.float32)
+    zeros, eye = np.zeros(3), np.eye(3).ravel()
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        geom = _next_geom(scene)
+        mujoco.mjv_initGeom(geom, line, zeros, zeros, eye, colour)
+        mujoco.mjv_connector(geom, line, width, a, b)
+        scene.ngeom += 1
+
+
+def _next_geom(scene: mujoco.MjvScene) -> mujoco.MjvGeom:
+    if scene.ngeom >= scene.maxgeom:
+        raise RuntimeError(f"scene is full ({scene.maxgeom} geoms); raise max_extra_geoms")
+    return scene.geoms[scene.ngeom]
+
+
+def behind_plane(model: mujoco.MjModel, xy: Array) -> Array:
+    """Points (x, y) of the paper's plane [m], (n, 2), as world points (x, y, z), (n, 3).
+
+    They lie 1 cm behind the arm's plane (+y, away from the front camera), so that the trail,
+    in the plane, draws over a reference path it follows instead of flickering with it.
+    """
+    plane_y = float(workspace(model).centre[1]) + 0.01
+    return np.column_stack([xy[:, 0], np.full(len(xy), plane_y), xy[:, 1]])
 
 
 def tip_positions(model: mujoco.MjModel, q: Array) -> Array:
@@ -315,6 +473,7 @@ class OffscreenRenderer:
         trail: Array | None = None,
         trail_width: float | None = None,
         trail_rgba: Sequence[float] = TRAIL_RGBA,
+        paths: Sequence[tuple[Array, Sequence[float]]] = (),
         text: Sequence[TextOverlay] = (),
     ) -> NDArray[np.uint8]:
         """One frame of ``data`` (after ``mj_forward``), top row first, (height, width, 3).
@@ -325,6 +484,8 @@ class OffscreenRenderer:
             trail: points joined by lines, [m], (m, 3); None or fewer than 2 for none.
             trail_width: line width [px]; None for 3 px per 480 px of frame height.
             trail_rgba: colour of the trail, (4,).
+            paths: more polylines, as (points [m] (m, 3), rgba (4,)), drawn under the trail
+                and ``PATH_WIDTH`` times as wide, so that both show where they coincide.
             text: text overlays.
         """
         if self._mjr is None:
@@ -334,16 +495,12 @@ class OffscreenRenderer:
         mujoco.mjv_updateScene(
             self.model, data, self.option, None, self.camera, mujoco.mjtCatBit.mjCAT_ALL, scene
         )
-        for g in geoms:
-            geom = self._next_geom()
-            mujoco.mjv_initGeom(geom, g.type, g.size, g.pos, g.mat, g.rgba)
-            if g.matte:
-                geom.specular = 0.0
-                geom.emission = 0.25
-            scene.ngeom += 1
+        add_geoms(scene, geoms)
+        width = self.line_width(trail_width)
+        for points, rgba in paths:
+            add_polyline(scene, points, width=PATH_WIDTH * width, rgba=rgba)
         if trail is not None and len(trail) >= 2:
-            width = max(2.0, 3.0 * self.height / 480) if trail_width is None else trail_width
-            self._add_trail(trail, width, np.asarray(trail_rgba, dtype=np.float32))
+            add_polyline(scene, trail, width=width, rgba=trail_rgba)
         mujoco.mjr_render(self.rect, scene, self._mjr)
         for t in text:
             mujoco.mjr_overlay(
@@ -353,21 +510,9 @@ class OffscreenRenderer:
         # OpenGL's rows start at the bottom.
         return self._pixels[::-1].copy()
 
-    def _next_geom(self) -> mujoco.MjvGeom:
-        if self.scene.ngeom >= self.scene.maxgeom:
-            raise RuntimeError(f"scene is full ({self.scene.maxgeom} geoms); raise max_extra_geoms")
-        return self.scene.geoms[self.scene.ngeom]
-
-    def _add_trail(self, points: Array, width: float, rgba: NDArray[np.float32]) -> None:
-        # Lines, not capsules: a capsule is ~1000 triangles, and 40 of them cost a software
-        # renderer more than the arm itself.
-        line = int(mujoco.mjtGeom.mjGEOM_LINE)
-        zeros, eye = np.zeros(3), np.eye(3).ravel()
-        for a, b in zip(points[:-1], points[1:], strict=True):
-            geom = self._next_geom()
-            mujoco.mjv_initGeom(geom, line, zeros, zeros, eye, rgba)
-            mujoco.mjv_connector(geom, line, width, a, b)
-            self.scene.ngeom += 1
+    def line_width(self, width: float | None = None) -> float:
+        """``width`` [px], or 3 px per 480 px of frame height (at least 2) for None."""
+        return max(2.0, 3.0 * self.height / 480) if width is None else width
 
     def close(self) -> None:
         """Free the GL and MuJoCo rendering contexts (idempotent)."""

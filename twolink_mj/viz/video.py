@@ -40,14 +40,16 @@ from twolink_mj.viz.gl_backend import RenderError
 from twolink_mj.viz.render_scene import (
     DEFAULT_QUALITY,
     MAX_SIZE,
+    REFERENCE_RGBA,
     CameraSpec,
     ExtraGeom,
     OffscreenRenderer,
     TextOverlay,
-    backdrop_geom,
+    behind_plane,
     ghost_geoms,
     make_camera,
     quality_preset,
+    scenery_geoms,
     tip_positions,
 )
 
@@ -312,13 +314,18 @@ def iter_frames(
         RenderError: if no GL context can be created.
     """
     times, rows = frame_rows(traj, options)
-    fixed: list[ExtraGeom] = [backdrop_geom(model)]
+    fixed: list[ExtraGeom] = scenery_geoms(model)
     ghost_cache: dict[tuple[float, float], list[ExtraGeom]] = {}
     tip = trail = None
     if options.trail:
         first = int(rows[0])
         tip = tip_positions(model, traj.q)
         trail = first + trail_rows(tip[first:])
+    paths = []
+    if options.trail and traj.tip_target is not None:
+        # The reference's whole tip path, beside the trail the tip leaves (as the recording).
+        ref = behind_plane(model, traj.tip_target)
+        paths.append((ref[trail_rows(ref)], REFERENCE_RGBA))
     static_text = metrics_text(metrics) if options.text and metrics else None
     width, height = options.size
     data = mujoco.MjData(model)
@@ -328,7 +335,10 @@ def iter_frames(
         height,
         quality=quality_preset(options.quality),
         camera=options.camera,
-        max_extra_geoms=len(fixed) + 2 * model.ngeom + (0 if trail is None else len(trail) + 1),
+        max_extra_geoms=len(fixed)
+        + 2 * model.ngeom
+        + (0 if trail is None else len(trail) + 1)
+        + sum(len(p) for p, _ in paths),
     ) as renderer:
         for time_s, row in zip(times.tolist(), rows.tolist(), strict=True):
             data.qpos[:] = traj.q[row]
@@ -349,7 +359,7 @@ def iter_frames(
                 text.append(frame_text(traj, row, time_s))
                 if static_text is not None:
                     text.append(static_text)
-            yield renderer.render(data, geoms=geoms, trail=points, text=text)
+            yield renderer.render(data, geoms=geoms, trail=points, paths=paths, text=text)
 
 
 class _FfmpegPipe:

@@ -266,3 +266,29 @@ def test_a_model_without_the_readout_sensors_gets_the_same_run(model, params):
     for name in ("q", "qdot", "tau", "tau_applied", "elbow"):
         np.testing.assert_array_equal(getattr(computed, name), getattr(sensed, name), name)
     np.testing.assert_array_equal(computed.tip, sensed.tip)
+
+
+def test_watch_sees_each_state_as_recorded_and_changes_nothing(model, params):
+    seen: list[tuple[float, list[float], list[float]]] = []
+
+    def watch(t, data):
+        seen.append((t, data.qpos.tolist(), data.qvel.tolist()))
+
+    plain = simulate(model, _paper_controller(params), InitialState(PAPER_Q0), duration=0.5)
+    watched = simulate(
+        model,
+        _paper_controller(params),
+        InitialState(PAPER_Q0),
+        duration=0.5,
+        watch=watch,
+        watch_every=40,
+    )
+    for name in ("t", "q", "qdot", "tau", "tau_applied"):
+        assert np.array_equal(getattr(plain, name), getattr(watched, name)), name
+    rows = [round(t / plain.timestep) for t, _, _ in seen]
+    assert rows == [*range(40, 500, 40), 500]  # every 40 steps, and the end
+    for (_, q, qdot), row in zip(seen, rows, strict=True):
+        assert q == plain.q[row].tolist() and qdot == plain.qdot[row].tolist()
+    with pytest.raises(ConfigError, match="watch_every = 0"):
+        simulate(model, _paper_controller(params), InitialState(PAPER_Q0), duration=0.1,
+                 watch=watch, watch_every=0)  # fmt: skip

@@ -277,8 +277,18 @@ def test_geoms_follow_an_edited_mjcf(tmp_path, paper_run):
 
 def test_text_lists_parameters_and_metrics(rrd, paper_run):
     (text,) = static(rrd, "/info")["TextDocument:text"]
-    joint1 = paper_run.metrics.joints[0]
-    assert f"| joint1.settling_time | {joint1.settling_time:.6g} |" in text
+    joint1, joint2 = paper_run.metrics.joints
+    # The metrics: a column per joint and one for the unit, no raw keys.
+    assert "| | joint 1 | joint 2 | unit |" in text
+    assert (
+        f"| settling time (±5 % of the step size) | {joint1.settling_time:.4g} | "
+        f"{joint2.settling_time:.4g} | s |"
+    ) in text
+    assert f"| peak applied abs(τ) | {joint1.peak_tau:.4g} | {joint2.peak_tau:.4g} | N·m |" in text
+    assert f"| overshoot | {joint1.overshoot_pct:.4g} | {joint2.overshoot_pct:.4g} | % of" in text
+    assert "settling_time" not in text and "3 s simulated, complete." in text
+    metric_rows = [ln for ln in text.split("## Parameters")[0].splitlines() if ln.startswith("| ")]
+    assert len(metric_rows) == 14 and all(ln.count("|") == 5 for ln in metric_rows)
     assert f"| joints[0].w0 | {paper_run.config.joints[0].w0:.6g} |" in text
     assert f"| duration | {paper_run.config.duration:.6g} |" in text
     assert "| q_target | -1.5708, 1.5708 |" in text
@@ -303,6 +313,39 @@ def test_blueprint_puts_the_3d_view_beside_the_plots(rrd, paper_run):
     (target,) = _blueprint_values(rrd, "EyeControls3D:look_target")[0]
     assert eye[0] == pytest.approx(0) and eye[2] == pytest.approx(0)
     assert target[1] > eye[1]
+
+
+def test_plots_stand_three_rows_of_two_with_every_legend_shown(rrd):
+    # Six plots stacked in one column left each a sixth of the height: τ's legend showed three
+    # of its four entries and the error and v axes a single tick.
+    def first(c, component: str):
+        rb = c.to_record_batch()
+        return rb.column(component).to_pylist()[0] if component in rb.schema.names else None
+
+    kinds = {1: "tabs", 2: "horizontal", 3: "vertical"}
+    containers, plot_of = {}, {}
+    for c in chunks(rrd, blueprint=True):
+        path = c.entity_path.strip("/")
+        items = first(c, "ContainerBlueprint:contents")
+        if items is not None:
+            kind = first(c, "ContainerBlueprint:container_kind")[0]
+            containers[path] = (kinds.get(kind), items)
+        query = first(c, "ViewContents:query")
+        if query is not None and "plots/" in query[0]:
+            plot_of[path.removesuffix("/ViewContents")] = query[0]
+    (grid,) = [
+        items for kind, items in containers.values()
+        if kind == "vertical" and all(containers.get(i, ("",))[0] == "horizontal" for i in items)
+    ]  # fmt: skip
+    rows = [[plot_of[v] for v in containers[i][1]] for i in grid]
+    assert rows == [
+        ["/plots/angle/joint1", "/plots/angle/joint2"],
+        ["/plots/error", "/plots/v"],
+        ["/plots/torque", "/plots/tip"],
+    ]
+    assert _blueprint_values(rrd, "PlotLegend:visible") == [[True]] * 6
+    names = static(rrd, "/plots/torque")["SeriesLines:names"]
+    assert names == ["τ1 commanded", "τ1 applied", "τ2 commanded", "τ2 applied"]
 
 
 def test_comparison_logs_each_run_under_its_prefix_and_overlays_plots(tmp_path, paper_run):

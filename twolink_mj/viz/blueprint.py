@@ -24,6 +24,9 @@ PLOT_VIEWS: dict[str, str] = {
     "plots/tip": "tip position [m]",
 }
 INFO = "info"
+PLOT_COLUMNS = 2
+"""Plot views per row: three rows of two leave each plot a third of the height, room for every
+legend entry (τ has four) and for several ticks on each axis."""
 
 
 def entity(prefix: str, path: str) -> str:
@@ -66,7 +69,8 @@ def recording_blueprint(
         labels: a tab title per run for its metrics and parameters; default: the prefixes.
 
     Returns:
-        3D view on the left (with the texts below it), one plot view per quantity on the right.
+        3D view on the left (with the texts below it), one plot view per quantity on the right,
+        :data:`PLOT_COLUMNS` to a row, each with its legend shown in a corner.
     """
     prefixes = list(prefixes)
     labels = list(labels) if labels is not None else [p.strip("/") or "run" for p in prefixes]
@@ -78,9 +82,12 @@ def recording_blueprint(
             origin="/",
             contents=[entity(p, path) for p in prefixes],
             name=title,
-            plot_legend=rrb.Corner2D.RightTop,
+            plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop, visible=True),
         )
         for path, title in PLOT_VIEWS.items()
+    ]
+    rows = [
+        rrb.Horizontal(*plots[i : i + PLOT_COLUMNS]) for i in range(0, len(plots), PLOT_COLUMNS)
     ]
     texts = [
         rrb.TextDocumentView(
@@ -88,9 +95,9 @@ def recording_blueprint(
         )
         for p, label in zip(prefixes, labels, strict=True)
     ]
-    left = rrb.Vertical(spatial, rrb.Tabs(*texts), row_shares=[3, 1])
+    left = rrb.Vertical(spatial, rrb.Tabs(*texts), row_shares=[3, 2])
     return rrb.Blueprint(
-        rrb.Horizontal(left, rrb.Vertical(*plots), column_shares=[1, 1]),
+        rrb.Horizontal(left, rrb.Vertical(*rows), column_shares=[2, 3]),
         rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.BlueprintPanel(state="collapsed"),

@@ -11,7 +11,8 @@ Entity layout of a run logged under ``prefix`` (empty for a single run):
 * ``plots/angle/joint1``, ``plots/angle/joint2``: θ, θd and the ideal linear loop's θ [rad];
 * ``plots/error``: θd − θ per joint [rad]; ``plots/v``: v per joint [rad/s²];
 * ``plots/torque``: τ commanded and applied per joint [N m]; ``plots/tip``: tip x and y [m];
-* ``info``: the metrics and parameters as markdown tables.
+* ``info``: the metrics (a column per joint, one for the units) and the parameters as markdown
+  tables.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from twolink_mj.runs.folder import atomic_write
 from twolink_mj.sim.metrics import RunMetrics
 from twolink_mj.sim.trajectory import Trajectory
 from twolink_mj.viz.blueprint import INFO, entity, recording_blueprint
+from twolink_mj.viz.metrics_table import metrics_markdown
 from twolink_mj.viz.scene_log import (
     GHOST,
     GHOST_RGBA,
@@ -278,11 +280,16 @@ def log_text(
     parameters: Mapping[str, Any] | None = None,
     metrics: RunMetrics | Mapping[str, Any] | None = None,
 ) -> None:
-    """Log a run's parameters and metrics as one markdown document (static) at ``info``."""
-    if isinstance(metrics, RunMetrics):
-        metrics = metrics.as_dict()
+    """Log a run's parameters and metrics as one markdown document (static) at ``info``.
+
+    :class:`RunMetrics` become a table with a column per joint and one for the units
+    (:func:`~twolink_mj.viz.metrics_table.metrics_markdown`); a mapping, and the parameters,
+    a two-column table of their keys.
+    """
     parts = [
-        markdown_table(title, values)
+        metrics_markdown(values)
+        if isinstance(values, RunMetrics)
+        else markdown_table(title, values)
         for title, values in (("Metrics", metrics), ("Parameters", parameters))
         if values is not None
     ]

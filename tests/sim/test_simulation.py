@@ -292,3 +292,30 @@ def test_watch_sees_each_state_as_recorded_and_changes_nothing(model, params):
     with pytest.raises(ConfigError, match="watch_every = 0"):
         simulate(model, _paper_controller(params), InitialState(PAPER_Q0), duration=0.1,
                  watch=watch, watch_every=0)  # fmt: skip
+
+
+def test_chunks_joined_are_the_trajectory_bit_for_bit(model, params):
+    parts: list = []
+    seen: list[float] = []
+    plain = simulate(model, _paper_controller(params), InitialState(PAPER_Q0), duration=1.0)
+    chunked = simulate(
+        model,
+        _paper_controller(params),
+        InitialState(PAPER_Q0),
+        duration=1.0,
+        chunk=parts.append,
+        chunk_time=0.25,
+        watch=lambda t, _data: seen.append(t),
+        watch_every=100,
+    )
+    # A chunk every 250 steps, then the final row; watch keeps its own period.
+    assert [p.n for p in parts] == [250, 250, 250, 250, 1]
+    assert [round(t / plain.timestep) for t in seen] == [*range(100, 1000, 100), 1000]
+    assert [p.complete for p in parts] == [False] * 4 + [True]
+    for name in ("t", "q", "qdot", "tau", "tau_applied", "q_target", "elbow", "tip", "v"):
+        assert np.array_equal(getattr(plain, name), getattr(chunked, name)), name
+        joined = np.concatenate([getattr(p, name) for p in parts])
+        assert np.array_equal(joined, getattr(plain, name)), name
+    with pytest.raises(ConfigError, match="chunk_time"):
+        simulate(model, _paper_controller(params), InitialState(PAPER_Q0), duration=0.1,
+                 chunk=parts.append, chunk_time=0.0)  # fmt: skip

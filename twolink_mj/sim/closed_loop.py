@@ -59,6 +59,8 @@ ControlFn = Callable[[float, float, float, float, float], ControlOutput]
 # Column layout of a readout row: q (2), q̇ (2), applied force (2), elbow and tip (x, y, z each).
 _ELBOW, _TIP = slice(6, 9, 2), slice(9, 12, 2)  # (x, z) of MuJoCo's world: the paper's plane
 _ROW = struct.Struct(f"={READOUT_SIZE}d")  # a row as native float64s, as sensordata holds them
+CHUNK_TIME = 0.25
+"""Simulated time between two chunks of a run streamed as it runs [s] (``simulate(chunk=...)``)."""
 
 
 def simulate(
@@ -77,6 +79,8 @@ def simulate(
     progress: Callable[[float], None] | None = None,
     watch: Callable[[float, mujoco.MjData], None] | None = None,
     watch_every: int = 1,
+    chunk: Callable[[Trajectory], None] | None = None,
+    chunk_time: float = CHUNK_TIME,
 ) -> Trajectory:
     """Run the closed loop for ``duration`` seconds.
 
@@ -103,6 +107,13 @@ def simulate(
         watch: called with (t [s], the MjData at t) every ``watch_every`` steps and at the
             end, e.g. to show the run live; it must not change the data.
         watch_every: physics steps between calls of ``watch``, >= 1.
+        chunk: called with the rows recorded since its last call, as a :class:`Trajectory`
+            whose ``t`` goes on from the last chunk's, every ``chunk_time`` of simulated time
+            and once more with the rest (the last row included), also when the run diverges
+            or is interrupted; e.g. to stream the run to a viewer as it runs. Called between
+            chunks of steps, like ``progress``: no cost per step. Joined, the chunks are the
+            returned trajectory row for row.
+        chunk_time: simulated time between calls of ``chunk`` [s], > 0.
 
     Returns:
         The trajectory, n = round(duration / timestep) + 1 rows.
@@ -120,6 +131,7 @@ def simulate(
     control_every = int(control_every)
     if int(watch_every) != watch_every or watch_every < 1:
         raise ConfigError(f"watch_every = {watch_every!r} must be a whole number >= 1")
+    chunk_steps = max(1, round(positive("chunk_time", chunk_time) / dt))
     if hold not in HOLDS:
         raise ConfigError(f"hold = {hold!r}; valid: {HOLDS}")
     if hold == "synthetic" and linearizing_torque is None:
@@ -171,6 +183,15 @@ def simulate(
         readout = whole if whole.shape[0] == READOUT_SIZE else whole[adr : adr + READOUT_SIZE]
     rows: list[bytes] = []
     outs: list[ControlOutput] = []
+
+    def assemble(rows: list[bytes], outs: list[ControlOutput], complete: bool) -> Trajectory:
+        traj = _assemble(
+            rows, outs, model, q_target, control_every, sensed=adr is not None, complete=complete
+        )
+        return traj if reference is None else _with_reference(traj, model, reference)
+
+    chunks = None if chunk is None else _Chunks(chunk, rows, outs, assemble, chunk_steps)
+    watching = _watching(watch, int(watch_every), chunks)
     try:
         with captured_warnings() as caught:
             failure, interrupted = _loop(
@@ -182,21 +203,13 @@ def simulate(
                 caught,
                 n_steps,
                 progress,
-                (watch, int(watch_every)),
+                watching,
             )
     finally:
         mujoco.set_mjcb_control(previous_cb)
-    traj = _assemble(
-        rows,
-        outs,
-        model,
-        q_target,
-        control_every,
-        sensed=adr is not None,
-        complete=not (failure or interrupted),
-    )
-    if reference is not None:
-        traj = _with_reference(traj, model, reference)
+    traj = assemble(rows, outs, not (failure or interrupted))
+    if chunks is not None:
+        chunks.rest(traj.complete)
     if failure is not None:
         raise SimulationDiverged(
             f"{failure.strip()} at t = {traj.n * dt:.6g} s; kept the {traj.n} rows before it",
@@ -205,6 +218,64 @@ def simulate(
     if interrupted:
         raise Interrupted(f"interrupted at t = {traj.n * dt:.6g} s after {traj.n} rows", traj)
     return traj
+
+
+class _Chunks:
+    """The ``chunk`` callback of :func:`simulate`: the rows since the last call, as a trajectory."""
+
+    def __init__(
+        self,
+        send: Callable[[Trajectory], None],
+        rows: list[bytes],
+        outs: list[ControlOutput],
+        assemble: Callable[[list[bytes], list[ControlOutput], bool], Trajectory],
+        steps: int,
+    ) -> None:
+        self.send, self.rows, self.outs, self.assemble, self.steps = (
+            send,
+            rows,
+            outs,
+            assemble,
+            steps,
+        )
+        self.sent = 0
+
+    def _send(self, n: int, complete: bool) -> None:
+        part = self.assemble(self.rows[self.sent : n], self.outs[self.sent : n], complete)
+        # k dt, the same floats as the whole trajectory's t.
+        t = np.arange(self.sent, n, dtype=float) * part.timestep
+        part = dataclasses.replace(part, t=t)
+        self.sent = n
+        self.send(part)
+
+    def __call__(self, _t: float, _data: mujoco.MjData) -> None:
+        n = len(self.outs)
+        if n - self.sent >= self.steps:
+            self._send(n, False)
+
+    def rest(self, complete: bool) -> None:
+        """Send the rows not sent yet (the last one included)."""
+        n = len(self.outs)
+        if n > self.sent:
+            self._send(n, complete)
+
+
+def _watching(
+    watch: Callable[[float, mujoco.MjData], None] | None, every: int, chunks: _Chunks | None
+) -> tuple[Callable[[float, mujoco.MjData], None] | None, int]:
+    """The loop's one between-chunks hook: ``watch``, ``chunks`` or both at their own periods."""
+    if chunks is None:
+        return watch, every
+    if watch is None:
+        return chunks, chunks.steps
+    outs = chunks.outs
+
+    def both(t: float, data: mujoco.MjData) -> None:
+        if len(outs) % every == 0:
+            watch(t, data)
+        chunks(t, data)
+
+    return both, np.gcd(every, chunks.steps).item()
 
 
 def _measuring(

@@ -2,7 +2,9 @@
 
 They keep the names of ``rr.script_add_args`` but not its default: with no flag the recording is
 written to the output folder and no viewer is ever spawned (a headless machine has none).
-``--connect`` and ``--serve`` stream the finished (or interrupted) run in addition to the file.
+``--connect`` and ``--serve`` stream the run while it runs, a chunk of rows every 0.25 s of
+simulated time, in addition to the file (written as without them); a viewer opened mid-run
+shows the run so far.
 ``--serve`` listens on 127.0.0.1 only unless ``--bind`` opens it wider (with a warning); every
 flag is checked (the viewer answers, the ports are free on that address, --save names a .rrd in
 a writable folder) before anything is written or any folder is made.
@@ -16,12 +18,26 @@ import ipaddress
 import socket
 import sys
 import time
+import webbrowser
+from collections.abc import Callable
 from pathlib import Path
 from urllib.parse import urlparse
 
+import numpy as np
+from numpy.typing import NDArray
+
 from twolink_mj.errors import ConfigError
 from twolink_mj.runs.folder import check_writable
-from twolink_mj.viz.recording import RunContent, serve_recording, stream_recording
+from twolink_mj.sim.trajectory import Trajectory
+from twolink_mj.viz.blueprint import recording_blueprint
+from twolink_mj.viz.recording import (
+    LiveRecording,
+    RecordingServer,
+    RunContent,
+    live_stream,
+    start_server,
+)
+from twolink_mj.viz.scene_log import ArmScene
 
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
 DEFAULT_GRPC_PORT = 9876
@@ -174,36 +190,96 @@ def recording_targets(args: argparse.Namespace, default: Path) -> RecordingTarge
     )
 
 
-def publish_live(targets: RecordingTargets, content: RunContent) -> None:
-    """Stream the run to --connect's viewer and host it for --serve (until Ctrl-C).
+class LiveRun:
+    """--connect and --serve, live: the run streamed chunk by chunk as it is simulated.
+
+    Made before the run (it starts the --serve server and connects); pass :meth:`chunk` as
+    ``simulate``'s ``chunk`` callback, then :meth:`finish` with the whole run, then
+    :meth:`serve` (which waits for Ctrl-C with --serve); :meth:`close` in any case.
 
     Args:
         targets: from :func:`recording_targets`.
-        content: what the recording shows.
+        scene: the plant drawn in 3D.
+        ideal: the ideal loop's angles over the planned run [rad], (n, 2), or None.
     """
-    if targets.connect is not None:
-        stream_recording(targets.connect, content)
-        print(f"streamed the recording to {targets.connect}")
-    if targets.serve is None:
-        return
-    grpc_port, web_port = targets.serve
-    server = serve_recording(
-        content,
-        grpc_port=grpc_port,
-        web_port=web_port,
-        bind=targets.bind,
-        open_browser=targets.open_browser,
-    )
-    try:
-        print(
-            f"serving the recording: web viewer {server.web_url} , native viewer "
-            f"`rerun --connect {server.url}`; Ctrl-C to stop",
-            flush=True,
-        )
-        while server.process.poll() is None:
-            time.sleep(0.2)
-        print("the rerun server stopped", file=sys.stderr)
-    except KeyboardInterrupt:
-        print("stopped serving", file=sys.stderr)
-    finally:
-        server.stop()
+
+    def __init__(
+        self, targets: RecordingTargets, scene: ArmScene, *, ideal: NDArray[np.float64] | None
+    ) -> None:
+        self.targets = targets
+        self.server: RecordingServer | None = None
+        self.streams: list[LiveRecording] = []
+        blueprint = recording_blueprint(scene=scene)
+        try:
+            urls = [] if targets.connect is None else [targets.connect]
+            if targets.serve is not None:
+                grpc_port, web_port = targets.serve
+                self.server = start_server(
+                    grpc_port=grpc_port, web_port=web_port, bind=targets.bind
+                )
+                urls.append(self.server.url)
+            for url in urls:
+                self.streams.append(LiveRecording(live_stream(url, blueprint), scene, ideal=ideal))
+        except BaseException:
+            self.close()
+            raise
+        if self.server is not None:
+            print(
+                f"streaming the run as it runs: web viewer {self.server.web_url} , native "
+                f"viewer `rerun --connect {self.server.url}`",
+                flush=True,
+            )
+            if targets.open_browser:
+                webbrowser.open(self.server.web_url)
+
+    def chunk(self, part: Trajectory) -> None:
+        """Stream a chunk of rows to every viewer."""
+        for stream in self.streams:
+            stream.send(part)
+
+    def finish(self, content: RunContent) -> None:
+        """Send what needs the whole run (metrics, a reference path) and wait until it is taken."""
+        for stream in self.streams:
+            stream.finish(content)
+        if self.targets.connect is not None:
+            print(f"streamed the recording to {self.targets.connect}")
+
+    def serve(self) -> None:
+        """With --serve, keep hosting the run until Ctrl-C (or the server ends)."""
+        if self.server is None:
+            return
+        try:
+            print(
+                f"serving the recording: web viewer {self.server.web_url} , native viewer "
+                f"`rerun --connect {self.server.url}`; Ctrl-C to stop",
+                flush=True,
+            )
+            while self.server.process.poll() is None:
+                time.sleep(0.2)
+            print("the rerun server stopped", file=sys.stderr)
+        except KeyboardInterrupt:
+            print("stopped serving", file=sys.stderr)
+
+    def close(self) -> None:
+        """Disconnect and stop the server."""
+        for stream in self.streams:
+            stream.close()
+        if self.server is not None:
+            self.server.stop()
+
+
+def live_run(
+    targets: RecordingTargets,
+    scene: Callable[[], ArmScene],
+    ideal: Callable[[], NDArray[np.float64] | None] = lambda: None,
+) -> LiveRun | None:
+    """A :class:`LiveRun` if --connect or --serve asks for one, else None.
+
+    Args:
+        targets: from :func:`recording_targets`.
+        scene: makes the plant's scene (called only when streaming).
+        ideal: makes the ideal loop's angles over the planned run [rad], (n, 2), or None.
+    """
+    if targets.connect is None and targets.serve is None:
+        return None
+    return LiveRun(targets, scene(), ideal=ideal())

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from collections.abc import Callable
@@ -23,7 +24,7 @@ from twolink_mj.cli.options import (
 )
 from twolink_mj.cli.reference_options import add_reference, run_config_with_reference
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
-from twolink_mj.cli.rerun_options import add_rerun_args, publish_live, recording_targets
+from twolink_mj.cli.rerun_options import add_rerun_args, live_run, recording_targets
 from twolink_mj.errors import (
     ConfigError,
     Interrupted,
@@ -32,13 +33,14 @@ from twolink_mj.errors import (
     WriteFailed,
 )
 from twolink_mj.plant.params import unmodeled
-from twolink_mj.runs.config import RunConfig, result_of
+from twolink_mj.runs.config import RunConfig, ideal_loop, result_of
 from twolink_mj.runs.folder import output_lock, prepare_output_dir, staged_run, write_run
 from twolink_mj.sim.closed_loop import reference_tip
 from twolink_mj.sim.metrics import RunMetrics
 from twolink_mj.sim.trajectory import check_rows
 from twolink_mj.validate import positive
 from twolink_mj.viz.recording import RunContent, write_recording
+from twolink_mj.viz.scene_log import ArmScene
 from twolink_mj.viz.video import check_before_run
 
 COMMAND = "simulate"
@@ -156,6 +158,11 @@ def _live_view(args: argparse.Namespace, config: RunConfig, model: mujoco.MjMode
 
 def run(args: argparse.Namespace) -> int:
     """Validate everything, then simulate and write the outputs (see ``runs/folder.py``)."""
+    with contextlib.ExitStack() as cleanup:  # ends the live stream and --serve's server
+        return _simulate(args, cleanup)
+
+
+def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     config = run_config_with_reference(args)
     if args.realtime is not None and not args.viewer:
         raise ConfigError(f"--realtime {args.realtime:g} paces the --viewer; give --viewer too")
@@ -179,8 +186,17 @@ def run(args: argparse.Namespace) -> int:
         )
     targets = recording_targets(args, Path(args.out) / RECORDING)  # before the folder is made
     live = _live_view(args, config, model)
-    out = prepare_output_dir(args.out)
     n_steps = round(config.duration / model.opt.timestep)
+    # --connect and --serve stream the run as it runs; the .rrd is written as without them.
+    streaming = live_run(
+        targets,
+        lambda: ArmScene.from_model(model),
+        lambda: ideal_loop(config, dt=model.opt.timestep, n=n_steps + 1)[0],
+    )
+    if streaming is not None:
+        cleanup.callback(streaming.close)
+    chunk = None if streaming is None else streaming.chunk
+    out = prepare_output_dir(args.out)
     progress = _progress if n_steps >= _PROGRESS_MIN_STEPS else None
     with output_lock(out):
         start = time.perf_counter()
@@ -188,11 +204,15 @@ def run(args: argparse.Namespace) -> int:
         failure: Exception | None = None
         try:
             if live is None:
-                traj = config.simulate(model, progress=progress)
+                traj = config.simulate(model, progress=progress, chunk=chunk)
             else:
                 with live:
                     traj = config.simulate(
-                        model, progress=progress, watch=live.watch, watch_every=live.every
+                        model,
+                        progress=progress,
+                        watch=live.watch,
+                        watch_every=live.every,
+                        chunk=chunk,
                     )
         except (SimulationDiverged, Interrupted) as exc:
             traj, failure = exc.trajectory, exc
@@ -244,10 +264,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"simulated {simulated:.3f} s ({traj.n} rows) in {elapsed:.3f} s: {status}")
         print_summary(metrics)
         print("wrote " + ", ".join(str(p) for p in paths))
-    if not isinstance(failure, Interrupted):
+    if streaming is not None and not isinstance(failure, Interrupted):
         # Last, since --serve keeps serving until Ctrl-C.
-        publish_live(
-            targets,
+        streaming.finish(
             RunContent.of(
                 traj,
                 model=model,
@@ -256,6 +275,7 @@ def run(args: argparse.Namespace) -> int:
                 ideal=result.q_linear,
             ),
         )
+        streaming.serve()
     if failure is not None:
         raise failure
     return 0

@@ -191,6 +191,7 @@ class RunConfig:
         progress: Callable[[float], None] | None = None,
         watch: Callable[[float, mujoco.MjData], None] | None = None,
         watch_every: int = 1,
+        chunk: Callable[[Trajectory], None] | None = None,
     ) -> Trajectory:
         """Run this config's closed loop on ``model`` (see :func:`simulate`)."""
         controller = self.controller()
@@ -208,6 +209,7 @@ class RunConfig:
             progress=progress,
             watch=watch,
             watch_every=watch_every,
+            chunk=chunk,
         )
 
     def as_dict(self) -> dict[str, object]:
@@ -274,14 +276,24 @@ def result_of(config: RunConfig, model: mujoco.MjModel, traj: Trajectory) -> Run
     With a reference the ideal loop is θd(t) plus the error the design promises: the linear
     loop from the initial error (θ0 - θd(0), θ̇0 - θ̇d(0)) to zero.
     """
+    q_lin, qdot_lin = ideal_loop(config, dt=traj.timestep, n=traj.n)
+    return RunResult(config, model, traj, metrics_of(config, traj), q_lin, qdot_lin)
+
+
+def ideal_loop(config: RunConfig, *, dt: float, n: int) -> tuple[Array, Array]:
+    """The ideal linear loop's angles [rad] and rates [rad/s], (n, 2) each, on rows k dt.
+
+    Known before the run (what the design promises), so a run streamed as it runs can plot it
+    beside θ; its first rows do not depend on ``n``.
+    """
     if config.reference is None:
         q_lin, qdot_lin = linear_loop_of(
             config.joints,
             config.q_target,
             config.q0,
             config.qdot0,
-            dt=traj.timestep,
-            n=traj.n,
+            dt=dt,
+            n=n,
             control_every=config.control_every,
         )
     else:
@@ -291,13 +303,13 @@ def result_of(config: RunConfig, model: mujoco.MjModel, traj: Trajectory) -> Run
             (0.0, 0.0),
             (config.q0[0] - d1, config.q0[1] - d2),
             (config.qdot0[0] - e1, config.qdot0[1] - e2),
-            dt=traj.timestep,
-            n=traj.n,
+            dt=dt,
+            n=n,
             control_every=config.control_every,
         )
-        ref_q, ref_w, _ = config.reference.sample(np.arange(x_lin.shape[0]) * traj.timestep)
+        ref_q, ref_w, _ = config.reference.sample(np.arange(x_lin.shape[0]) * dt)
         q_lin, qdot_lin = ref_q + x_lin, ref_w + xdot_lin
-    return RunResult(config, model, traj, metrics_of(config, traj), q_lin, qdot_lin)
+    return q_lin, qdot_lin
 
 
 def metrics_of(config: RunConfig, traj: Trajectory) -> RunMetrics:

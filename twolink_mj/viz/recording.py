@@ -58,15 +58,19 @@ from twolink_mj.viz.scene_log import (
 __all__ = [
     "APPLICATION_ID",
     "TIMELINE",
+    "LiveRecording",
     "RecordingServer",
     "RunContent",
+    "RunLog",
     "Series",
     "log_text",
     "log_trajectory",
     "markdown_table",
     "plot_series",
     "run_prefix",
+    "live_stream",
     "serve_recording",
+    "start_server",
     "stream_recording",
     "write_comparison",
     "write_recording",
@@ -179,6 +183,103 @@ def _join(prefix: str, path: str) -> str:
     return entity(prefix, path).lstrip("/")
 
 
+class RunLog:
+    """One run logged in pieces; in one piece or in many, the run holds the same data.
+
+    :meth:`begin` logs the static parts, :meth:`rows` each chunk of consecutive rows, :meth:`end`
+    what needs the whole run.
+
+    Args:
+        rec: where to log.
+        prefix: entity path under which the run goes, e.g. ``"runs/w0-8"``; empty for one run.
+        scene: the plant's scene to draw; None logs the plots only.
+        label: prefix of the legend labels (a run's name in a comparison).
+        color: one colour for the run's series and arm; None keeps the joint and MJCF colours.
+    """
+
+    def __init__(
+        self,
+        rec: rr.RecordingStream,
+        *,
+        prefix: str = "",
+        scene: ArmScene | None = None,
+        label: str = "",
+        color: Color | None = None,
+    ) -> None:
+        self.rec, self.prefix, self.scene, self.label, self.color = rec, prefix, scene, label, color
+        self.world = _join(prefix, WORLD)
+        self.last: tuple[Array, Array] | None = None  # the last row's (q, θd) logged
+
+    def _series(self, traj: Trajectory, ideal: Array | None) -> dict[str, list[Series]]:
+        return plot_series(traj, label=self.label, color=self.color, ideal=ideal)
+
+    def begin(self, first: Trajectory, ideal: Array | None = None) -> None:
+        """The static parts: the plots' names and colours, the arm's and the ghost's geoms.
+
+        Args:
+            first: the first rows (which series exist: v, the tip reference).
+            ideal: the ideal loop's angles on those rows [rad], or None.
+        """
+        for path, series in self._series(first, ideal).items():
+            self.rec.log(
+                _join(self.prefix, path),
+                rr.SeriesLines(
+                    names=[s.name for s in series],
+                    colors=[s.color for s in series],
+                    widths=[s.width for s in series],
+                ),
+                static=True,
+            )
+        if self.scene is not None:
+            tint = None if self.color is None else (*self.color, 255)
+            log_geoms(self.rec, self.scene, self.world, tint=tint)
+            log_geoms(
+                self.rec, self.scene, f"{self.world}/{GHOST}", tint=GHOST_RGBA, moving_only=True
+            )
+
+    def rows(self, part: Trajectory, ideal: Array | None = None) -> None:
+        """The time-varying data of consecutive rows (``part.t`` goes on from the last call's).
+
+        Args:
+            part: the rows.
+            ideal: the ideal loop's angles on those rows [rad], (part.n, 2), or None.
+        """
+        if part.n == 0:
+            return
+        times = time_column(part.t)
+        for path, series in self._series(part, ideal).items():
+            values = np.column_stack([s.values for s in series]).astype(float)
+            self.rec.send_columns(
+                _join(self.prefix, path),
+                indexes=[times],
+                columns=rr.Scalars.columns(scalars=values.ravel()).partition(
+                    np.full(part.n, values.shape[1])
+                ),
+            )
+        if self.scene is not None:
+            q_prev, target_prev = (None, None) if self.last is None else self.last
+            log_body_motion(self.rec, self.scene, self.world, part.t, part.q, previous=q_prev)
+            log_body_motion(
+                self.rec, self.scene, f"{self.world}/{GHOST}", part.t, part.q_target,
+                previous=target_prev,
+            )  # fmt: skip
+            tip = np.column_stack([part.tip[:, 0], np.zeros(part.n), part.tip[:, 1]])
+            log_trail(self.rec, f"{self.world}/{TRAIL}", times, tip, style=self.last is None)
+        self.last = (part.q[-1], part.q_target[-1])
+
+    def end(self, traj: Trajectory) -> None:
+        """What needs the whole run: a tracking run's reference tip path, drawn once."""
+        if self.scene is None or traj.tip_target is None:
+            return
+        ref = traj.tip_target[:: max(1, traj.n // REFERENCE_PATH_POINTS)]
+        strip = np.column_stack([ref[:, 0], np.zeros(len(ref)), ref[:, 1]]).astype(np.float32)
+        self.rec.log(
+            f"{self.world}/{REFERENCE_PATH}",
+            rr.LineStrips3D([strip], colors=[REFERENCE_PATH_COLOR], radii=[0.004]),
+            static=True,
+        )
+
+
 def log_trajectory(
     rec: rr.RecordingStream,
     traj: Trajectory,
@@ -200,46 +301,17 @@ def log_trajectory(
         color: one colour for the run's series and arm; None keeps the joint and MJCF colours.
         ideal: the ideal linear loop's angles [rad], (n, 2), or None (see :func:`plot_series`).
     """
-    times = time_column(traj.t)
-    for path, series in plot_series(traj, label=label, color=color, ideal=ideal).items():
-        name = _join(prefix, path)
-        rec.log(
-            name,
-            rr.SeriesLines(
-                names=[s.name for s in series],
-                colors=[s.color for s in series],
-                widths=[s.width for s in series],
-            ),
-            static=True,
-        )
-        values = np.column_stack([s.values for s in series]).astype(float)
-        rec.send_columns(
-            name,
-            indexes=[times],
-            columns=rr.Scalars.columns(scalars=values.ravel()).partition(
-                np.full(traj.n, values.shape[1])
-            ),
-        )
-    if model is None:
-        return
-    scene = model if isinstance(model, ArmScene) else ArmScene.from_model(model)
-    world = _join(prefix, WORLD)
-    log_geoms(rec, scene, world, tint=None if color is None else (*color, 255))
-    log_body_motion(rec, scene, world, traj.t, traj.q)
-    ghost = f"{world}/{GHOST}"
-    log_geoms(rec, scene, ghost, tint=GHOST_RGBA, moving_only=True)
-    log_body_motion(rec, scene, ghost, traj.t, traj.q_target)
-    tip = np.column_stack([traj.tip[:, 0], np.zeros(traj.n), traj.tip[:, 1]])
-    log_trail(rec, f"{world}/{TRAIL}", times, tip)
-    if traj.tip_target is not None:
-        # The reference's whole tip path, drawn once beside the trail the tip leaves.
-        ref = traj.tip_target[:: max(1, traj.n // REFERENCE_PATH_POINTS)]
-        strip = np.column_stack([ref[:, 0], np.zeros(len(ref)), ref[:, 1]]).astype(np.float32)
-        rec.log(
-            f"{world}/{REFERENCE_PATH}",
-            rr.LineStrips3D([strip], colors=[REFERENCE_PATH_COLOR], radii=[0.004]),
-            static=True,
-        )
+    scene = (
+        None
+        if model is None
+        else model
+        if isinstance(model, ArmScene)
+        else ArmScene.from_model(model)
+    )
+    log = RunLog(rec, prefix=prefix, scene=scene, label=label, color=color)
+    log.begin(traj, ideal)
+    log.rows(traj, ideal)
+    log.end(traj)
 
 
 def markdown_table(title: str, values: Mapping[str, Any]) -> str:
@@ -345,6 +417,65 @@ class RunContent:
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         log_trajectory(rec, self.traj, model=self.scene, ideal=self.ideal)
         log_text(rec, parameters=self.parameters, metrics=self.metrics)
+
+
+class LiveRecording:
+    """A run streamed while it runs: pass :meth:`send` as ``simulate``'s ``chunk`` callback.
+
+    Each chunk of rows goes out as it comes, so a viewer opened mid-run shows the run so far;
+    :meth:`finish` adds what needs the whole run (the metrics, a reference path). What arrives
+    is what :meth:`RunContent.log` writes into the ``.rrd``, in more pieces.
+
+    Args:
+        rec: a stream already connected to its viewer or server (:func:`live_stream`).
+        scene: the plant drawn in 3D.
+        ideal: the ideal loop's angles over the whole planned run [rad], (n, 2), or None; its
+            rows are plotted beside θ as the chunks come.
+    """
+
+    def __init__(self, rec: rr.RecordingStream, scene: ArmScene, *, ideal: Array | None = None):
+        self.rec, self.ideal = rec, ideal
+        self.log = RunLog(rec, scene=scene)
+        self.started = False
+        rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+
+    def _ideal(self, part: Trajectory) -> Array | None:
+        if self.ideal is None or part.n == 0:
+            return None
+        start = round(float(part.t[0]) / part.timestep)
+        return self.ideal[start : start + part.n]
+
+    def send(self, part: Trajectory) -> None:
+        """Stream a chunk of rows (``simulate(chunk=...)``)."""
+        ideal = self._ideal(part)
+        if not self.started:
+            self.log.begin(part, ideal)
+            self.started = True
+        self.log.rows(part, ideal)
+
+    def finish(self, content: RunContent, *, timeout: float = 30.0) -> None:
+        """The rest of the run (``content.traj`` is the whole run the chunks were of), sent.
+
+        Raises:
+            TwolinkError: if the viewer does not take the data in time.
+        """
+        self.log.end(content.traj)
+        log_text(self.rec, parameters=content.parameters, metrics=content.metrics)
+        try:
+            self.rec.flush(timeout_sec=timeout)
+        except RuntimeError as exc:
+            raise TwolinkError(f"could not stream the recording: {exc}") from exc
+
+    def close(self) -> None:
+        """Disconnect from the viewer."""
+        self.rec.disconnect()
+
+
+def live_stream(url: str, blueprint: rrb.Blueprint) -> rr.RecordingStream:
+    """A fresh recording stream connected to the viewer or server at ``url`` (gRPC)."""
+    rec = _stream()
+    rec.connect_grpc(url, default_blueprint=blueprint)
+    return rec
 
 
 def _stream() -> rr.RecordingStream:
@@ -495,10 +626,7 @@ def serve_recording(
     bind: str = "127.0.0.1",
     open_browser: bool = False,
 ) -> RecordingServer:
-    """Host one run on a gRPC server and a web viewer, listening on ``bind`` only.
-
-    The rerun SDK's own ``serve_grpc`` always listens on every interface, so the server is the
-    ``rerun`` CLI (``--serve-web --bind``) in a child process, and the run is streamed into it.
+    """Host one finished run on a gRPC server and a web viewer, listening on ``bind`` only.
 
     Args:
         content: what to show.
@@ -512,6 +640,30 @@ def serve_recording(
 
     Raises:
         TwolinkError: the server did not start, or did not take the run.
+    """
+    server = start_server(grpc_port=grpc_port, web_port=web_port, bind=bind)
+    try:
+        stream_recording(server.url, content)
+    except BaseException:
+        server.stop()
+        raise
+    if open_browser:
+        webbrowser.open(server.web_url)
+    return server
+
+
+def start_server(*, grpc_port: int, web_port: int, bind: str = "127.0.0.1") -> RecordingServer:
+    """Start a gRPC server and a web viewer, listening on ``bind`` only, for runs to stream into.
+
+    The rerun SDK's own ``serve_grpc`` always listens on every interface, so the server is the
+    ``rerun`` CLI (``--serve-web --bind``) in a child process. It keeps what it was sent, so a
+    viewer that connects later sees everything from the start.
+
+    Returns:
+        The server, listening; call :meth:`RecordingServer.stop` when done.
+
+    Raises:
+        TwolinkError: the server did not start in time.
     """
     host = "127.0.0.1" if bind in ("0.0.0.0", "::", "") else bind  # noqa: S104 - a comparison
     shown = f"[{host}]" if ":" in host else host
@@ -537,12 +689,9 @@ def serve_recording(
                     f"{SERVER_START_TIMEOUT:g} s"
                 )
             time.sleep(0.05)
-        stream_recording(url, content)
     except BaseException:
         server.stop()
         raise
-    if open_browser:
-        webbrowser.open(server.web_url)
     return server
 
 

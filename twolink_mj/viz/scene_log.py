@@ -380,7 +380,13 @@ def log_geoms(
 
 
 def log_body_motion(
-    rec: rr.RecordingStream, scene: ArmScene, root: str, t: Array, q: Array
+    rec: rr.RecordingStream,
+    scene: ArmScene,
+    root: str,
+    t: Array,
+    q: Array,
+    *,
+    previous: Array | None = None,
 ) -> None:
     """Log each body's parent-relative transform over time: one ``send_columns`` per body.
 
@@ -393,10 +399,16 @@ def log_body_motion(
         root: entity path of the scene root.
         t: time of each row [s], (n,).
         q: joint angles [rad], (n, nq).
+        previous: the row logged before these (a run logged in chunks), (nq,), or None; a
+            first row that repeats it is left out too.
     """
     q = np.asarray(q, dtype=float)
     keep = np.ones(q.shape[0], dtype=bool)
     keep[1:] = np.any(q[1:] != q[:-1], axis=1)
+    if previous is not None and q.shape[0]:
+        keep[0] = bool(np.any(q[0] != previous))
+    if not keep.any():
+        return
     pos, quat = scene.local_poses(q[keep])
     pos32 = pos.astype(np.float32)
     quat32 = _xyzw(quat).astype(np.float32)
@@ -416,6 +428,7 @@ def log_trail(
     points: Array,
     *,
     color: tuple[int, int, int, int] = TRAIL_COLOR,
+    style: bool = True,
 ) -> None:
     """Log a trail as one point per row.
 
@@ -429,8 +442,11 @@ def log_trail(
         times: the timeline column, n rows.
         points: world positions [m], (n, 3).
         color: RGBA, 0-255.
+        style: also log the colour and radius (static); False for the later chunks of a run
+            logged in chunks.
     """
-    rec.log(path, rr.Points3D.from_fields(colors=[color], radii=[TRAIL_RADIUS]), static=True)
+    if style:
+        rec.log(path, rr.Points3D.from_fields(colors=[color], radii=[TRAIL_RADIUS]), static=True)
     rec.send_columns(
         path,
         indexes=[times],

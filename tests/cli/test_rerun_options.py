@@ -1,0 +1,104 @@
+"""--connect streams the run as it runs, in chunks of simulated time, and the .rrd is unchanged.
+
+The viewer here is ``rerun --save``: a gRPC server that writes what it receives to a file, which
+is read back with ``rerun.chunk.RrdReader`` beside the run's own ``run.rrd``.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+import rerun_cli
+from rerun.chunk import RrdReader
+
+from twolink_mj.cli.main import main
+
+RERUN = str(Path(rerun_cli.__file__).with_name("rerun"))
+ENV = dict(os.environ, RERUN_ANALYTICS="0", RUST_LOG="error")
+DURATION = 1.0  # [s]: four chunks of 0.25 s and the last row
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def listening(port: int) -> bool:
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
+def read_back(path: Path) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+    """Each entity's scalars in time order, (rows, series), and its number of temporal chunks."""
+    rows: dict[str, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
+    for chunk in RrdReader(path).stream().to_chunks():
+        rb = chunk.to_record_batch()
+        if chunk.is_static or "Scalars:scalars" not in rb.schema.names:
+            continue
+        t = rb.column("sim_time").cast(pa.int64()).to_numpy()
+        values = np.array([v.values.to_numpy() for v in rb.column("Scalars:scalars")])
+        rows[chunk.entity_path].append((t, values))
+    out = {}
+    for entity, parts in rows.items():
+        t = np.concatenate([p[0] for p in parts])
+        values = np.concatenate([p[1] for p in parts])
+        out[entity] = values[np.argsort(t, kind="stable")]
+    return out, {entity: len(parts) for entity, parts in rows.items()}
+
+
+def entities(path: Path) -> set[str]:
+    return {c.entity_path for c in RrdReader(path).stream().to_chunks()}
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # rerun --save writes none
+def test_connect_streams_chunks_that_add_up_to_the_saved_recording(tmp_path):
+    port = free_port()
+    live = tmp_path / "live.rrd"
+    saver = subprocess.Popen(
+        [RERUN, "--port", str(port), "--save", str(live)],
+        env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 30
+        while not listening(port):
+            assert saver.poll() is None and time.monotonic() < deadline, (
+                "rerun --save did not start"
+            )
+            time.sleep(0.05)
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        run = ["simulate", "--duration", str(DURATION)]
+        assert main([*run, "--out", str(tmp_path / "streamed"), "--connect", "--url", url]) == 0
+    finally:
+        saver.terminate()
+        saver.wait(timeout=30)
+    assert main([*run, "--out", str(tmp_path / "plain")]) == 0
+    streamed, plain = tmp_path / "streamed" / "run.rrd", tmp_path / "plain" / "run.rrd"
+
+    # The saved recording is the same with and without streaming.
+    saved_values, saved_chunks = read_back(streamed)
+    plain_values, _ = read_back(plain)
+    assert entities(streamed) == entities(plain)
+    assert saved_values.keys() == plain_values.keys() >= {"/plots/torque", "/plots/error"}
+    for entity, values in plain_values.items():
+        np.testing.assert_array_equal(saved_values[entity], values, err_msg=entity)
+
+    # What the viewer got: the same entities and values, in a chunk per 0.25 s of the run.
+    live_values, live_chunks = read_back(live)
+    assert entities(live) == entities(streamed)
+    assert live_values.keys() == saved_values.keys()
+    for entity, values in saved_values.items():
+        assert values.shape[0] == round(DURATION / 1e-3) + 1
+        np.testing.assert_array_equal(live_values[entity], values, err_msg=entity)
+        assert saved_chunks[entity] == 1 and live_chunks[entity] == 5, entity

@@ -27,12 +27,14 @@ the record in (about 0.4 GB for 1000 arms x 3 s; slow under transparent huge pag
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import subprocess
 import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -139,11 +141,17 @@ def scalar_loop(plants: list[mujoco.MjModel], duration: float, runs: int = 5) ->
     return (time.perf_counter() - start) / runs
 
 
-def worker(args: tuple[int, float, int]) -> tuple[float, float]:
-    """One process: build its plants, warm up, then run one batch; (wall start, end) [s]."""
-    arms, duration, seed = args
+def worker(args: tuple[int, float, int, Any]) -> tuple[float, float]:
+    """One process: build its plants, warm up, wait for the others, then run one batch.
+
+    Returns:
+        (wall start, end) [s] of the timed batch. The barrier lines the timed batches up, so
+        that no worker's warm-up competes with another's timed run.
+    """
+    arms, duration, seed, barrier = args
     plants = perturbed_plants(arms, seed)
     closed_loop(plants, duration)  # builds the bank and first-touches the record
+    barrier.wait()
     start = time.time()
     closed_loop(plants, duration)
     return start, time.time()
@@ -223,8 +231,10 @@ def main() -> None:
         f"closed / open loop on the same model = {head / rate['open loop, same N-arm model']:.3f}"
         " (goal >= 0.8)"
     )
-    with ProcessPoolExecutor(args.workers) as pool:
-        spans = list(pool.map(worker, [(args.arms, args.duration, s) for s in range(args.workers)]))
+    with multiprocessing.Manager() as manager, ProcessPoolExecutor(args.workers) as pool:
+        barrier = manager.Barrier(args.workers)
+        jobs = [(args.arms, args.duration, s, barrier) for s in range(args.workers)]
+        spans = list(pool.map(worker, jobs))
     wall = max(e for _, e in spans) - min(s for s, _ in spans)
     total = args.workers * steps / wall
     print(f"{args.workers} workers x {args.arms} arms: {total:.4g} arm-steps/s (goal >= 1e6)")

@@ -185,9 +185,7 @@ def test_coulomb_friction_hunting_is_detected_not_called_settled(name, duration)
     model = build_plant(perturbation=PlantPerturbation.parse("friction1=2,friction2=2,mass2=1.5"))
     # The cycle is slow (20-40 s a swing pair), so each run is long enough for its last half
     # to hold two swings, which is what the metric needs to call it sustained.
-    traj = simulate(
-        model, _build(name), InitialState(PAPER_Q0), duration=duration, target=PAPER_QD
-    )
+    traj = simulate(model, _build(name), InitialState(PAPER_Q0), duration=duration, target=PAPER_QD)
     joints = run_metrics(traj).joints
     # Inside the ±5 % band at the end, but the metrics see the cycle and do not call it settled.
     assert all(np.isfinite(j.settling_time) for j in joints)

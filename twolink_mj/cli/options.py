@@ -207,9 +207,7 @@ def add_plant(parser: argparse.ArgumentParser) -> None:
 
 def add_maneuver(parser: argparse.ArgumentParser) -> None:
     """--q0, --qdot0, --qd, --duration."""
-    g = parser.add_argument_group(
-        "maneuver (pairs are comma-separated: --q0 -1,1 or --q0=-1,1)"
-    )
+    g = parser.add_argument_group("maneuver (pairs are comma-separated: --q0 -1,1 or --q0=-1,1)")
     g.add_argument(
         "--q0",
         type=numbers,

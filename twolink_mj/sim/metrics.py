@@ -186,9 +186,7 @@ def tracking_metrics(traj: Trajectory, *, transient: float = TRACKING_TRANSIENT)
     nan = float("nan")
     keep = traj.t >= transient - 1e-12 if traj.n else np.zeros(0, dtype=bool)
     peak = (
-        tuple(float(x) for x in np.max(np.abs(traj.tau_applied), axis=0))
-        if traj.n
-        else (nan, nan)
+        tuple(float(x) for x in np.max(np.abs(traj.tau_applied), axis=0)) if traj.n else (nan, nan)
     )
     rows = int(np.count_nonzero(keep))
     if rows == 0:
@@ -335,7 +333,8 @@ def hunting(y: Array, w: Array) -> bool:
     ``HUNTING_SWINGS`` swings and the last is within a factor 1 / ``HUNTING_DECAY`` of the
     first, either way: the cycle is sustained. A transient still ringing at the end decays
     faster than that (the paper's loop, ζ w0 = 2.8 1/s, by 10x in 0.8 s), a slow arrival's
-    last swing is far larger than the first, and sensor-noise jitter is below the amplitude. The last half must hold more than a cycle, so a slow cycle needs a long run.
+    last swing is far larger than the first, and sensor-noise jitter is below the amplitude.
+    The last half must hold more than a cycle, so a slow cycle needs a long run.
 
     Args:
         y: angle of one joint [rad], (n,).

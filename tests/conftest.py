@@ -84,6 +84,10 @@ def _probe_xvfb() -> str | None:
     return None if shutil.which("Xvfb") else "Xvfb is not on PATH"
 
 
+def _probe_chromium() -> str | None:
+    return None if shutil.which("chromium") else "chromium is not on PATH"
+
+
 SYSTEM_NEEDS: dict[str, SystemNeed] = {
     "egl": SystemNeed(
         "headless OpenGL rendering (MUJOCO_GL=egl)",
@@ -99,6 +103,11 @@ SYSTEM_NEEDS: dict[str, SystemNeed] = {
         "a virtual X display for MuJoCo's interactive viewer",
         ("xvfb", "libgl1", "libgl1-mesa-dri"),
         _probe_xvfb,
+    ),
+    "chromium": SystemNeed(
+        "a headless browser for the web viewer that --serve hosts",
+        ("chromium",),
+        _probe_chromium,
     ),
 }
 REQUIRE_SYSTEM = "TWOLINK_REQUIRE_SYSTEM"

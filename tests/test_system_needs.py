@@ -20,7 +20,7 @@ def _missing(require_system, monkeypatch, name: str) -> None:
     )
 
 
-@pytest.mark.parametrize("name", ["egl", "vulkan", "xvfb"])
+@pytest.mark.parametrize("name", ["egl", "vulkan", "xvfb", "chromium"])
 def test_a_missing_package_skips_naming_the_debian_packages(require_system, monkeypatch, name):
     monkeypatch.delenv("TWOLINK_REQUIRE_SYSTEM", raising=False)
     _missing(require_system, monkeypatch, name)

@@ -87,19 +87,19 @@ def test_sweep_prints_plain_lines_with_count_rate_and_time_left_and_none_with_qu
     assert "sweep [" not in captured.err and "2 runs of 2 samples" in captured.out
 
 
-def test_reproduce_paper_counts_its_stages_and_is_silent_with_quiet(tmp_path, capsys):
+def test_reproduce_paper_counts_its_stages(tmp_path, capsys):
+    # Its --quiet is checked on the end-to-end run of tests/experiments/test_paper_reproduce.py.
     from twolink_mj.experiments.paper.reproduce import STAGES
 
     assert main(["reproduce-paper", "--out", str(tmp_path / "a")]) == 0
-    lines = _progress_lines(capsys.readouterr().err, "reproduce-paper")
+    captured = capsys.readouterr()
+    lines = _progress_lines(captured.err, "reproduce-paper")
     assert [int(re.search(r"\[(\d+)/", ln)[1]) for ln in lines] == list(range(STAGES + 1))
     assert "running the 4 designs under g = 9.81" in lines[0]
     assert re.fullmatch(
         rf"  reproduce-paper \[{STAGES}/{STAGES}\] .* stages/s, 0 s left", lines[-1]
     )
-    assert main(["reproduce-paper", "--out", str(tmp_path / "b"), "--quiet"]) == 0
-    captured = capsys.readouterr()
-    assert captured.err == "" and "reproduced Table I" in captured.out
+    assert "reproduced Table I" in captured.out
 
 
 def test_render_counts_frames_and_is_silent_with_quiet(tmp_path, capsys, require_system):

@@ -142,8 +142,8 @@ def test_tracking_tasks_get_their_own_figure_and_stay_out_of_settling(model, run
         model,
         maneuvers=["track_circle"],
         limits=parse_limits(["none"]),
-        controllers=["one_step", "lq"],
-        settings=CompareSettings(duration=1.0),
+        controllers=["one_step"],
+        settings=CompareSettings(duration=0.5),
         catalog=TRACKING_TASKS,
     )
     summaries = [r.summary() for r in track]

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import json
 from pathlib import Path
 
@@ -40,9 +42,18 @@ def out(tmp_path_factory, require_system):
         "4",
         "--video-resolution",
         "64x48",
+        "--quiet",
     ]
-    assert main(argv) == 0
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert main(argv) == 0
+    (folder / "stderr.txt").write_text(err.getvalue())
     return folder
+
+
+def test_quiet_prints_nothing_on_stderr(out):
+    # --quiet silences the progress (tests/cli/test_progress.py checks the lines without it).
+    assert (out / "stderr.txt").read_text() == ""
 
 
 def _csv(out):

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from typing import Any, Literal
 
 import casadi as ca
@@ -193,21 +194,32 @@ class NonlinearMPC(BoxedController):
         self._reset_state()
 
     def _build(self) -> None:
+        par = ca.SX.sym("p", 6)  # x0 (4) and θd (2)
+        qd = par[4:6]
+        tau_hold = gravity_expr(self.params, qd)
+        self._shooting(par, lambda k: (qd, None, tau_hold))
+
+    def _shooting(self, par: Any, stage: Callable[[int], tuple[Any, Any, Any]]) -> None:
+        """Build the multiple-shooting NLP over the horizon and its solver.
+
+        Args:
+            par: the NLP's parameters, x0 first (4).
+            stage: k -> (θ reference, θ̇ reference or None for 0, τ reference) of the node
+                k + 1 and the interval k, as CasADi expressions of ``par``.
+        """
         s = self.spec
         n = s.horizon
         f = rk4_map(self.params, s.step, s.substeps)
         xs = ca.SX.sym("X", 4, n + 1)
         us = ca.SX.sym("U", 2, n)
-        par = ca.SX.sym("p", 6)  # x0 (4) and θd (2)
-        qd = par[4:6]
-        tau_hold = gravity_expr(self.params, qd)
         cost = ca.SX(0.0)
         gaps = [xs[:, 0] - par[0:4]]
         for k in range(n):
+            q_ref, w_ref, tau_ref = stage(k)
             gaps.append(xs[:, k + 1] - f(xs[:, k], us[:, k]))
-            cost += s.r * ca.sumsqr(us[:, k] - tau_hold)
-            e = xs[0:2, k + 1] - qd
-            w = xs[2:4, k + 1]
+            cost += s.r * ca.sumsqr(us[:, k] - tau_ref)
+            e = xs[0:2, k + 1] - q_ref
+            w = xs[2:4, k + 1] if w_ref is None else xs[2:4, k + 1] - w_ref
             if k + 1 < n:
                 cost += s.q_e * ca.sumsqr(e) + s.q_d * ca.sumsqr(w)
             else:

@@ -13,7 +13,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC, rk4_map
+from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC
 from twolink_mj.control.reference import Reference
 from twolink_mj.control.tracking import check_reference, reference_start
 from twolink_mj.plant.dynamics import inverse_dynamics
@@ -49,31 +49,14 @@ class TrackingNMPC(NonlinearMPC):
     def _build(self) -> None:
         s = self.spec
         n = s.horizon
-        f = rk4_map(self.params, s.step, s.substeps)
-        xs = ca.SX.sym("X", 4, n + 1)
-        us = ca.SX.sym("U", 2, n)
         # x0 (4), then per node k = 1..N θd, θ̇d (4), then per interval τd (2).
         par = ca.SX.sym("p", 4 + 4 * n + 2 * n)
-        cost = ca.SX(0.0)
-        gaps = [xs[:, 0] - par[0:4]]
-        for k in range(n):
+
+        def stage(k: int) -> tuple[Any, Any, Any]:
             ref = par[4 + 4 * k : 8 + 4 * k]
-            tau_ref = par[4 + 4 * n + 2 * k : 6 + 4 * n + 2 * k]
-            gaps.append(xs[:, k + 1] - f(xs[:, k], us[:, k]))
-            cost += s.r * ca.sumsqr(us[:, k] - tau_ref)
-            e = xs[0:2, k + 1] - ref[0:2]
-            w = xs[2:4, k + 1] - ref[2:4]
-            if k + 1 < n:
-                cost += s.q_e * ca.sumsqr(e) + s.q_d * ca.sumsqr(w)
-            else:
-                cost += s.p_e * ca.sumsqr(e) + s.p_d * ca.sumsqr(w)
-        blocks = []
-        for k in range(n):
-            blocks += [xs[:, k], us[:, k]]
-        blocks.append(xs[:, n])
-        z = ca.vertcat(*blocks)
-        nlp: dict[str, Any] = {"x": z, "p": par, "f": cost, "g": ca.vertcat(*gaps)}
-        self._finish_build(nlp, int(z.shape[0]))
+            return ref[0:2], ref[2:4], par[4 + 4 * n + 2 * k : 6 + 4 * n + 2 * k]
+
+        self._shooting(par, stage)
         self._offsets = s.step * np.arange(n + 1)
 
     def _parameters(self, t: float, x0: Array) -> Array:

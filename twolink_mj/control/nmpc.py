@@ -311,7 +311,13 @@ class NonlinearMPC(BoxedController):
         if self._lam_x is not None:
             args["lam_x0"] = self._lam_x
             args["lam_g0"] = self._lam_g
-        sol = self._solver(**args)
+        try:
+            sol = self._solver(**args)
+        except RuntimeError as exc:
+            # A Ctrl-C that lands in CasADi's own Python calls comes back as a RuntimeError.
+            if "KeyboardInterrupt" in str(exc):
+                raise KeyboardInterrupt from None
+            raise
         signals.check()  # CasADi turns a Ctrl-C inside IPOPT into a failed solve
         stats = self._solver.stats()
         status = _STATUS.get(str(stats.get("return_status")), "failed")

@@ -254,6 +254,20 @@ def test_a_config_file_gives_the_same_sweep_as_the_flags(reference, tmp_path):
     args = ["sweep", "--config", str(config), "--out", str(out), "--executor", "local"]
     assert main(args) == 0
     _assert_same(_results(out), _results(reference))
+    # --vary on the command line replaces the file's list, as any flag overrides the file.
+    from twolink_mj.cli.main import build_parser
+
+    parser = build_parser("sweep")
+    words = ["sweep", "--config", str(config), "--vary", "payload=0,1"]
+    args = parser.parse_args(words)
+    from twolink_mj.cli.main import _with_files
+
+    args = _with_files(parser, args, words)
+    assert args.vary == ["payload=0,1"]
+    assert _with_files(parser, parser.parse_args(words[:3]), words[:3]).vary == [
+        "mass2=uniform(0.7,1.3)",
+        "delay=0,1",
+    ]
     bad = tmp_path / "bad.toml"
     bad.write_text('vary = ["mass2=0:1:3"]\n')
     assert main(["sweep", "--config", str(bad), "--out", str(tmp_path / "no")]) == 2

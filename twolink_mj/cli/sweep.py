@@ -69,6 +69,27 @@ EPILOG = (
 )
 
 
+class _Axes(argparse._AppendAction):
+    """``--vary``, repeatable; the first one on the command line drops the defaults.
+
+    argparse's append would add the flags to a ``--config`` file's ``vary`` list; here, as
+    for every other option, the command line wins.
+    """
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: object,
+        option_string: str | None = None,
+    ) -> None:
+        seen = f"_{self.dest}_from_command_line"
+        if not getattr(namespace, seen, False):
+            setattr(namespace, self.dest, None)
+            setattr(namespace, seen, True)
+        super().__call__(parser, namespace, values, option_string)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The sweep command's options."""
     add_config_arguments(parser)
@@ -77,10 +98,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--vary",
-        action="append",
+        action=_Axes,
         default=None,
         metavar="KEY=SPEC",
-        help="a varied key (repeat for several; keys and SPEC forms below)",
+        help="a varied key (repeat for several; keys and SPEC forms below); on the command "
+        "line they replace a --config file's vary list",
     )
     parser.add_argument(
         "--samples",

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from twolink_mj.cli.compare import _names, write_text
 from twolink_mj.cli.config_file import add_config_arguments
@@ -80,7 +81,7 @@ class _Axes(argparse._AppendAction):
         self,
         parser: argparse.ArgumentParser,
         namespace: argparse.Namespace,
-        values: object,
+        values: str | Sequence[Any] | None,
         option_string: str | None = None,
     ) -> None:
         seen = f"_{self.dest}_from_command_line"

@@ -46,11 +46,15 @@ class SweepKey:
     integer: bool = False
     low_open: bool = False
 
+    def range_text(self) -> str:
+        """``(0, 100]`` or ``[0, 1000]``."""
+        return f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}]"
+
     def check(self, value: float) -> float:
         """``value`` if it is valid for this key, else a ConfigError saying what is."""
         below = value <= self.low if self.low_open else value < self.low
         if not math.isfinite(value) or below or value > self.high:
-            interval = f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}]"
+            interval = self.range_text()
             raise ConfigError(
                 f"{self.name} = {value:g} is out of range: valid is {interval} [{self.unit}] "
                 f"({self.meaning})"
@@ -88,8 +92,12 @@ SWEEP_KEYS: dict[str, SweepKey] = _keys()
 
 
 def keys_help() -> str:
-    """One line per key, for ``--help``."""
-    return "\n".join(f"  {k.name:13s} [{k.unit}]  {k.meaning}" for k in SWEEP_KEYS.values())
+    """One line per key with its valid range and unit, for ``--help``."""
+    return "\n".join(
+        f"  {k.name:13s} {k.range_text():15s} [{k.unit}]  {k.meaning}"
+        + ("; whole numbers" if k.integer else "")
+        for k in SWEEP_KEYS.values()
+    )
 
 
 @dataclasses.dataclass(frozen=True)

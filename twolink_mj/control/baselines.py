@@ -73,11 +73,7 @@ class LinearLawController(BoxedController):
         d1, d2 = self.q_target
         v1 = a3 * d1 - a1 * q1 - a2 * w1
         v2 = c3 * d2 - c1 * q2 - c2 * w2
-        terms = self._terms(q1, q2, w1, w2)
-        m11, m12, m22, b1, b2 = terms
-        tau1 = m11 * v1 + m12 * v2 + b1
-        tau2 = m12 * v1 + m22 * v2 + b2
-        return self.finish(start, terms, tau1, tau2, v1, v2, "law", clipping_is_the_law=True)
+        return self.apply_law(start, q1, q2, w1, w2, v1, v2)
 
 
 def one_step_clipped(

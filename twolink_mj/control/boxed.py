@@ -56,6 +56,26 @@ class BoxedController:
         """The frozen log of the calls since the last ``reset``."""
         return self.log.freeze()
 
+    def apply_law(
+        self,
+        start: float,
+        q1: float,
+        q2: float,
+        w1: float,
+        w2: float,
+        v1: float,
+        v2: float,
+    ) -> tuple[float, float, float, float]:
+        """τ = M̂ v + Ĉ + Ĝ at the measured state for a linear law's v, then :meth:`finish`.
+
+        The clip is the law's own (``clipping_is_the_law``): the v it realizes is logged.
+        """
+        terms = self._terms(q1, q2, w1, w2)
+        m11, m12, m22, b1, b2 = terms
+        tau1 = m11 * v1 + m12 * v2 + b1
+        tau2 = m12 * v1 + m22 * v2 + b2
+        return self.finish(start, terms, tau1, tau2, v1, v2, "law", clipping_is_the_law=True)
+
     def finish(
         self,
         start: float,

@@ -128,11 +128,7 @@ class OffsetFreeOneStep(_Observed, LinearLawController):
         a1, a2, r1, c1, c2, r2 = self._law
         v1 = r1 - a1 * q1 - a2 * w1 - est.d[0]
         v2 = r2 - c1 * q2 - c2 * w2 - est.d[1]
-        terms = self._terms(q1, q2, w1, w2)
-        m11, m12, m22, b1, b2 = terms
-        tau1 = m11 * v1 + m12 * v2 + b1
-        tau2 = m12 * v1 + m22 * v2 + b2
-        out = self.finish(start, terms, tau1, tau2, v1, v2, "law", clipping_is_the_law=True)
+        out = self.apply_law(start, q1, q2, w1, w2, v1, v2)
         self.observer.hold(out[2], out[3])
         return out
 
@@ -316,11 +312,7 @@ class LQIController(_Observed, BoxedController):
         self._t = float(t)
         v1 = -ki * s1 - k1 * e1 - k2 * w1
         v2 = -ki * s2 - k1 * e2 - k2 * w2
-        terms = self._terms(q1, q2, w1, w2)
-        m11, m12, m22, b1, b2 = terms
-        tau1 = m11 * v1 + m12 * v2 + b1
-        tau2 = m12 * v1 + m22 * v2 + b2
-        out = self.finish(start, terms, tau1, tau2, v1, v2, "law", clipping_is_the_law=True)
+        out = self.apply_law(start, q1, q2, w1, w2, v1, v2)
         # Requested minus realized v: > 0 where the box took some of a positive request away.
         self._excess = (v1 - out[2], v2 - out[3])
         self.observer.hold(out[2], out[3])

@@ -103,3 +103,62 @@ def test_help_names_the_reference_keys_with_units(capsys):
     for needle in ("--reference", "--move-time", "[s]", "--amplitude", "--frequency", "[Hz]",
                    "--center", "--radius", "--period", "--elbow", "--transient"):  # fmt: skip
         assert needle in text, needle
+
+
+def _min_jerk(t: np.ndarray, q0, q1, move_time: float) -> np.ndarray:
+    """θd(t) of the minimum-jerk move, written out here apart from the package: (n, 2)."""
+    tau = np.clip(t / move_time, 0.0, 1.0)[:, None]
+    return np.asarray(q0) + (np.asarray(q1) - np.asarray(q0)) * (
+        10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    )
+
+
+def test_quintic_metrics_are_taken_against_the_moving_reference(tmp_path, capsys):
+    # The move ends at 1.5 s and the run at 3 s: θd(T) = qd, and the arm is there.
+    out = tmp_path / "q"
+    args = ["simulate", "--reference", "quintic", "--move-time", "1.5", "--duration", "3"]
+    assert main([*args, "--out", str(out)]) == 0
+    z = _load(out)
+    err = _min_jerk(z["t"], PAPER_Q0, PAPER_QD, 1.5) - z["q"]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["reference"] == "moving"
+    for j in (0, 1):
+        joint = m[f"joint{j + 1}"]
+        assert joint["final_error"] == pytest.approx(err[-1, j], abs=1e-12)
+        tail = err[-max(1, int(np.ceil(0.1 * len(err)))) :, j]
+        assert joint["offset"] == pytest.approx(np.mean(tail), abs=1e-12)
+        assert abs(joint["final_error"]) <= 1e-4  # not the step's π
+        assert abs(joint["offset"]) <= 1e-4
+        for name in ("settling_time", "settled", "overshoot", "overshoot_pct", "band_halfwidth"):
+            assert joint[name] is None
+    assert "defined for a step only" in m["step_only_null"]["reason"]
+    np.testing.assert_allclose(
+        m["tracking"]["rms_rad"], np.sqrt(np.mean(err**2, axis=0)), rtol=0, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        m["tracking"]["max_rad"], np.abs(err).max(axis=0), rtol=0, atol=1e-12
+    )
+    printed = capsys.readouterr().out
+    assert "n/a, the reference moves" in printed
+    row = next(line for line in printed.splitlines() if line.startswith("joint 1:"))
+    assert row.split()[2] == "n/a" and float(row.split()[3]) == pytest.approx(
+        m["joint1"]["offset"], rel=1e-2
+    )
+
+
+def test_sine_offset_is_the_tail_tracking_error_not_the_distance_from_theta_d_0(tmp_path):
+    out = tmp_path / "s"
+    assert main(["simulate", "--reference", "sine", "--duration", "3", "--out", str(out)]) == 0
+    z = _load(out)
+    t = z["t"]
+    ref = np.column_stack(
+        [np.pi / 6 * (1 - np.cos(2 * np.pi * t)), np.pi / 4 * (1 - np.cos(2 * np.pi * t))]
+    )
+    err = ref - z["q"]
+    m = json.loads((out / "metrics.json").read_text())
+    n = len(t)
+    k = int(np.ceil(0.1 * n - 1e-9))
+    for j in (0, 1):
+        assert m[f"joint{j + 1}"]["offset"] == pytest.approx(np.mean(err[n - k :, j]), abs=1e-12)
+        assert m[f"joint{j + 1}"]["final_error"] == pytest.approx(err[-1, j], abs=1e-12)
+        assert abs(m[f"joint{j + 1}"]["offset"]) < 5e-3

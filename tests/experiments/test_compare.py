@@ -131,3 +131,31 @@ def test_cli_refuses_bad_input_before_writing(tmp_path, capsys, args, message):
     assert main(["compare", "--quick", "--out", str(out), *args]) == 2
     assert message in capsys.readouterr().err
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_fast_quintic_row_is_measured_against_theta_d_of_t(model):
+    # The 0.8 s quintic ends on θd; its offset and final error are the tracking error at the
+    # end (not π, the distance from θd(0)), and a step's settling / overshoot read "n/a".
+    from twolink_mj.experiments.compare.maneuvers import TRACKING_TASKS
+    from twolink_mj.experiments.compare.runner import run_comparison
+    from twolink_mj.experiments.compare.table import table_csv, table_markdown
+
+    (run,) = run_comparison(
+        model,
+        maneuvers=["track_fast_quintic"],
+        limits=parse_limits(["none"]),
+        controllers=["one_step"],
+        settings=CompareSettings(duration=2.0),
+        catalog=TRACKING_TASKS,
+    )
+    s = run.summary()
+    traj = run.trajectory
+    err = traj.q_target - traj.q
+    assert s.moving and not np.any(np.isfinite(s.settling))
+    assert max(abs(x) for x in s.offset) < 1e-3  # measured 1.1e-4 rad, 1.8-2 s
+    assert (
+        s.final_error == pytest.approx(np.max(np.abs(err[-1])), abs=1e-15) and s.final_error < 1e-4
+    )
+    row = table_markdown([s]).splitlines()[2].split(" | ")
+    assert row[4] == "n/a" and row[8] == "n/a"  # settle 1, OS 1
+    assert table_csv([s]).splitlines()[1].split(",")[4] == ""

@@ -198,7 +198,13 @@ def settings_from_args(args: argparse.Namespace) -> CompareSettings:
 def _note(run: CompareRun) -> str:
     """One finished run in a line: settling, offset, peak torque, compute time."""
     s = run.summary()
-    settle = f"{s.settle:6.3f} s" if s.settle == s.settle else "  not settled"
+    settle = (
+        "  (tracking)"
+        if s.moving
+        else f"{s.settle:6.3f} s"
+        if s.settle == s.settle
+        else "  not settled"
+    )
     offset = max(abs(x) for x in s.offset)
     return (
         f"{run.name:<36} settle {settle}  offset {offset:8.2e} rad  "

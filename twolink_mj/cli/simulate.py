@@ -111,22 +111,31 @@ def print_summary(metrics: RunMetrics) -> None:
     """A short per-joint table on stdout; the offset sits beside the settling time.
 
     A band wider than the steady-state error still counts as settled, so the table shows
-    both; "—" marks a joint that never settles.
+    both; "—" marks a joint that never settles. For a moving reference every error is
+    θd(t) − θ(t) and settling and overshoot are "n/a" (defined for a step only). The drift is
+    the mean rate of θ − θd over the last 10 % (the creep of a soft friction, say).
     """
     print(
         f"{'':8}{'settle [s]':>11}{'offset [rad]':>14}{'overshoot [rad]':>17}{'[%]':>7}"
-        f"{'tau min':>10}{'tau max':>10}{'final err':>11}"
+        f"{'tau min':>10}{'tau max':>10}{'final err':>11}{'drift [rad/s]':>15}"
     )
     for i, j in enumerate(metrics.joints, start=1):
-        settle = f"{j.settling_time:11.3f}" if j.settled else f"{'—':>11}"
+        if metrics.moving:
+            settle, over, pct = f"{'n/a':>11}", f"{'n/a':>16}", f"{'n/a':>6}"
+        else:
+            settle = f"{j.settling_time:11.3f}" if j.settled else f"{'—':>11}"
+            over, pct = f"{j.overshoot:16.4g}", f"{j.overshoot_pct:6.3g}"
         print(
-            f"joint {i}:{settle} {j.offset:13.2e} {j.overshoot:16.4g} {j.overshoot_pct:6.3g}"
-            f" {j.tau_min:9.5g} {j.tau_max:9.5g} {j.final_error:10.2e}"
+            f"joint {i}:{settle} {j.offset:13.2e} {over} {pct}"
+            f" {j.tau_min:9.5g} {j.tau_max:9.5g} {j.final_error:10.2e} {j.drift_rate:14.2e}"
         )
-    print(
-        f"(settling band ±{100 * metrics.joints[0].band:g} % of the "
-        f"{metrics.joints[0].band_reference} size)"
-    )
+    if metrics.moving:
+        print("(errors against θd(t); settling and overshoot: n/a, the reference moves)")
+    else:
+        print(
+            f"(settling band ±{100 * metrics.joints[0].band:g} % of the "
+            f"{metrics.joints[0].band_reference} size)"
+        )
     tr = metrics.tracking
     if tr is not None:
         print(

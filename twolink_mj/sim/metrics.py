@@ -1,4 +1,9 @@
-"""Per-joint step-response metrics of a run: settling, offset, overshoot, torque use, errors.
+"""Per-joint metrics of a run: settling, offset, overshoot, drift, torque use, errors.
+
+Every error is θd(t) − θ(t), row by row: against the set point for a step, against the moving
+reference for a tracking run (``final_error`` = θd(T) − θ(T), ``offset`` the mean of
+θd(t) − θ(t) over the last 10 %). Settling time and overshoot are step-response quantities:
+for a reference that moves they are NaN (``None`` in JSON, with :data:`MOVING_REASON`).
 
 The ±band settling test needs a reference size. Two are common and they differ by 2x on the
 paper's maneuver (θd = ∓π/2, a step of π), so the reference is always stated:
@@ -39,28 +44,37 @@ OFFSET_FRACTION = 0.1
 HUNTING_AMPLITUDE = 1e-3
 HUNTING_SWINGS = 2
 HUNTING_DECAY = 0.5
+# Why a moving reference has no settling time or overshoot (stated beside the nulls).
+MOVING_REASON = (
+    "the reference moves: settling time, settled, band and overshoot are defined for a step "
+    "only; the errors are taken against θd(t) (see tracking)"
+)
+# The fields that are step-only, None in a moving reference's JSON.
+STEP_ONLY = ("settling_time", "settled", "band_halfwidth", "overshoot", "overshoot_pct")
 
 
 @dataclasses.dataclass(frozen=True)
 class JointMetrics:
-    """Step-response metrics of one joint.
+    """Metrics of one joint; the errors are θd(t) − θ(t), for a step or a moving reference.
 
     Attributes:
         settling_time: first time after which θ stays within the band around θd [s]; NaN if
-            it never settles within the run.
+            it never settles within the run, or if the reference moves.
         band: relative band half-width (0.05 for ±5 %).
         band_reference: what the band is relative to (``"step"`` or ``"final"``).
         band_halfwidth: the band's half-width [rad].
-        overshoot: furthest excursion past θd in the direction of the step [rad], >= 0.
+        overshoot: furthest excursion past θd in the direction of the step [rad], >= 0;
+            NaN if the reference moves.
         overshoot_pct: ``overshoot`` as a percentage of the step size |θd - θ(0)| [%].
         tau_min: smallest commanded torque [N m].
         tau_max: largest commanded torque [N m].
-        final_error: θd - θ at the last row [rad].
-        iae: integral of |θd - θ| over the run [rad s].
+        final_error: θd(T) - θ(T) at the last row [rad].
+        iae: integral of |θd(t) - θ(t)| over the run [rad s].
         settled: True only if θ enters the band and stays in it to the last row (then
-            ``settling_time`` is finite) and the joint does not hunt.
-        offset: steady-state offset, the mean of θd - θ over the last 10 % of the rows (at
-            least one) [rad]; read it beside ``settling_time``, since the band can be wider.
+            ``settling_time`` is finite) and the joint does not hunt; False if the reference
+            moves.
+        offset: steady-state offset, the mean of θd(t) - θ(t) over the last 10 % of the rows
+            (at least one) [rad]; read it beside ``settling_time``, since the band can be wider.
         peak_tau: largest |applied torque| (``Trajectory.tau_applied``) [N m].
         time_at_limit: time during which |applied torque| is at the torque limit, within
             :data:`~twolink_mj.control.saturation.AT_LIMIT_TOL` [s]: each row at the limit
@@ -69,6 +83,9 @@ class JointMetrics:
         hunting: a sustained oscillation about the end state, such as the stick-slip limit
             cycle of integral action against Coulomb friction, or a quantization limit
             cycle; see :func:`hunting`. The band may contain it, so it is reported apart.
+        drift_rate: how fast θ(t) − θd(t) still changes at the end, its mean rate over the
+            last 10 % of the run (:func:`drift_rate`) [rad/s]: the creep of MuJoCo's soft
+            ``frictionloss``, or an approach still under way, that a run which "settled" can hide.
     """
 
     settling_time: float
@@ -86,6 +103,7 @@ class JointMetrics:
     peak_tau: float = float("nan")
     time_at_limit: float = 0.0
     hunting: bool = False
+    drift_rate: float = float("nan")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,6 +116,8 @@ class RunMetrics:
         complete: False if the run stopped early.
         diverged: True if it stopped early because it diverged (not, e.g., an interrupt).
         tracking: the tracking errors of a run on a moving reference, or None.
+        moving: the reference moves (θd(t) is not the same on every row): the step-only
+            fields (:data:`STEP_ONLY`) are NaN / False, None in :meth:`as_dict`.
     """
 
     joints: tuple[JointMetrics, JointMetrics]
@@ -105,23 +125,33 @@ class RunMetrics:
     complete: bool
     diverged: bool = False
     tracking: TrackingMetrics | None = None
+    moving: bool = False
 
     def as_dict(self) -> dict[str, object]:
-        """JSON-ready form (NaN becomes None; bools stay bools)."""
+        """JSON-ready form (NaN becomes None; bools stay bools).
+
+        For a moving reference the step-only fields are None, and ``step_only_null`` says why.
+        """
 
         def clean(d: dict[str, object]) -> dict[str, object]:
-            return {
+            out = {
                 k: (None if isinstance(v, float) and not np.isfinite(v) else v)
                 for k, v in d.items()
             }
+            if self.moving:
+                out.update(dict.fromkeys(STEP_ONLY))
+            return out
 
         out: dict[str, object] = {
             "duration_s": self.duration,
             "complete": self.complete,
             "diverged": self.diverged,
+            "reference": "moving" if self.moving else "step",
             "joint1": clean(dataclasses.asdict(self.joints[0])),
             "joint2": clean(dataclasses.asdict(self.joints[1])),
         }
+        if self.moving:
+            out["step_only_null"] = {"fields": list(STEP_ONLY), "reason": MOVING_REASON}
         if self.tracking is not None:
             out["tracking"] = self.tracking.as_dict()
         return out
@@ -251,6 +281,32 @@ def steady_offset(err: Array, fraction: float = OFFSET_FRACTION) -> float:
     return float(np.mean(err[n - k :]))
 
 
+def drift_rate(t: Array, x: Array, fraction: float = OFFSET_FRACTION) -> float:
+    """Mean rate of ``x`` over the last ``fraction`` of the run [unit of x / s]; NaN if too short.
+
+    The rate from the row that starts the last ``fraction`` of the rows (the rows
+    :func:`steady_offset` averages, and the one before them) to the last row:
+    (x[-1] − x[s]) / (t[-1] − t[s]).
+
+    Args:
+        t: times [s], (n,).
+        x: the quantity, e.g. θ − θd [rad], (n,).
+        fraction: the share of the rows at the end, in (0, 1].
+    """
+    n = len(x)
+    if n < 2:
+        return float("nan")
+    k = min(n - 1, max(1, int(np.ceil(fraction * n - 1e-9))))
+    start = n - 1 - k
+    span = float(t[-1] - t[start])
+    return float((x[-1] - x[start]) / span) if span > 0 else float("nan")
+
+
+def is_moving(traj: Trajectory) -> bool:
+    """Whether the run's reference moves: θd differs between rows (a set point's is tiled)."""
+    return bool(traj.n > 1 and np.any(traj.q_target != traj.q_target[0]))
+
+
 def time_at_limit(tau_applied: Array, limit: float, timestep: float) -> float:
     """Time during which |τ| is at the limit (within ``AT_LIMIT_TOL``) [s].
 
@@ -290,6 +346,37 @@ def joint_metrics(
         nan = float("nan")
         return JointMetrics(nan, band, reference, nan, nan, nan, nan, nan, nan, nan)
     y = traj.q[:, joint]
+    dt = traj.timestep
+    tail = dict(
+        peak_tau=float(np.max(np.abs(traj.tau_applied[:, joint]))),
+        time_at_limit=(
+            0.0
+            if limit is None
+            else time_at_limit(traj.tau_applied[:, joint], limit, traj.timestep)
+        ),
+    )
+    if is_moving(traj):
+        # Against θd(t) row by row; no step, so no band, settling or overshoot.
+        nan = float("nan")
+        err = traj.q_target[:, joint] - y
+        hunts = hunting(err, traj.qdot[:, joint])
+        return JointMetrics(
+            settling_time=nan,
+            band=band,
+            band_reference=reference,
+            band_halfwidth=nan,
+            overshoot=nan,
+            overshoot_pct=nan,
+            tau_min=float(np.min(traj.tau[:, joint])),
+            tau_max=float(np.max(traj.tau[:, joint])),
+            final_error=float(err[-1]),
+            iae=_iae(err, dt),
+            settled=False,
+            offset=steady_offset(err),
+            hunting=hunts,
+            drift_rate=drift_rate(traj.t, -err),
+            **tail,
+        )
     target = float(traj.q_target[0, joint])
     start = float(y[0])
     step = abs(target - start)
@@ -298,8 +385,6 @@ def joint_metrics(
     ts = settling_time(traj.t, y, target, halfwidth) if halfwidth > 0 else float("nan")
     os_rad = overshoot(y, start, target)
     err = target - y
-    dt = traj.timestep
-    iae = float(np.sum(0.5 * (np.abs(err[1:]) + np.abs(err[:-1]))) * dt) if traj.n > 1 else 0.0
     hunts = hunting(y, traj.qdot[:, joint])
     return JointMetrics(
         settling_time=ts,
@@ -311,17 +396,20 @@ def joint_metrics(
         tau_min=float(np.min(traj.tau[:, joint])),
         tau_max=float(np.max(traj.tau[:, joint])),
         final_error=float(err[-1]),
-        iae=iae,
+        iae=_iae(err, dt),
         settled=bool(np.isfinite(ts)) and not hunts,
         offset=steady_offset(err),
-        peak_tau=float(np.max(np.abs(traj.tau_applied[:, joint]))),
-        time_at_limit=(
-            0.0
-            if limit is None
-            else time_at_limit(traj.tau_applied[:, joint], limit, traj.timestep)
-        ),
         hunting=hunts,
+        drift_rate=drift_rate(traj.t, y),
+        **tail,  # type: ignore[arg-type]
     )
+
+
+def _iae(err: Array, dt: float) -> float:
+    """∫ |err| dt by the trapezoid rule over rows ``dt`` apart [rad s]."""
+    if len(err) < 2:
+        return 0.0
+    return float(np.sum(0.5 * (np.abs(err[1:]) + np.abs(err[:-1]))) * dt)
 
 
 def hunting(y: Array, w: Array) -> bool:
@@ -414,4 +502,5 @@ def run_metrics(
         complete=traj.complete,
         diverged=bool(diverged),
         tracking=tracking,
+        moving=is_moving(traj),
     )

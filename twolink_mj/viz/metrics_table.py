@@ -27,7 +27,10 @@ JOINT_ROWS: tuple[tuple[str, str, Callable[[JointMetrics], object]], ...] = (
     ("peak applied abs(τ)", "N·m", lambda j: j.peak_tau),
     ("time at the torque limit", "s", lambda j: j.time_at_limit),
     ("hunting", "", lambda j: j.hunting),
+    ("drift, last 10 %", "rad/s", lambda j: j.drift_rate),
 )
+# Shown as "n/a" for a moving reference (defined for a step only).
+STEP_ROWS = frozenset({"settling time", "settled", "settling band ±", "overshoot"})
 HEADER = ("| | joint 1 | joint 2 | unit |", "|---|--:|--:|---|")
 
 
@@ -61,7 +64,12 @@ def metrics_markdown(metrics: RunMetrics, *, title: str = "Metrics") -> str:
     band = f"±{100 * j1.band:g} % of the {j1.band_reference} size"
     for label, unit, value in JOINT_ROWS:
         shown_label = f"{label} ({band})" if label == "settling time" else label
-        lines.append(_row(shown_label, (value(j1), value(j2)), unit))
+        if metrics.moving and label in STEP_ROWS:
+            lines.append(_row(shown_label, ("n/a", "n/a"), unit))
+        else:
+            lines.append(_row(shown_label, (value(j1), value(j2)), unit))
+    if metrics.moving:
+        lines += ["", "n/a: the reference moves; errors are θd(t) − θ(t)."]
     tr = metrics.tracking
     if tr is not None:
         lines += ["", f"### Tracking, from t = {tr.transient:g} s ({tr.rows} rows)", "", *HEADER]

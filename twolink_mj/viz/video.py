@@ -279,10 +279,15 @@ def metrics_text(metrics: Mapping[str, Any]) -> TextOverlay | None:
     """Settling times and overshoots from a run's ``metrics.json``; None if they are missing."""
     try:
         joints = [metrics["joint1"], metrics["joint2"]]
+        moving = metrics.get("reference") == "moving"
         settle = ", ".join(
-            "-" if j["settling_time"] is None else f"{j['settling_time']:.3f}" for j in joints
+            "n/a" if moving else "-" if j["settling_time"] is None else f"{j['settling_time']:.3f}"
+            for j in joints
         )
-        over = ", ".join(f"{j['overshoot_pct']:.2f}" for j in joints)
+        over = ", ".join(
+            "n/a" if moving or j["overshoot_pct"] is None else f"{j['overshoot_pct']:.2f}"
+            for j in joints
+        )
         offset = ", ".join("-" if j.get("offset") is None else f"{j['offset']:.3g}" for j in joints)
         band = f"{100 * joints[0]['band']:g} % {joints[0]['band_reference']}"
     except (KeyError, TypeError, ValueError):

@@ -90,6 +90,8 @@ class RunSummary:
         track_rms: a tracking task's RMS error θd - θ per joint [rad] (NaN for a set point).
         track_max: its largest |θd - θ| per joint [rad].
         tip_rms: its tip's RMS distance from the reference tip [m].
+        moving: the reference moves: ``settling`` and ``overshoot_pct`` are NaN (a step's
+            quantities) and ``offset`` is the mean of θd(t) − θ(t) over the last 10 %.
     """
 
     maneuver: str
@@ -111,6 +113,7 @@ class RunSummary:
     track_rms: tuple[float, float] = (float("nan"), float("nan"))
     track_max: tuple[float, float] = (float("nan"), float("nan"))
     tip_rms: float = float("nan")
+    moving: bool = False
 
     @property
     def settle(self) -> float:
@@ -153,6 +156,7 @@ def summarize(run: CompareRun) -> RunSummary:
         track_rms=nan2 if tr is None else tr.rms,
         track_max=nan2 if tr is None else tr.max,
         tip_rms=float("nan") if tr is None else tr.tip_rms,
+        moving=run.metrics.moving,
     )
 
 

@@ -69,24 +69,33 @@ def row_values(s: RunSummary) -> dict[str, object]:
     }
 
 
+# A tracking task's cells that hold a step's quantity: "n/a" in the markdown table.
+STEP_ONLY = frozenset({"settle1", "settle2", "overshoot1", "overshoot2"})
+
+
 def _fmt(value: object, spec: str) -> str:
     if isinstance(value, float) and not math.isfinite(value):
         return "—"
     return format(value, spec) if spec else str(value)
 
 
+def _cell(s: RunSummary, key: str, value: object, spec: str) -> str:
+    return "n/a" if s.moving and key in STEP_ONLY else _fmt(value, spec)
+
+
 def table_markdown(summaries: Sequence[RunSummary]) -> str:
     """The comparison as a Markdown table ("—": did not settle, or no limit).
 
     Each joint's steady-state offset sits beside its settling time: a ±5 % band can be wider
-    than the offset a run stops at.
+    than the offset a run stops at. A tracking task's errors are θd(t) − θ(t); its settling
+    and overshoot cells read "n/a" (a step's quantities).
     """
     head = "| " + " | ".join(c[1] for c in COLUMNS) + " |"
     rule = "|" + "|".join("---" if not c[2] else "---:" for c in COLUMNS) + "|"
     lines = [head, rule]
     for s in summaries:
         vals = row_values(s)
-        lines.append("| " + " | ".join(_fmt(vals[k], f) for k, _, f in COLUMNS) + " |")
+        lines.append("| " + " | ".join(_cell(s, k, vals[k], f) for k, _, f in COLUMNS) + " |")
     return "\n".join(lines) + "\n"
 
 

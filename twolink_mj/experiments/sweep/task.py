@@ -46,6 +46,7 @@ JOINT_METRICS = (
     "peak_tau",
     "time_at_limit",
     "hunting",
+    "drift_rate",
 )
 _FLAGS = ("settled", "hunting")
 

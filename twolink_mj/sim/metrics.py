@@ -401,7 +401,7 @@ def joint_metrics(
         offset=steady_offset(err),
         hunting=hunts,
         drift_rate=drift_rate(traj.t, y),
-        **tail,  # type: ignore[arg-type]
+        **tail,
     )
 
 

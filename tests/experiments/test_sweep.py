@@ -313,3 +313,30 @@ def test_a_delay_sweep_finds_the_stability_limit_of_the_sampled_loop(tmp_path, w
     assert abs(below["final_error_1"]) < 1e-6
     assert not above["settled"]
     assert above["status"] == "diverged" or abs(above["final_error_1"]) > 0.1
+
+
+def test_delay_plot_marks_the_largest_stable_delay_of_the_torque_hold():
+    # The paper's law at 10 ms under the default torque hold: d* = 15 periods with gravity
+    # (tests/sim/test_robustness_closed_form.py derives it from MuJoCo's own loop), 17 without.
+    from twolink_mj.experiments.compare.maneuvers import MANEUVERS
+    from twolink_mj.experiments.sweep.plots import delay_marks, metric_figure
+    from twolink_mj.experiments.sweep.task import SweepSettings
+
+    rows = [
+        {"delay": d, "limit": "none", "controller": "one_step", "status": "complete",
+         "max_offset": 1e-3 * d}
+        for d in (14.0, 16.0)
+    ]  # fmt: skip
+    marks = delay_marks(SweepSettings(maneuver=MANEUVERS["paper"], control_every=10), rows)
+    assert [m[0] for m in marks] == [15.0] and "torque hold" in marks[0][1]
+    flat = delay_marks(
+        SweepSettings(maneuver=MANEUVERS["paper"], control_every=10, gravity=0.0), rows
+    )
+    assert [m[0] for m in flat] == [17.0]
+    fig = metric_figure(rows, "delay", "max_offset", "max |offset| [rad]", marks=marks)
+    (ax,) = fig.axes
+    lines = [ln for ln in ax.get_lines() if ln.get_label().startswith("d* = 15")]
+    assert len(lines) == 1 and list(lines[0].get_xdata()) == [15.0, 15.0]
+    assert (
+        delay_marks(SweepSettings(maneuver=MANEUVERS["paper"]), [{**rows[0], "gravity": 9.0}]) == []
+    )

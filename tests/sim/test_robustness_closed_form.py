@@ -10,6 +10,12 @@
   v_k = k3 θd − k1 θ_{k−d} − k2 θ̇_{k−d} is stable up to the d* its characteristic roots
   give; the arm under ``hold="synthetic"`` (an exact double integrator) follows that
   recursion, decaying at d* − 1 and growing at d* + 1 as fast as the largest root says.
+* Under ``hold="torque"`` (the default) the delayed torque carries a delayed gravity
+  compensation too. Its loop is built here from MuJoCo and the controller alone, by finite
+  differences: MuJoCo's map of one control period about θd (state and held torque), and the
+  controller's torque as a function of the measured state. Its roots give d* (15 / 8 periods at
+  10 ms, 158 / 88 at 1 ms, for w0 = 4 / 8), which :mod:`twolink_mj.sim.delay_limit` must match,
+  and the arm started near θd decays at d* − 1 and grows at d* + 1 at the largest root's rate.
 """
 
 from __future__ import annotations
@@ -17,16 +23,20 @@ from __future__ import annotations
 import dataclasses
 import functools
 
+import mujoco
 import numpy as np
 import pytest
 from scipy.optimize import root
 
 from twolink_mj.control.design import JointDesign
+from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.errors import SimulationDiverged
+from twolink_mj.plant.builder import build_plant, nominal_params
 from twolink_mj.plant.dynamics import gravity, mass_matrix
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, RunConfig, execute, paper_joints
+from twolink_mj.sim import delay_limit
 from twolink_mj.sim.disturbance import Disturbances, TorqueDisturbance
 from twolink_mj.sim.trajectory import Trajectory
 
@@ -245,3 +255,153 @@ def test_arm_is_stable_below_the_largest_delay_and_unstable_above(w0, period, du
     predicted = rho ** (2 * n / every)
     assert (ratio < 1.0) if side < 0 else (ratio > 1.0)
     assert np.log(ratio) == pytest.approx(np.log(predicted), rel=0.05)
+
+
+def test_the_package_finds_the_synthetic_hold_limit_the_roots_give():
+    params = nominal_params()
+    for (w0, period), d_star in D_STAR.items():
+        joints = paper_joints(w0)
+        got = delay_limit.largest_stable_delay(params, joints, PAPER_QD, period, hold="synthetic")
+        assert got == d_star
+        for d in (d_star - 1, d_star, d_star + 1):
+            assert delay_limit.spectral_radius(
+                params, joints, PAPER_QD, period, d, hold="synthetic"
+            ) == pytest.approx(spectral_radius(joints[0], period, d), abs=1e-9)
+
+
+# -- delay under the default torque hold -------------------------------------------------------
+
+D_STAR_TORQUE = {(4.0, 0.01): 15, (8.0, 0.01): 8, (4.0, 0.001): 158, (8.0, 0.001): 88}
+
+
+@functools.cache
+def mujoco_loop_parts(w0: float, period: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Φ, Γτ, Dτ) by central differences about θd, from MuJoCo and the controller alone.
+
+    Φ (4, 4) and Γτ (4, 2): MuJoCo's state (θ − θd, θ̇) after one control period of 1 ms RK4
+    steps, from a state and a held torque about the torque that holds the arm at θd
+    (``qfrc_bias`` at rest). Dτ (2, 4): the paper's controller's torque against its measured
+    state, about θd.
+    """
+    model = build_plant()
+    data = mujoco.MjData(model)
+    every = round(period / model.opt.timestep)
+    qd = np.asarray(PAPER_QD)
+    data.qpos[:], data.qvel[:] = qd, 0.0
+    mujoco.mj_forward(model, data)
+    tau0 = data.qfrc_bias.copy()
+
+    def one_period(z: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        mujoco.mj_resetData(model, data)
+        data.qpos[:], data.qvel[:] = qd + z[:2], z[2:]
+        data.ctrl[:] = tau0 + tau
+        for _ in range(every):
+            mujoco.mj_step(model, data)
+        return np.concatenate([data.qpos - qd, data.qvel])
+
+    ctrl = FeedbackLinearizedMPC(nominal_params(), paper_joints(w0), PAPER_QD)
+
+    def torque(z: np.ndarray) -> np.ndarray:
+        q, w = qd + z[:2], z[2:]
+        return np.asarray(ctrl.control(0.0, q[0], q[1], w[0], w[1])[:2])
+
+    eps = 1e-6
+    cols = [(one_period(eps * e, np.zeros(2)) - one_period(-eps * e, np.zeros(2))) / (2 * eps)
+            for e in np.eye(4)]  # fmt: skip
+    phi = np.column_stack(cols)
+    gamma = np.column_stack(
+        [(one_period(np.zeros(4), eps * e) - one_period(np.zeros(4), -eps * e)) / (2 * eps)
+         for e in np.eye(2)]
+    )  # fmt: skip
+    d_tau = np.column_stack([(torque(eps * e) - torque(-eps * e)) / (2 * eps) for e in np.eye(4)])
+    return phi, gamma, d_tau
+
+
+def torque_hold_loop(w0: float, period: float, d: int) -> np.ndarray:
+    """z_(k+1) = Φ z_k + Γτ δτ_(k−d), δτ_j = Dτ z_j, from the finite differences, with its line."""
+    phi, gamma, d_tau = mujoco_loop_parts(w0, period)
+    if d == 0:
+        return phi + gamma @ d_tau
+    n = 4 + 2 * d
+    a = np.zeros((n, n))
+    a[:4, :4] = phi
+    a[:4, n - 2 :] = gamma
+    a[4:6, :4] = d_tau
+    a[6:, 4 : n - 2] = np.eye(2 * d - 2)
+    return a
+
+
+def torque_hold_radius(w0: float, period: float, d: int) -> float:
+    """Largest |root| of :func:`torque_hold_loop`."""
+    return float(np.max(np.abs(np.linalg.eigvals(torque_hold_loop(w0, period, d)))))
+
+
+def slowest_mode(w0: float, period: float, d: int) -> tuple[float, np.ndarray]:
+    """(|z|, the state (x1, x2, ẋ1, ẋ2) of its eigenvector, scaled to 1) of the largest root."""
+    roots, vectors = np.linalg.eig(torque_hold_loop(w0, period, d))
+    i = int(np.argmax(np.abs(roots)))
+    z = np.real(vectors[:4, i] / vectors[np.argmax(np.abs(vectors[:4, i])), i])
+    return float(np.abs(roots[i])), z
+
+
+@pytest.mark.parametrize(("w0", "period"), sorted(D_STAR_TORQUE))
+def test_largest_stable_delay_under_the_torque_hold_from_mujocos_own_loop(w0, period):
+    d_star = D_STAR_TORQUE[(w0, period)]
+    below, at, above = (torque_hold_radius(w0, period, d) for d in (d_star - 1, d_star, d_star + 1))
+    assert below < 1.0 and at < 1.0 < above
+    params, joints = nominal_params(), paper_joints(w0)
+    assert delay_limit.largest_stable_delay(params, joints, PAPER_QD, period) == d_star
+    # The closed form (expm of the linearised arm, A_g = M⁻¹ ∂G/∂θ) against MuJoCo's loop.
+    for d, rho in ((d_star, at), (d_star + 1, above)):
+        assert delay_limit.spectral_radius(params, joints, PAPER_QD, period, d) == pytest.approx(
+            rho, abs=1e-7
+        )
+    # Gravity at θd (link 2 upright) is what costs the margin: without it d* is the synthetic one.
+    assert d_star <= D_STAR[(w0, period)]
+
+
+def test_gravity_jacobian_against_finite_differences():
+    from twolink_mj.plant.dynamics import gravity_jacobian
+
+    rng = np.random.default_rng(3)
+    params = ArmParams(1.3, 0.7, 1.1, 0.9, 9.81)
+    for q in rng.uniform(-np.pi, np.pi, (5, 2)):
+        eps = 1e-6
+        cols = [(gravity(params, q + eps * e) - gravity(params, q - eps * e)) / (2 * eps)
+                for e in np.eye(2)]  # fmt: skip
+        fd = np.column_stack(cols)
+        np.testing.assert_allclose(gravity_jacobian(params, q), fd, rtol=0, atol=1e-8)
+
+
+# (w0, period, duration [s]) of the torque-hold runs, long enough that the slowest root
+# (1 ms, w0 = 4: |z| = 1.0000143 at d* + 1) changes the envelope measurably.
+SIMULATED_TORQUE = [(4.0, 0.01, 12.0), (8.0, 0.01, 8.0), (4.0, 0.001, 16.0), (8.0, 0.001, 16.0)]
+
+
+@pytest.mark.parametrize(("w0", "period", "duration"), SIMULATED_TORQUE)
+@pytest.mark.parametrize("side", [-1, +1])
+def test_arm_under_the_torque_hold_decays_below_and_grows_above(w0, period, duration, side):
+    # Started 1 mrad along the slowest mode (at θd it is joint 2's: gravity couples θ1 into
+    # joint 2 only), so the arm stays where the linearisation holds and the largest root shows.
+    d = D_STAR_TORQUE[(w0, period)] + side
+    rho, z0 = slowest_mode(w0, period, d)
+    z0 = 1e-3 * z0
+    every = round(period / 1e-3)
+    config = RunConfig(
+        joints=paper_joints(w0),
+        duration=duration,
+        q0=(PAPER_QD[0] + z0[0], PAPER_QD[1] + z0[1]),
+        qdot0=(z0[2], z0[3]),
+        q_target=PAPER_QD,
+        control_every=every,
+        disturbances=Disturbances(delay=d),
+    )
+    traj = execute(config).trajectory
+    assert traj.complete
+    e = np.max(np.abs(traj.q - np.asarray(PAPER_QD)), axis=1)
+    n = traj.n // 4
+    ratio = e[3 * n :].max() / e[n : 2 * n].max()
+    predicted = rho ** (2 * n / every)
+    assert (ratio < 1.0) if side < 0 else (ratio > 1.0)
+    assert np.log(ratio) == pytest.approx(np.log(predicted), rel=0.1)
+    assert e.max() < 0.05  # it stayed near θd: the linear loop is the arm

@@ -293,7 +293,7 @@ def _write_outputs(
             write_text(out / SUMMARY, summary_markdown(outcome.table, outcome.keys, title=title))
         )
         if not args.no_plots:
-            files += write_plots(out, outcome.table, outcome.keys)
+            files += write_plots(out, outcome.table, outcome.keys, settings=spec.settings)
         if args.worst and status == "complete":
             worst = write_worst(
                 out / WORST, outcome.table, outcome.keys, spec.settings, spec.limits, k=args.worst

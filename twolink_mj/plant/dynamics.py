@@ -120,6 +120,22 @@ def gravity(p: ArmParams, q: ArrayLike) -> Array:
     return np.stack([g1, g2], -1)
 
 
+def gravity_jacobian(p: ArmParams, q: ArrayLike) -> Array:
+    """∂G/∂q, the gravity torques' Jacobian (the stiffness gravity adds about q).
+
+    Args:
+        p: arm parameters.
+        q: joint angles [rad], (..., 2).
+
+    Returns:
+        ∂G_i/∂q_j [N m/rad], (..., 2, 2), symmetric.
+    """
+    q1, q2 = _split(q)
+    c12 = -p.m2 * p.g * p.l2 * np.cos(q1 + q2)
+    c11 = -(p.m1 + p.m2) * p.g * p.l1 * np.cos(q1) + c12
+    return np.stack([np.stack([c11, c12], -1), np.stack([c12, c12], -1)], -2)
+
+
 def inverse_dynamics(
     p: ArmParams,
     q: ArrayLike,

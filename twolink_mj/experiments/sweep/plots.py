@@ -3,15 +3,18 @@
 * ``plots/<metric>_vs_<key>.png``: the median and the 5–95 % band of the metric, per controller,
   over the key's values (a grid's values, or equal-width bins of the Monte Carlo draws); one
   panel per torque limit. Diverged runs are left out of the band and counted in the legend.
+  Against ``delay``, a dashed line marks d*, the largest delay the paper's law tolerates on
+  a perfect model under the default torque hold (:func:`delay_marks`,
+  :mod:`twolink_mj.sim.delay_limit`).
 * ``plots/success_<key1>_<key2>.png``: the success rate as a heat map over the first two varied
   keys, one panel per controller and limit.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -22,6 +25,12 @@ from numpy.typing import NDArray
 from twolink_mj.experiments.sweep.space import SWEEP_KEYS
 from twolink_mj.runs.folder import atomic_write
 
+if TYPE_CHECKING:
+    from twolink_mj.experiments.sweep.task import SweepSettings
+
+# A vertical mark on the plots against a key: (x, label).
+Mark = tuple[float, str]
+
 PLOTS = "plots"
 PLOT_METRICS = (
     ("max_offset", "max |offset| [rad]"),
@@ -30,6 +39,8 @@ PLOT_METRICS = (
 )
 _MAX_LEVELS = 15
 _BINS = 10
+# At most this many d* lines (distinct designs and targets) on a delay plot.
+_MAX_MARKS = 4
 
 
 def levels(values: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
@@ -52,10 +63,56 @@ def _label(key: str) -> str:
     return f"{key} [{info.unit}]" if info is not None else key
 
 
-def metric_plot(
-    rows: Sequence[dict[str, Any]], key: str, metric: str, ylabel: str, path: Path
-) -> Path:
-    """Median and 5–95 % band of ``metric`` against ``key``, per controller and limit."""
+def delay_marks(settings: SweepSettings, rows: Sequence[Mapping[str, Any]]) -> list[Mark]:
+    """d* [control periods] of each design and target among ``rows``, for the delay plots.
+
+    The paper's law on a perfect model under ``hold="torque"`` (what a sweep runs), linearised
+    at the target (:func:`twolink_mj.sim.delay_limit.largest_stable_delay`), at the sweep's
+    control period. None when the plant's gravity is varied (then the model is not the plant).
+    """
+    from twolink_mj.plant.builder import nominal_params
+    from twolink_mj.plant.mjcf import load_model
+    from twolink_mj.runs.config import paper_joints
+    from twolink_mj.sim.delay_limit import largest_stable_delay
+
+    if not rows or "gravity" in rows[0]:
+        return []
+    model = load_model(settings.model_path, gravity=settings.gravity, timestep=settings.timestep)
+    period = settings.control_every * float(model.opt.timestep)
+    params = nominal_params(settings.model_path, gravity=settings.gravity)
+    design = settings.compare.joints[0]
+    m = settings.maneuver
+    combos = dict.fromkeys(
+        (
+            float(r.get("w0", design.w0)),
+            float(r.get("zeta", design.zeta)),
+            float(r.get("qd_1", m.q_target[0])),
+            float(r.get("qd_2", m.q_target[1])),
+        )
+        for r in rows
+    )
+    if len(combos) > _MAX_MARKS:
+        return []
+    marks = []
+    for w0, zeta, qd1, qd2 in combos:
+        d = largest_stable_delay(params, paper_joints(w0, zeta), (qd1, qd2), period)
+        label = f"d* = {d} (paper's law, w0 = {w0:g}, ζ = {zeta:.3g}, torque hold)"
+        marks.append((float(d), label))
+    return marks
+
+
+def metric_figure(
+    rows: Sequence[dict[str, Any]],
+    key: str,
+    metric: str,
+    ylabel: str,
+    *,
+    marks: Sequence[Mark] = (),
+) -> Figure:
+    """Median and 5–95 % band of ``metric`` against ``key``, per controller and limit.
+
+    ``marks``: dashed vertical lines at x, labelled in the legend (d* on a delay plot).
+    """
     limits = list(dict.fromkeys(r["limit"] for r in rows))
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
     fig = Figure(figsize=(5.0 * len(limits), 3.8), layout="constrained")
@@ -76,12 +133,27 @@ def metric_plot(
             label = ctrl + (f" ({lost} diverged/failed)" if lost else "")
             ax.plot(centres, med, "-o", color=color, ms=3, label=label)
             ax.fill_between(centres, lo, hi, color=color, alpha=0.2, lw=0)
+        for x, text in marks:
+            ax.axvline(x, color="k", ls="--", lw=1, label=text)
         ax.set_title("no torque limit" if lim == "none" else f"τmax = {lim} N m")
         ax.set_xlabel(_label(key))
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    return _save(fig, path)
+    return fig
+
+
+def metric_plot(
+    rows: Sequence[dict[str, Any]],
+    key: str,
+    metric: str,
+    ylabel: str,
+    path: Path,
+    *,
+    marks: Sequence[Mark] = (),
+) -> Path:
+    """:func:`metric_figure` saved as a png at ``path``."""
+    return _save(metric_figure(rows, key, metric, ylabel, marks=marks), path)
 
 
 def success_map(rows: Sequence[dict[str, Any]], keys: tuple[str, str], path: Path) -> Path:
@@ -121,8 +193,13 @@ def success_map(rows: Sequence[dict[str, Any]], keys: tuple[str, str], path: Pat
     return _save(fig, path)
 
 
-def write_plots(out: Path, table: pa.Table, keys: Sequence[str]) -> list[Path]:
-    """Every figure of the module docstring into ``out/plots/``."""
+def write_plots(
+    out: Path, table: pa.Table, keys: Sequence[str], *, settings: SweepSettings | None = None
+) -> list[Path]:
+    """Every figure of the module docstring into ``out/plots/``.
+
+    ``settings``: the sweep's, for d* on the delay plots (none drawn without them).
+    """
     rows = table.to_pylist()
     if not rows or not keys:
         return []
@@ -130,8 +207,10 @@ def write_plots(out: Path, table: pa.Table, keys: Sequence[str]) -> list[Path]:
     folder.mkdir(exist_ok=True)
     files = []
     for key in keys:
+        marks = delay_marks(settings, rows) if key == "delay" and settings is not None else []
         for metric, ylabel in PLOT_METRICS:
-            files.append(metric_plot(rows, key, metric, ylabel, folder / f"{metric}_vs_{key}.png"))
+            path = folder / f"{metric}_vs_{key}.png"
+            files.append(metric_plot(rows, key, metric, ylabel, path, marks=marks))
     if len(keys) >= 2:
         pair = (keys[0], keys[1])
         files.append(success_map(rows, pair, folder / f"success_{pair[0]}_{pair[1]}.png"))

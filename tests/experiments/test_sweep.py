@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -43,7 +44,10 @@ def test_axes_parse_grids_lists_and_distributions():
     u = parse_axis("payload=uniform(0, 1)")
     assert (u.kind, u.values) == ("uniform", (0.0, 1.0))
     assert parse_axis(u.text()) == u
-    assert parse_axis("gravity=normal(9.81,0.5)").kind == "normal"
+    assert parse_axis("q0_1=normal(1.5,0.1)").kind == "normal"  # no bound: normal is fine
+    t = parse_axis("gravity=truncnormal(9.81,0.5,9,10.5)")
+    assert (t.kind, t.values) == ("truncnormal", (9.81, 0.5, 9.0, 10.5))
+    assert parse_axis(t.text()) == t
 
 
 @pytest.mark.parametrize(
@@ -60,6 +64,17 @@ def test_axes_parse_grids_lists_and_distributions():
         ("delay=0:3:3", "delay = 1.5 must be a whole number"),
         ("mass2=1,1", "the values repeat"),
         ("friction1=-1,1", r"friction1 = -1 is out of range: valid is \[0, 1000\]"),
+        # what simulate refuses, the sweep refuses at plan time: one rule per key
+        ("zeta=0.5:0.9:3", r"zeta = 0.5 is out of range: valid is \[0.707107, inf\)"),
+        ("zeta=uniform(0.6,0.9)", r"zeta = 0.6 is out of range"),
+        ("w0=0,4", r"w0 = 0 is out of range: valid is \(0, inf\)"),
+        ("mass2=normal(1,0.5)", r"normal draw can fall outside mass2's valid range \(0, 100\]"),
+        ("delay=normal(3,1)", "give truncnormal"),
+        ("mass2=truncnormal(1,0.5,0,2)", r"mass2 = 0 is out of range"),
+        ("mass2=truncnormal(1,0.5,2,1)", "needs lo < hi"),
+        ("mass2=truncnormal(1,0.5,1)", "truncnormal takes 4 numbers"),
+        ("delay=truncnormal(3,1,0.5,4)", "delay = 0.5 must be a whole number"),
+        ("q_noise=-0.1,0", r"q_noise = -0.1 is out of range: valid is \[0, inf\)"),
     ],
 )
 def test_bad_axes_say_what_is_valid(text, match):
@@ -340,3 +355,68 @@ def test_delay_plot_marks_the_largest_stable_delay_of_the_torque_hold():
     assert (
         delay_marks(SweepSettings(maneuver=MANEUVERS["paper"]), [{**rows[0], "gravity": 9.0}]) == []
     )
+
+
+def test_every_key_refuses_what_the_run_refuses():
+    # Each key's rule is the run's own check: the range's edge values pass it, and a value
+    # just outside the range is refused by the sweep with the run's words too.
+    from twolink_mj.experiments.sweep.space import SWEEP_KEYS
+
+    for key in SWEEP_KEYS.values():
+        assert key.rule is not None, key.name
+        if key.low > -np.inf:
+            edge = key.low + 1e-3 if key.low_open else key.low
+            key.check(float(edge))
+    from twolink_mj.control.design import design_from_spec
+
+    with pytest.raises(ConfigError):  # what simulate --zeta 0.7 hits
+        design_from_spec(4.0, 0.7)
+    with pytest.raises(ConfigError, match="zeta = 0.7 is out of range"):
+        SWEEP_KEYS["zeta"].check(0.7)
+
+
+def test_truncated_normal_draws_stay_in_range_and_are_seeded():
+    axis = parse_axis("mass2=truncnormal(1,0.5,0.2,1.8)")
+    _, a = sample_table([axis], samples=4000, seed=7)
+    _, b = sample_table([axis], samples=4000, seed=7)
+    np.testing.assert_array_equal(a, b)
+    x = a[:, 0]
+    assert x.min() >= 0.2 and x.max() <= 1.8 and np.all(x > 1e-300)
+    # The truncated normal's mean and std (scipy's closed form) within 4 standard errors.
+    from scipy.stats import truncnorm
+
+    dist = truncnorm((0.2 - 1) / 0.5, (1.8 - 1) / 0.5, loc=1.0, scale=0.5)
+    assert abs(x.mean() - dist.mean()) < 4 * dist.std() / np.sqrt(x.size)
+    assert x.std() == pytest.approx(dist.std(), rel=0.05)
+    _, d = sample_table([parse_axis("delay=truncnormal(3,2,1,5)")], samples=500, seed=1)
+    assert set(d[:, 0]) <= {1.0, 2.0, 3.0, 4.0, 5.0}
+
+
+def test_cli_refuses_what_simulate_refuses_and_help_gives_the_true_ranges(tmp_path, capsys):
+    out = tmp_path / "z"
+    assert main(["sweep", "--vary", "zeta=0.5:0.9:3", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "zeta = 0.5 is out of range: valid is [0.707107, inf)" in err
+    assert not out.exists()
+    assert main(["sweep", "--vary", "mass2=normal(1,0.5)", "--out", str(out)]) == 2
+    assert "truncnormal(mu,sigma,lo,hi)" in capsys.readouterr().err and not out.exists()
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    text = capsys.readouterr().out
+    assert re.search(r"zeta\s+\[0\.707107, inf\)", text)
+    assert re.search(r"mass2\s+\(0, 100\]", text)
+    assert "truncnormal(mu,sigma,lo,hi)" in text
+
+
+def test_tau_max_with_limits_is_refused_and_rows_carry_the_applied_limit(tmp_path, capsys):
+    out = tmp_path / "t"
+    args = ["sweep", "--vary", "tau_max=60,80", "--controllers", "one_step", "--duration", "0.3",
+            "--executor", "local", "--worst", "0", "--no-plots"]  # fmt: skip
+    assert main([*args, "--limits", "50,none", "--out", str(out)]) == 2
+    assert "--vary tau_max sets each sample's torque limit" in capsys.readouterr().err
+    assert not out.exists()
+    assert main([*args, "--out", str(out)]) == 0
+    rows = _results(out).to_pylist()
+    assert sorted((r["tau_max"], r["limit"]) for r in rows) == [(60.0, "60"), (80.0, "80")]
+    for r in rows:  # the limit the row names is the one the torques met
+        assert r["peak_tau"] <= r["tau_max"] + 1e-9

@@ -64,7 +64,10 @@ SUMMARY = "summary.md"
 DEFAULT_CONTROLLERS = ("one_step", "lq", "ct_pd")
 EPILOG = (
     "--vary KEY=SPEC, SPEC one of: a:b:n (grid of n values), v1,v2,... (listed values),\n"
-    "uniform(a,b) or normal(mu,sigma) (Monte Carlo: --samples draws per grid point, --seed).\n"
+    "uniform(a,b), normal(mu,sigma) (keys without bounds only) or truncnormal(mu,sigma,lo,hi)\n"
+    "(Monte Carlo: --samples draws per grid point, --seed). Each key's range is the one\n"
+    "simulate applies; a value outside it is refused before anything runs (exit 2).\n"
+    "--vary tau_max sets the limit of each sample: give no --limits with it.\n"
     "Keys:\n" + keys_help() + "\n\nexample:\n"
     "  twolink sweep --vary payload=0:1:5 --vary delay=0:3:4 --limits 50,none --out runs/sweep\n"
 )

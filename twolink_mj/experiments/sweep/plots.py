@@ -43,6 +43,15 @@ _BINS = 10
 _MAX_MARKS = 4
 
 
+def _panel(row: Mapping[str, Any]) -> str:
+    """The panel a row goes in: its torque limit, or one panel when ``tau_max`` is varied."""
+    return "varied" if "tau_max" in row else str(row["limit"])
+
+
+def _title(lim: str) -> str:
+    return {"none": "no torque limit", "varied": "τmax varied"}.get(lim, f"τmax = {lim} N m")
+
+
 def levels(values: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
     """(centres, index of each value's level): the distinct values if few, else equal bins."""
     unique = np.unique(values)
@@ -113,7 +122,7 @@ def metric_figure(
 
     ``marks``: dashed vertical lines at x, labelled in the legend (d* on a delay plot).
     """
-    limits = list(dict.fromkeys(r["limit"] for r in rows))
+    limits = list(dict.fromkeys(_panel(r) for r in rows))
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
     fig = Figure(figsize=(5.0 * len(limits), 3.8), layout="constrained")
     axes = fig.subplots(1, len(limits), squeeze=False)[0]
@@ -122,7 +131,7 @@ def metric_figure(
     ok = np.array([r["status"] == "complete" for r in rows]) & np.isfinite(y)
     for ax, lim in zip(axes, limits, strict=True):
         for c, ctrl in enumerate(controllers):
-            mine = np.array([r["limit"] == lim and r["controller"] == ctrl for r in rows])
+            mine = np.array([_panel(r) == lim and r["controller"] == ctrl for r in rows])
             med, lo, hi = (np.full(centres.size, np.nan) for _ in range(3))
             for i in range(centres.size):
                 sel = y[mine & ok & (idx == i)]
@@ -135,7 +144,7 @@ def metric_figure(
             ax.fill_between(centres, lo, hi, color=color, alpha=0.2, lw=0)
         for x, text in marks:
             ax.axvline(x, color="k", ls="--", lw=1, label=text)
-        ax.set_title("no torque limit" if lim == "none" else f"τmax = {lim} N m")
+        ax.set_title(_title(lim))
         ax.set_xlabel(_label(key))
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
@@ -158,7 +167,7 @@ def metric_plot(
 
 def success_map(rows: Sequence[dict[str, Any]], keys: tuple[str, str], path: Path) -> Path:
     """Success rate over two keys, one panel per (controller, limit)."""
-    pairs = list(dict.fromkeys((r["controller"], r["limit"]) for r in rows))
+    pairs = list(dict.fromkeys((r["controller"], _panel(r)) for r in rows))
     ncols = min(4, len(pairs))
     nrows = -(-len(pairs) // ncols)
     fig = Figure(figsize=(3.6 * ncols, 3.2 * nrows), layout="constrained")
@@ -169,7 +178,7 @@ def success_map(rows: Sequence[dict[str, Any]], keys: tuple[str, str], path: Pat
     cy, iy = levels(ys)
     image = None
     for ax, (ctrl, lim) in zip(axes, pairs, strict=False):
-        sel = np.array([r["controller"] == ctrl and r["limit"] == lim for r in rows])
+        sel = np.array([r["controller"] == ctrl and _panel(r) == lim for r in rows])
         ok = np.array([bool(r["settled"]) for r in rows])
         rate = np.full((cy.size, cx.size), np.nan)
         for a in range(cx.size):
@@ -183,7 +192,7 @@ def success_map(rows: Sequence[dict[str, Any]], keys: tuple[str, str], path: Pat
         )  # fmt: skip
         ax.set_xticks(range(cx.size), [f"{v:.3g}" for v in cx], rotation=60, fontsize=6)
         ax.set_yticks(range(cy.size), [f"{v:.3g}" for v in cy], fontsize=6)
-        ax.set_title(f"{ctrl}, τmax = {lim}", fontsize=8)
+        ax.set_title(f"{ctrl}, {_title(lim)}", fontsize=8)
         ax.set_xlabel(_label(keys[0]), fontsize=7)
         ax.set_ylabel(_label(keys[1]), fontsize=7)
     for ax in axes[len(pairs) :]:

@@ -66,6 +66,12 @@ class SweepSpec:
             )
         if not self.limits:
             raise ConfigError("--limits: give at least one limit (a number in N m or none)")
+        if any(a.key == "tau_max" for a in self.axes) and self.limits != (None,):
+            given = ",".join(limit_label(lim) for lim in self.limits)
+            raise ConfigError(
+                f"--vary tau_max sets each sample's torque limit, and --limits {given} would "
+                "label its rows with a limit they did not run under: leave --limits out"
+            )
         if int(self.batch_samples) != self.batch_samples or self.batch_samples < 1:
             raise ConfigError(f"batch_samples = {self.batch_samples!r} must be >= 1")
 
@@ -210,6 +216,7 @@ def _sorted(table: pa.Table, spec: SweepSpec) -> pa.Table:
     """Rows by (limit, controller) in the spec's order, then by sample."""
     if table.num_rows == 0:
         return table
+    # A row's limit is the one applied: with tau_max varied, the sample's (one limit set).
     limit_rank = {limit_label(lim): i for i, lim in enumerate(spec.limits)}
     ctrl_rank = {c: i for i, c in enumerate(spec.controllers)}
     limits = table.column("limit").to_pylist()
@@ -217,6 +224,6 @@ def _sorted(table: pa.Table, spec: SweepSpec) -> pa.Table:
     samples = table.column("sample").to_pylist()
     order = sorted(
         range(table.num_rows),
-        key=lambda i: (limit_rank[limits[i]], ctrl_rank[ctrls[i]], samples[i]),
+        key=lambda i: (limit_rank.get(limits[i], 0), ctrl_rank[ctrls[i]], samples[i]),
     )
     return table.take(pa.array(order))

@@ -11,13 +11,25 @@ A sweep varies any of ``SWEEP_KEYS``:
   ``mpc_q_d``, ``mpc_r`` of the N-step MPC's weights;
 * ``tau_max`` [N m], the torque limit of both joints (plant and controller).
 
-An axis is ``KEY=a:b:n`` (a grid of n values from a to b), ``KEY=uniform(a,b)`` or
-``KEY=normal(mu,sigma)`` (Monte Carlo, ``samples`` draws with ``seed``), or ``KEY=v1,v2,...``
-(listed values); normal draws are clipped to the key's valid range. The sample table is the
-product of the grid axes, times the Monte Carlo draws when there are any: G grid points × N
-draws, the same N draws at every grid point (common random numbers: a difference between grid
-points is the grid keys' effect, not sampling noise). ``delay`` is a whole
-number: a uniform draw of it is an integer in [a, b], a normal one is rounded.
+An axis is ``KEY=a:b:n`` (a grid of n values from a to b), ``KEY=uniform(a,b)``,
+``KEY=normal(mu,sigma)`` or ``KEY=truncnormal(mu,sigma,lo,hi)`` (Monte Carlo, ``samples`` draws
+with ``seed``), or ``KEY=v1,v2,...`` (listed values).
+
+One validity rule per key: a key's range is the one the run applies (``simulate`` and the
+sweep's samples alike), and its ``rule`` is the very check the run makes (the plant's
+``PlantPerturbation``, ``Disturbances``, the design's ``design_from_spec``, ``TorqueLimits``).
+An axis is checked when it is parsed, so a sweep refuses a value ``simulate`` would refuse
+before it runs anything: every grid value, both ends of a uniform, both bounds of a
+truncnormal. A normal distribution has unbounded support, so it is refused on a key with a
+bound (a mass, a noise level); ``truncnormal`` draws from it restricted to [lo, hi] instead
+(scipy's ``truncnorm`` on the sweep's generator), so every draw is a value the run accepts,
+never a value clipped to the edge of the valid range.
+
+The sample table is the product of the grid axes, times the Monte Carlo draws when there are
+any: G grid points × N draws, the same N draws at every grid point (common random numbers: a
+difference between grid points is the grid keys' effect, not sampling noise). ``delay`` is a
+whole number: a uniform draw of it is an integer in [a, b], a truncnormal one is rounded (to a
+whole number in [lo, hi], as lo and hi are whole).
 """
 
 from __future__ import annotations
@@ -26,17 +38,30 @@ import dataclasses
 import itertools
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
+from scipy.stats import truncnorm
 
+from twolink_mj.control.design import ZETA_PAPER, design_from_spec
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.perturbation import PLANT_KEYS
+from twolink_mj.plant.perturbation import PLANT_KEYS, PlantPerturbation
+from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.sim.disturbance import Disturbances
+from twolink_mj.validate import finite, non_negative, positive
+
+INF = math.inf
 
 
 @dataclasses.dataclass(frozen=True)
 class SweepKey:
-    """A key a sweep can vary: its unit, valid range and meaning."""
+    """A key a sweep can vary: its unit, valid range, meaning, and the run's own check.
+
+    Attributes:
+        rule: what the run does with a value of this key, called on it (raising ConfigError
+            for a value the run refuses); the range is that rule's, written out for
+            ``--help`` and for a distribution's support.
+    """
 
     name: str
     unit: str
@@ -45,10 +70,18 @@ class SweepKey:
     meaning: str
     integer: bool = False
     low_open: bool = False
+    rule: Callable[[float], object] | None = None
 
     def range_text(self) -> str:
-        """``(0, 100]`` or ``[0, 1000]``."""
-        return f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}]"
+        """``(0, 100]``, ``[0, 1000]`` or ``[0.707107, inf)``."""
+        close = ")" if self.high == INF else "]"
+        open_ = "(" if self.low_open or self.low == -INF else "["
+        return f"{open_}{self.low:g}, {self.high:g}{close}"
+
+    @property
+    def bounded(self) -> bool:
+        """Whether the key has a bound on either side (a normal draw could pass it)."""
+        return self.low > -INF or self.high < INF
 
     def check(self, value: float) -> float:
         """``value`` if it is valid for this key, else a ConfigError saying what is."""
@@ -61,30 +94,85 @@ class SweepKey:
             )
         if self.integer and value != int(value):
             raise ConfigError(f"{self.name} = {value:g} must be a whole number ({self.meaning})")
+        if self.rule is not None:
+            try:
+                self.rule(value)
+            except ConfigError as exc:
+                raise ConfigError(f"{self.name} = {value:g} is refused by the run: {exc}") from None
         return value
+
+
+def _plant_rule(name: str) -> Callable[[float], object]:
+    return lambda v: PlantPerturbation.of({name: v})
+
+
+def _disturbance_rule(name: str) -> Callable[[float], object]:
+    return lambda v: Disturbances(**{name: int(v) if name == "delay" else v})  # type: ignore[arg-type]
+
+
+def _finite_rule(name: str) -> Callable[[float], object]:
+    return lambda v: finite(name, v)
 
 
 def _keys() -> dict[str, SweepKey]:
     keys = [
-        SweepKey(k.name, k.unit, k.low, k.high, k.meaning, low_open=k.low_open)
+        SweepKey(
+            k.name, k.unit, k.low, k.high, k.meaning, low_open=k.low_open, rule=_plant_rule(k.name)
+        )
         for k in PLANT_KEYS.values()
     ]
     keys += [
-        SweepKey("delay", "control periods", 0, 1000, "measuring-to-applying delay", True),
-        SweepKey("q_noise", "rad", 0.0, 1.0, "std of the noise on the measured angles"),
-        SweepKey("qdot_noise", "rad/s", 0.0, 10.0, "std of the noise on the measured rates"),
-        SweepKey("quantization", "rad", 0.0, 0.1, "encoder resolution of the angles"),
-        SweepKey("q0_1", "rad", -10.0, 10.0, "initial angle of joint 1"),
-        SweepKey("q0_2", "rad", -10.0, 10.0, "initial angle of joint 2"),
-        SweepKey("qd_1", "rad", -10.0, 10.0, "target angle of joint 1"),
-        SweepKey("qd_2", "rad", -10.0, 10.0, "target angle of joint 2"),
-        SweepKey("w0", "rad/s", 0.0, 1e3, "natural frequency of the one-step design", False, True),
-        SweepKey("zeta", "-", 0.0, 10.0, "damping ratio of the one-step design", False, True),
-        SweepKey("mpc_q_e", "1/rad^2", 0.0, 1e6, "N-step MPC weight of the angle error"),
-        SweepKey("mpc_q_d", "s^2/rad^2", 0.0, 1e6, "N-step MPC weight of the rate error"),
-        SweepKey("mpc_r", "s^4/rad^2", 0.0, 1e6, "N-step MPC weight of v", False, True),
-        SweepKey("tau_max", "N m", 0.0, 1e5, "torque limit of both joints", False, True),
-    ]
+        SweepKey(
+            "delay", "control periods", 0, INF, "measuring-to-applying delay", True,
+            rule=_disturbance_rule("delay"),
+        ),
+        SweepKey(
+            "q_noise", "rad", 0.0, INF, "std of the noise on the measured angles",
+            rule=_disturbance_rule("q_noise"),
+        ),
+        SweepKey(
+            "qdot_noise", "rad/s", 0.0, INF, "std of the noise on the measured rates",
+            rule=_disturbance_rule("qdot_noise"),
+        ),
+        SweepKey(
+            "quantization", "rad", 0.0, INF, "encoder resolution of the angles",
+            rule=_disturbance_rule("quantization"),
+        ),
+        *(
+            SweepKey(name, "rad", -INF, INF, meaning, rule=_finite_rule(name))
+            for name, meaning in (
+                ("q0_1", "initial angle of joint 1"),
+                ("q0_2", "initial angle of joint 2"),
+                ("qd_1", "target angle of joint 1"),
+                ("qd_2", "target angle of joint 2"),
+            )
+        ),
+        SweepKey(
+            "w0", "rad/s", 0.0, INF, "natural frequency of the one-step design", False, True,
+            rule=lambda v: design_from_spec(v, ZETA_PAPER),
+        ),
+        # eq. 21 has real roots only for ζ >= √2/2 (design_from_spec refuses less).
+        SweepKey(
+            "zeta", "-", ZETA_PAPER, INF, "damping ratio of the one-step design",
+            rule=lambda v: design_from_spec(4.0, v),
+        ),
+        SweepKey(
+            "mpc_q_e", "1/rad^2", 0.0, INF, "N-step MPC weight of the angle error",
+            rule=lambda v: non_negative("MPC weight q_e", v),
+        ),
+        SweepKey(
+            "mpc_q_d", "s^2/rad^2", 0.0, INF, "N-step MPC weight of the rate error",
+            rule=lambda v: non_negative("MPC weight q_d", v),
+        ),
+        SweepKey(
+            "mpc_r", "s^4/rad^2", 0.0, INF, "N-step MPC weight of v", False, True,
+            rule=lambda v: positive("MPC weight r", v),
+        ),
+        SweepKey(
+            "tau_max", "N m", 0.0, INF, "torque limit of both joints (not with --limits)", False,
+            True, rule=lambda v: TorqueLimits((v, v)),
+        ),
+    ]  # fmt: skip
     return {k.name: k for k in keys}
 
 
@@ -106,8 +194,10 @@ class Axis:
 
     Attributes:
         key: the key, in ``SWEEP_KEYS``.
-        kind: ``"grid"`` (values given) or ``"uniform"`` / ``"normal"`` (drawn).
-        values: the grid's values, or the distribution's two parameters.
+        kind: ``"grid"`` (values given) or ``"uniform"`` / ``"normal"`` / ``"truncnormal"``
+            (drawn).
+        values: the grid's values, or the distribution's parameters (a, b), (mu, sigma) or
+            (mu, sigma, lo, hi).
     """
 
     key: str
@@ -118,11 +208,11 @@ class Axis:
         """The form :func:`parse_axis` reads."""
         if self.kind == "grid":
             return f"{self.key}=" + ",".join(repr(v) for v in self.values)
-        a, b = self.values
-        return f"{self.key}={self.kind}({a!r},{b!r})"
+        return f"{self.key}={self.kind}(" + ",".join(repr(v) for v in self.values) + ")"
 
 
-_DIST = re.compile(r"^(uniform|normal)\(\s*([^,]+?)\s*,\s*([^,]+?)\s*\)$")
+_DIST = re.compile(r"^(uniform|normal|truncnormal)\(([^()]*)\)$")
+_ARITY = {"uniform": 2, "normal": 2, "truncnormal": 4}
 
 
 def _number(key: str, text: str) -> float:
@@ -132,13 +222,49 @@ def _number(key: str, text: str) -> float:
         raise ConfigError(f"--vary {key}: {text!r} is not a number") from None
 
 
+def _check_distribution(
+    info: SweepKey, kind: str, nums: tuple[float, ...], spec: str
+) -> tuple[float, ...]:
+    """A distribution's parameters if its support is valid for the key, else a ConfigError."""
+    where = f"--vary {info.name}={spec}"
+    if kind == "uniform":
+        a, b = nums
+        if not a < b:
+            raise ConfigError(f"{where}: needs a < b")
+        info.check(a)
+        info.check(b)
+        return nums
+    mu, sigma = nums[0], nums[1]
+    if not (math.isfinite(mu) and math.isfinite(sigma) and sigma > 0):
+        raise ConfigError(f"{where}: needs a finite mean and sigma > 0")
+    if kind == "normal":
+        if info.bounded:
+            raise ConfigError(
+                f"{where}: a normal draw can fall outside {info.name}'s valid range "
+                f"{info.range_text()} [{info.unit}], which the run refuses; give "
+                f"truncnormal(mu,sigma,lo,hi) with lo and hi inside it, or uniform(a,b)"
+            )
+        return nums
+    lo, hi = nums[2], nums[3]
+    if not lo < hi:
+        raise ConfigError(f"{where}: needs lo < hi")
+    info.check(lo)
+    info.check(hi)
+    return nums
+
+
 def parse_axis(text: str) -> Axis:
-    """``KEY=a:b:n``, ``KEY=v1,v2``, ``KEY=uniform(a,b)`` or ``KEY=normal(mu,sigma)``.
+    """``KEY=a:b:n``, ``KEY=v1,v2``, ``KEY=uniform(a,b)``, ``normal(mu,sigma)``, ``truncnormal``.
+
+    ``KEY=truncnormal(mu,sigma,lo,hi)`` is the normal restricted to [lo, hi].
 
     Raises:
         ConfigError: naming the key or value and what would be valid.
     """
-    usage = "KEY=a:b:n (grid), KEY=v1,v2,... , KEY=uniform(a,b) or KEY=normal(mu,sigma)"
+    usage = (
+        "KEY=a:b:n (grid), KEY=v1,v2,... , KEY=uniform(a,b), KEY=normal(mu,sigma) or "
+        "KEY=truncnormal(mu,sigma,lo,hi)"
+    )
     key, sep, spec = (s.strip() for s in text.partition("="))
     if not sep or not key or not spec:
         raise ConfigError(f"--vary {text!r} must be {usage}")
@@ -148,17 +274,11 @@ def parse_axis(text: str) -> Axis:
     match = _DIST.match(spec)
     if match:
         kind = match.group(1)
-        a, b = _number(key, match.group(2)), _number(key, match.group(3))
-        if kind == "uniform":
-            if not a < b:
-                raise ConfigError(f"--vary {key}=uniform({a:g},{b:g}): needs a < b")
-            info.check(a)
-            info.check(b)
-        elif not (math.isfinite(a) and math.isfinite(b) and b > 0):
-            raise ConfigError(
-                f"--vary {key}=normal({a:g},{b:g}): needs a finite mean and sigma > 0"
-            )
-        return Axis(key, kind, (a, b))
+        parts = [p.strip() for p in match.group(2).split(",")]
+        if len(parts) != _ARITY[kind]:
+            raise ConfigError(f"--vary {key}={spec}: {kind} takes {_ARITY[kind]} numbers; {usage}")
+        nums = tuple(_number(key, p) for p in parts)
+        return Axis(key, kind, _check_distribution(info, kind, nums, spec))
     if spec.count(":") == 2:
         a_text, b_text, n_text = spec.split(":")
         a, b = _number(key, a_text), _number(key, b_text)
@@ -213,22 +333,27 @@ def sample_table(
     total = int(samples)
     columns = []
     for axis in drawn:
-        a, b = axis.values
         info = SWEEP_KEYS[axis.key]
         if axis.kind == "uniform":
+            a, b = axis.values
             col = (
                 rng.integers(int(a), int(b) + 1, total).astype(float)
                 if info.integer
                 else (rng.uniform(a, b, total))
             )
+        elif axis.kind == "normal":  # only on a key without bounds (parse_axis)
+            col = rng.normal(axis.values[0], axis.values[1], total)
         else:
-            col = rng.normal(a, b, total)
+            mu, sigma, lo, hi = axis.values
+            col = truncnorm.rvs(
+                (lo - mu) / sigma, (hi - mu) / sigma, loc=mu, scale=sigma, size=total,
+                random_state=rng,
+            )  # fmt: skip
+            # The inverse CDF can round a hair past a bound; such a draw is the bound itself.
+            col = np.minimum(np.maximum(col, lo), hi)
             if info.integer:
                 col = np.round(col)
-        # A normal draw may fall outside the key's range: it is clipped to it (a mass or a
-        # length just above 0).
-        low = np.nextafter(info.low, np.inf) if info.low_open else info.low
-        columns.append(np.clip(col, low, info.high))
+        columns.append(np.asarray(col, dtype=float))
     grid_part = np.repeat(points, total, axis=0)
     draws = np.tile(np.column_stack(columns), (points.shape[0], 1))
     table = np.column_stack([grid_part, draws])

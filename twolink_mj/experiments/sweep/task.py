@@ -320,11 +320,13 @@ BATCHED_CONTROLLERS = frozenset({"one_step", "lq", "ct_pd"})
 def run_task(task: SweepTask) -> list[dict[str, Any]]:
     """Run a task's samples; one row per sample, in the task's order."""
     settings = task.settings
-    head = {"controller": task.controller, "limit": limit_label(task.limits)}
     rows: list[dict[str, Any] | None] = [None] * len(task.samples)
     setups: list[tuple[int, SampleSetup]] = []
+    labels: list[str] = []  # the limit each sample runs under (its tau_max, if varied)
     for i, (sample, vals) in enumerate(zip(task.samples, task.values, strict=True)):
         values = dict(zip(task.keys, vals, strict=True))
+        tau = values.get("tau_max")
+        labels.append(limit_label(task.limits if tau is None else TorqueLimits((tau, tau))))
         try:
             setups.append((i, setup(settings, task.controller, task.limits, values, sample)))
         except TwolinkError as exc:
@@ -337,8 +339,9 @@ def run_task(task: SweepTask) -> list[dict[str, Any]]:
     for (i, s), (traj, status) in zip(setups, results, strict=True):
         rows[i] = metrics_row(settings, traj, status, s.limits)
     out = []
-    for sample, vals, row in zip(task.samples, task.values, rows, strict=True):
+    for sample, vals, row, label in zip(task.samples, task.values, rows, labels, strict=True):
         assert row is not None
+        head = {"controller": task.controller, "limit": label}
         out.append(
             {"sample": int(sample), **head, **dict(zip(task.keys, vals, strict=True)), **row}
         )

@@ -58,7 +58,7 @@ def write_worst(
             values = {key: float(row[key]) for key in keys}
             try:
                 s = setup(
-                    settings, row["controller"], by_label[row["limit"]], values, row["sample"]
+                    settings, row["controller"], by_label.get(row["limit"]), values, row["sample"]
                 )
             except TwolinkError:  # pragma: no cover - the sweep ran it, so it resolves
                 continue

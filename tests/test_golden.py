@@ -1,8 +1,8 @@
-"""The layer redesign kept every result bit for bit: sha256 of every trajectory array.
+"""Golden results: exact where the arithmetic is ours, toleranced where a solver's is not.
 
-``tests/golden/trajectories.json`` holds the hashes taken before the redesign (commit
-a27e96b) of four ``twolink simulate`` runs and of one ``twolink compare --quick`` run per
-controller. Two changes are by design and checked otherwise:
+``tests/golden/trajectories.json`` holds sha256 hashes, taken before the redesign (commit
+a27e96b), of four ``twolink simulate`` runs and of one ``twolink compare --quick`` run per
+controller. Three changes are by design and checked otherwise:
 
 * elbow and tip now come from MuJoCo's kinematics of the plant (sensors), not from the
   nominal parameters: equal to the old closed form to 1e-12 m, not to the bit;
@@ -12,12 +12,35 @@ controller. Two changes are by design and checked otherwise:
   RK4 stage (an ``actuatorfrc`` sensor), where it used to be the last stage's, evaluated at
   RK4's predicted end state; it is now exactly M v + C + G at the row's own state, which is
   what is checked (a torque-held step applies one force at every stage: unchanged there).
+
+Exact or toleranced, case by case (``TOLERANCED`` says why for each):
+
+* **Exact (sha256):** the ``simulate`` runs and the closed-form laws (``one_step``, ``lq``,
+  ``ct_pd``) are the project's own floats and MuJoCo's; they hashed the same on every CPU
+  tried (Intel with AVX-512, AMD EPYC with AVX2 only).
+* **Toleranced:** the QP MPCs (OSQP, with problem matrices from BLAS products) and the NMPCs
+  (CasADi with IPOPT / qrqp) go through third-party arithmetic whose rounding depends on the
+  CPU: their last bits differ between machines (issue 18). Their state and torque arrays are
+  compared with ``tests/golden/solver_runs.json`` (every ``STRIDE``-th row of this project's
+  runs on an AMD EPYC, equal to the bit to the arrays in ``../shared/golden-other-machine``)
+  within ``REL_TOL`` of each array's largest magnitude. Measured here: rounding the solvers'
+  outputs (or the NMPC's parameters) by ±4 ulp at every call moves no array by more than
+  2e-12 of its scale, so the tolerance leaves a margin of about 500; a real change (a weight
+  moved by 1 %) moves them by 1e-4 or more, and ``test_the_check_catches_a_real_change`` shows
+  that it fails. Time and target (our own arithmetic) stay exact in these cases too.
+
+Bit-for-bit replay on one machine is checked elsewhere (``tests/cli/test_config_file.py``).
+Regenerate the toleranced reference (only after a deliberate change of results) with
+``python tests/test_golden.py --write-solver-reference``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+import sys
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -25,14 +48,17 @@ import pytest
 
 from twolink_mj.cli.main import main
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS
-from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.compare.registry import CONTROLLERS, DEFAULT_MPC, CompareSettings
 from twolink_mj.experiments.compare.runner import parse_limits, run_one
 from twolink_mj.plant import dynamics
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import limit_label
 
-GOLDEN = json.loads((Path(__file__).parent / "golden" / "trajectories.json").read_text())["cases"]
+HERE = Path(__file__).parent / "golden"
+GOLDEN = json.loads((HERE / "trajectories.json").read_text())["cases"]
+SOLVER_REFERENCE = HERE / "solver_runs.json"
+OTHER_MACHINE = Path(__file__).resolve().parents[2] / "shared" / "golden-other-machine"
 FROM_MUJOCO = ("elbow", "tip")
 FIRST_STAGE = {"synthetic": ("tau_applied",)}
 SIMULATE = {
@@ -42,6 +68,20 @@ SIMULATE = {
         "--q0", "0.3,0.2", "--qd=1.2,-0.8", "--control-every", "5", "--q-noise", "1e-3",
     ],
 }  # fmt: skip
+LIMITS = ("50", "none")
+
+# Controllers whose runs depend on a third-party solver's CPU-dependent rounding, and why.
+TOLERANCED = {
+    "mpc_n1": "OSQP's ADMM iterates and polish, and BLAS products in the QP's matrices",
+    "mpc": "OSQP's ADMM iterates and polish, and BLAS products in the QP's matrices",
+    "mpc_pred": "OSQP's ADMM iterates and polish, and BLAS products in the QP's matrices",
+    "nmpc": "IPOPT's interior-point iterates (MUMPS, BLAS) through CasADi",
+    "nmpc_sqp": "CasADi's SQP method with its qrqp active-set QP solver",
+}
+# The arrays that the solver's rounding reaches; t and q_target stay exact.
+SOLVER_ARRAYS = ("q", "qdot", "tau", "tau_applied", "v")
+STRIDE = 20  # every 20th row (20 ms) is stored: a real change moves every row after it
+REL_TOL = 1e-9  # of the array's largest magnitude (rad, rad/s, N m, rad/s²)
 
 
 def sha(a: np.ndarray) -> str:
@@ -49,18 +89,63 @@ def sha(a: np.ndarray) -> str:
     return hashlib.sha256(str(a.dtype).encode() + str(a.shape).encode() + a.tobytes()).hexdigest()
 
 
-def _check(case: str, arrays: dict[str, np.ndarray], params: ArmParams) -> None:
+def _case(limit: str, name: str) -> str:
+    return f"compare_quick/paper/tau_{limit}/{name}"
+
+
+def _reference() -> dict[str, dict[str, np.ndarray]]:
+    cases = json.loads(SOLVER_REFERENCE.read_text())["cases"]
+    return {c: {k: np.asarray(v, dtype=float) for k, v in a.items()} for c, a in cases.items()}
+
+
+def problems(case: str, arrays: Mapping[str, np.ndarray], params: ArmParams) -> list[str]:
+    """Every way ``arrays`` differ from the golden result of ``case`` (empty: unchanged)."""
+    found = []
     golden = GOLDEN[case]
-    for name, value in arrays.items():
-        if name in FROM_MUJOCO or name in FIRST_STAGE.get(case, ()) or name not in golden:
+    name = case.rsplit("/", 1)[-1]
+    toleranced = case.startswith("compare_quick/") and name in TOLERANCED
+    reference = _reference()[case] if toleranced else {}
+    for key, value in arrays.items():
+        if key in FROM_MUJOCO or key in FIRST_STAGE.get(case, ()) or key not in golden:
             continue
-        assert sha(value) == golden[name], f"{case}: {name} changed"
-    missing = set(golden) - set(arrays)
-    for name in missing:  # only arrays that held no result (all NaN) may have gone
-        assert name in ("v", "q_linear", "qdot_linear"), f"{case}: {name} is gone"
-    elbow, tip = dynamics.forward_kinematics(params, arrays["q"])
-    np.testing.assert_allclose(arrays["elbow"], elbow, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(arrays["tip"], tip, rtol=0, atol=1e-12)
+        if key in reference:
+            ref = reference[key]
+            got = np.asarray(value)[::STRIDE]
+            if got.shape != ref.shape:
+                found.append(f"{case}: {key} has shape {got.shape}, expected {ref.shape}")
+                continue
+            scale = max(1.0, float(np.nanmax(np.abs(ref))))
+            err = float(np.nanmax(np.abs(got - ref))) if np.isfinite(ref).any() else 0.0
+            if not np.array_equal(np.isnan(got), np.isnan(ref)) or err > REL_TOL * scale:
+                found.append(f"{case}: {key} moved by {err:.3g} (> {REL_TOL:g} x {scale:.3g})")
+        elif sha(value) != golden[key]:
+            found.append(f"{case}: {key} changed")
+    for key in set(golden) - set(arrays):  # only arrays that held no result (all NaN) may go
+        if key not in ("v", "q_linear", "qdot_linear"):
+            found.append(f"{case}: {key} is gone")
+    elbow, tip = dynamics.forward_kinematics(params, np.asarray(arrays["q"]))
+    for key, closed_form in (("elbow", elbow), ("tip", tip)):
+        if np.max(np.abs(np.asarray(arrays[key]) - closed_form)) > 1e-12:
+            found.append(f"{case}: {key} is not the kinematics of q to 1e-12 m")
+    return found
+
+
+def _compare_quick_runs() -> dict[str, dict[str, np.ndarray]]:
+    base = load_model()
+    settings = CompareSettings(duration=2.0)
+    runs = {}
+    for lim in parse_limits(list(LIMITS)):
+        for name in CONTROLLERS:
+            case = _case(limit_label(lim), name)
+            if case in GOLDEN:  # a controller added after the redesign has no hash
+                run = run_one(base, MANEUVERS["paper"], lim, name, settings)
+                runs[case] = run.trajectory.arrays()
+    return runs
+
+
+@pytest.fixture(scope="module")
+def compare_quick_runs():
+    return _compare_quick_runs()
 
 
 @pytest.mark.parametrize("case", sorted(SIMULATE))
@@ -70,21 +155,84 @@ def test_simulate_runs_are_unchanged(case, tmp_path, params, capsys):
     with np.load(out / "trajectory.npz") as z:
         arrays = {k: z[k] for k in z.files}
     assert set(arrays) == set(GOLDEN[case])
-    _check(case, arrays, params)
+    assert problems(case, arrays, params) == []
     if case in FIRST_STAGE:
         # The model is perfect and the torque unlimited, so the force MuJoCo applied at the
         # first stage of step k is the controller's τ = M v + C + G at row k, to the bit.
         np.testing.assert_array_equal(arrays["tau_applied"], arrays["tau"])
 
 
-def test_compare_quick_runs_are_unchanged(params):
+def test_compare_quick_runs_are_unchanged(compare_quick_runs, params):
     assert sum(k.startswith("compare_quick/") for k in GOLDEN) == 16  # 8 controllers x 2 limits
-    base = load_model()
-    settings = CompareSettings(duration=2.0)
-    for lim in parse_limits(["50", "none"]):
-        for name in CONTROLLERS:
-            case = f"compare_quick/paper/tau_{limit_label(lim)}/{name}"
-            if case not in GOLDEN:  # a controller added after the redesign has no hash
-                continue
-            run = run_one(base, MANEUVERS["paper"], lim, name, settings)
-            _check(case, run.trajectory.arrays(), params)
+    assert len(compare_quick_runs) == 16
+    assert set(_reference()) == {_case(lim, n) for lim in LIMITS for n in TOLERANCED}
+    for case, arrays in compare_quick_runs.items():
+        assert problems(case, arrays, params) == [], case
+
+
+def _other_machine() -> dict[str, dict[str, np.ndarray]]:
+    path = OTHER_MACHINE / "compare_quick.npz"
+    if not path.is_file():
+        pytest.skip(f"{path} is not there (it is laid beside the clone as ../shared)")
+    runs: dict[str, dict[str, np.ndarray]] = {}
+    with np.load(path) as z:
+        for key in z.files:
+            case, array = key.rsplit("/", 1)
+            runs.setdefault(f"compare_quick/{case}", {})[array] = z[key]
+    return runs
+
+
+def test_another_cpus_runs_are_accepted(params):
+    """Another CPU's arrays pass: the exact cases to the bit, the solver cases within tolerance."""
+    runs = _other_machine()
+    assert set(runs) == {k for k in GOLDEN if k.startswith("compare_quick/")}
+    for case, arrays in runs.items():
+        assert problems(case, arrays, params) == [], case
+
+
+def test_the_check_catches_a_real_change(compare_quick_runs, params):
+    # One ulp in an exact case fails its hash.
+    arrays = dict(compare_quick_runs[_case("50", "one_step")])
+    q = arrays["q"].copy()
+    q[1000, 0] = np.nextafter(q[1000, 0], np.inf)
+    arrays["q"] = q
+    assert problems(_case("50", "one_step"), arrays, params) == [
+        f"{_case('50', 'one_step')}: q changed"
+    ]
+    # A toleranced case moved by ten times its tolerance in one stored row fails.
+    case = _case("50", "mpc")
+    arrays = dict(compare_quick_runs[case])
+    tau = arrays["tau"].copy()
+    tau[STRIDE * 30, 1] += 10 * REL_TOL * np.abs(tau).max()
+    arrays["tau"] = tau
+    assert [p.split(" moved")[0] for p in problems(case, arrays, params)] == [f"{case}: tau"]
+    # A real change of the controller (its control weight up by 1 %) fails in every array.
+    settings = CompareSettings(
+        duration=2.0, mpc=dataclasses.replace(DEFAULT_MPC, r=DEFAULT_MPC.r * 1.01)
+    )
+    lim = parse_limits(["50"])[0]
+    changed = run_one(load_model(), MANEUVERS["paper"], lim, "mpc", settings).trajectory.arrays()
+    moved = {p.split(": ")[1].split(" ")[0] for p in problems(case, changed, params)}
+    assert moved == {"q", "qdot", "tau", "tau_applied", "v"}
+
+
+def _write_solver_reference() -> None:
+    runs = _compare_quick_runs()
+    cases = {
+        case: {k: np.asarray(a)[::STRIDE].tolist() for k, a in arrays.items() if k in SOLVER_ARRAYS}
+        for case, arrays in runs.items()
+        if case.rsplit("/", 1)[-1] in TOLERANCED
+    }
+    about = (
+        f"Every {STRIDE}th row of the state and torque arrays of the compare --quick cases whose"
+        " controllers go through a third-party solver (tests/test_golden.py, TOLERANCED), from"
+        " `python tests/test_golden.py --write-solver-reference` on an AMD EPYC (AVX2)."
+    )
+    text = json.dumps({"about": about, "stride": STRIDE, "cases": cases}, indent=0)
+    SOLVER_REFERENCE.write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] != ["--write-solver-reference"]:
+        sys.exit("usage: python tests/test_golden.py --write-solver-reference")
+    _write_solver_reference()

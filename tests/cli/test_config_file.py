@@ -68,6 +68,38 @@ def test_replay_reproduces_the_trajectory_bit_for_bit(tmp_path, capsys, monkeypa
     assert not np.array_equal(_arrays(tmp_path / "first")["q"], _arrays(tmp_path / "seed8")["q"])
 
 
+def test_the_manifest_records_the_versions_and_the_cpu(tmp_path, capsys):
+    from importlib import metadata
+
+    assert main(["simulate", "--out", str(tmp_path / "run"), "--duration", "0.1"]) == 0
+    versions = json.loads((tmp_path / "run" / "manifest.json").read_text())["versions"]
+    for name in ("mujoco", "numpy", "scipy", "osqp", "casadi"):
+        assert versions[name] == metadata.version(name)
+    assert versions["python"].count(".") == 2
+    cpu = Path("/proc/cpuinfo")
+    if cpu.is_file() and "model name" in cpu.read_text():
+        model = next(ln for ln in cpu.read_text().splitlines() if ln.startswith("model name"))
+        assert versions["cpu"] == model.split(":", 1)[1].strip()
+
+
+def test_replay_warns_naming_what_differs_from_the_recorded_run(tmp_path, capsys):
+    first = tmp_path / "first"
+    assert main(["simulate", "--out", str(first), "--duration", "0.1"]) == 0
+    capsys.readouterr()
+    assert main(["simulate", "--replay", str(first), "--out", str(tmp_path / "same")]) == 0
+    assert "warning" not in capsys.readouterr().err  # same software, same CPU: no warning
+    info = json.loads((first / "manifest.json").read_text())
+    numpy_now = info["versions"]["numpy"]
+    info["versions"].update(numpy="1.0.0", cpu="Some Other CPU")
+    (first / "manifest.json").write_text(json.dumps(info))
+    assert main(["simulate", "--replay", str(first), "--out", str(tmp_path / "other")]) == 0
+    err = capsys.readouterr().err
+    assert err.count("warning:") == 1
+    assert f"numpy 1.0.0 -> {numpy_now}" in err and "cpu Some Other CPU -> " in err
+    assert "mujoco" not in err.split("warning:")[1].split("):")[0]  # only what differs
+    _same(first, tmp_path / "other")  # the paper's law: still bit for bit
+
+
 @pytest.mark.parametrize(
     ("text", "match"),
     [

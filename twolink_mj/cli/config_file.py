@@ -13,16 +13,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from twolink_mj.errors import ConfigError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from twolink_mj.runs.environment import differences
 
 # Options that say where a run goes or how it is shown, not what it is: never stored for a
 # replay, and not taken from one.
@@ -81,7 +78,26 @@ def load_replay(path: Path) -> dict[str, Any]:
             f"--replay: {str(path)!r} is not a manifest with stored options ({exc}); "
             "replay a folder written by this version of twolink simulate"
         ) from exc
+    _warn_on_other_environment(path, info.get("versions"))
     return options
+
+
+def _warn_on_other_environment(path: Path, recorded: object) -> None:
+    """One stderr line naming each version (or the CPU) that differs from the recorded run's.
+
+    A solver's rounding (OSQP, CasADi) depends on both, so such a replay is equal to the
+    original run to its tolerance, not to the bit.
+    """
+    if not isinstance(recorded, dict):
+        return
+    changed = differences(recorded)
+    if changed:
+        print(
+            f"warning: --replay {str(path)!r} was made with other software or another CPU "
+            f"({'; '.join(changed)}): runs through OSQP or CasADi may differ in their last "
+            "bits; the closed-form laws replay bit for bit",
+            file=sys.stderr,
+        )
 
 
 def _actions(parser: argparse.ArgumentParser) -> dict[str, argparse.Action]:

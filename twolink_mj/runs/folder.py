@@ -36,11 +36,9 @@ import datetime
 import hashlib
 import json
 import os
-import platform
 import shutil
 import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +50,7 @@ from twolink_mj.errors import ConfigError, WriteFailed
 from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH
 from twolink_mj.plant.params import unmodeled
 from twolink_mj.runs.config import RunResult
+from twolink_mj.runs.environment import package_versions
 from twolink_mj.sim.trajectory import Trajectory
 
 Array = NDArray[np.float64]
@@ -392,22 +391,11 @@ def read_run(run_dir: str | Path) -> SavedRun:
     return SavedRun(run_dir, info, traj, metrics, extras)
 
 
-def package_versions() -> dict[str, str]:
-    """Versions of Python and of the packages a run depends on."""
-    out = {"python": platform.python_version()}
-    for name in ("twolink_mj", "mujoco", "numpy", "rerun-sdk", "imageio", "imageio-ffmpeg"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
-
-
 def manifest(parameters: dict[str, Any], **extra: Any) -> dict[str, Any]:
     """What a run's ``manifest.json`` holds: parameters, versions, the command and the time."""
     return {
         "command": [Path(sys.argv[0]).name, *sys.argv[1:]],
-        "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "created_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "versions": package_versions(),
         "parameters": parameters,
         **extra,

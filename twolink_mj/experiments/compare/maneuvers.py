@@ -8,7 +8,7 @@ Point-to-point moves are in ``maneuvers.toml``, tracking tasks (a moving referen
 from __future__ import annotations
 
 import dataclasses
-import sys
+import tomllib
 from collections.abc import Mapping
 from importlib import resources
 from typing import Any
@@ -17,11 +17,6 @@ from twolink_mj.control.reference import Reference, reference_from_dict, start_s
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.validate import pair
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 
 @dataclasses.dataclass(frozen=True)

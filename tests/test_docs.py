@@ -1,6 +1,6 @@
 """The figures the docs quote are what the documented commands print.
 
-A fenced block in README.md or ``docs/*.md`` whose info string carries ``doctest``
+Two forms. A fenced block in README.md or ``docs/*.md`` whose info string carries ``doctest``
 (```` ```bash doctest ```` or ```` ```python doctest ````) is run, and the ```` ```text output ````
 block right after it is what it must print. Each line of that block must appear in the output,
 in order: the words as written, ``...`` for anything (a time, a path), and every number equal
@@ -9,6 +9,10 @@ to the printed one within the block's tolerance, ``rel=`` and ``abs=`` on its in
 fresh folder where ``examples/``, ``models/`` and ``docs/`` of the tree are linked and the
 venv's ``twolink`` and ``python`` come first on the PATH. ``test_an_edited_figure_fails``
 shows that a documented number off by more than its tolerance fails.
+
+The other form holds prose or a table that a command writes (Table I, the errata): the
+markdown between ``<!-- doctest abs=0.005: COMMAND -->`` and ``<!-- /doctest -->`` is what
+``COMMAND`` (bash, as above) must print, line by line as above.
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ FENCE = re.compile(r"^```(\S*)(.*)$")
 NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 TOKEN = re.compile(rf"(\.\.\.)|({NUMBER})|([^\s\d.+-]+|\S)")
 LINKED = ("examples", "models", "docs")
+REGION = re.compile(r"^<!-- doctest((?: \w+=\S+)*): (.*) -->$")
+REGION_END = "<!-- /doctest -->"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,6 +92,15 @@ def examples() -> list[DocExample]:
                 )
             rel, abs_ = _tolerance(nxt[2], "rel"), _tolerance(nxt[2], "abs")
             found.append(DocExample(page, line, language, code, nxt[3], rel, abs_))
+        lines = page.read_text().splitlines()
+        for i, text in enumerate(lines):
+            m = REGION.match(text)
+            if not m:
+                continue
+            end = lines.index(REGION_END, i)
+            body = "\n".join(lines[i + 1 : end])
+            rel, abs_ = _tolerance(m[1], "rel"), _tolerance(m[1], "abs")
+            found.append(DocExample(page, i + 1, "bash", m[2], body, rel, abs_))
     return found
 
 
@@ -121,7 +136,8 @@ def mismatches(expected: str, output: str, rel: float, abs_: float) -> list[str]
     """The expected lines that the output does not hold (in order), within the tolerance."""
     lines = output.splitlines()
     missing, at = [], 0
-    for want in (ln for ln in expected.splitlines() if ln.strip()):
+    # A heading's level is the page's, not the output's: "### Ours" matches "## Ours".
+    for want in (ln.lstrip("#").strip() for ln in expected.splitlines() if ln.strip()):
         for j in range(at, len(lines)):
             if _line_matches(want, lines[j], rel, abs_):
                 at = j + 1
@@ -148,11 +164,15 @@ def run_example(example: DocExample, folder: Path) -> str:
 
 
 EXAMPLES = examples()
+_PRINTED: dict[tuple[str, str], str] = {}  # one run of a command that several places quote
 
 
 @pytest.mark.parametrize("example", EXAMPLES, ids=[e.name for e in EXAMPLES])
 def test_the_documented_figures_are_what_the_commands_print(example, tmp_path):
-    output = run_example(example, tmp_path)
+    key = (example.language, example.code)
+    if key not in _PRINTED:
+        _PRINTED[key] = run_example(example, tmp_path)
+    output = _PRINTED[key]
     missing = mismatches(example.expected, output, example.rel, example.abs)
     within = f"rel={example.rel}, abs={example.abs}"
     assert missing == [], f"{example.name}: not printed ({within}):\n" + "\n".join(missing)

@@ -193,11 +193,22 @@ def test_coulomb_friction_hunting_is_detected_not_called_settled(name, duration)
     assert not all(j.settled for j in joints)
 
 
-def test_plain_law_sticks_under_friction_and_does_not_hunt():
-    model = build_plant(perturbation=PlantPerturbation.parse("friction1=2,friction2=2,mass2=1.5"))
+def test_plain_law_creeps_under_soft_friction_sticks_under_hard_and_does_not_hunt():
+    # MuJoCo's frictionloss is soft: the plain law's arm is still creeping at 20 s, at
+    # (0.089, -0.017) rad from θd and 1.3 / 3.9 mrad/s; with friction_impedance = 0.9999 it
+    # holds at (0.068, 0.082) rad, under 1e-5 rad/s.
     plain = one_step_clipped(NOMINAL, paper_joints(), PAPER_QD)
-    traj = simulate(model, plain, InitialState(PAPER_Q0), duration=20.0, target=PAPER_QD)
-    assert not any(j.hunting for j in run_metrics(traj).joints)
+    for edits, error, most, least in (
+        ("friction1=2,friction2=2,mass2=1.5", (0.0892, -0.0170), 5e-3, 1e-3),
+        ("friction1=2,friction2=2,mass2=1.5,friction_impedance=0.9999", (0.0675, 0.0820), 1e-5, 0),
+    ):
+        model = build_plant(perturbation=PlantPerturbation.parse(edits))
+        traj = simulate(model, plain, InitialState(PAPER_Q0), duration=20.0, target=PAPER_QD)
+        joints = run_metrics(traj).joints
+        assert not any(j.hunting for j in joints)
+        np.testing.assert_allclose([j.final_error for j in joints], error, atol=2e-4)
+        drift = max(abs(j.drift_rate) for j in joints)
+        assert least <= drift <= most, drift
 
 
 class _AnglesOnly:

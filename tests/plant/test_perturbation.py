@@ -23,7 +23,7 @@ from twolink_mj.runs.config import RunConfig, execute
 # The MjModel fields a perturbation may edit; every other one of them must stay as compiled.
 FIELDS = (
     "body_mass", "body_pos", "body_ipos", "dof_damping", "dof_frictionloss", "dof_armature",
-    "actuator_gear", "actuator_forcerange", "geom_pos", "geom_size", "site_pos",
+    "actuator_gear", "actuator_forcerange", "geom_pos", "geom_size", "site_pos", "dof_solimp",
 )  # fmt: skip
 L1, L2 = 1, 2  # body ids of link1 and link2 (0 is the world)
 
@@ -85,6 +85,13 @@ def test_each_scalar_key_edits_its_field_only(key, value, field, index):
         "gravity": -11.0,
     }.get(key, value)
     assert_only(nominal, plant, {field: with_row(nominal[field], index, expected)})
+
+
+def test_friction_impedance_sets_d0_and_dwidth_of_both_joints_only():
+    nominal, plant = changed({"friction_impedance": 0.9999})
+    expected = nominal["dof_solimp"].copy()
+    expected[:, 0:2] = 0.9999
+    assert_only(nominal, plant, {"dof_solimp": expected})
 
 
 def test_the_nominal_arm_is_the_mjcf(model):

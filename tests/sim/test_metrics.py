@@ -265,3 +265,15 @@ def test_a_hunting_joint_in_the_band_is_not_settled():
     j1, j2 = run_metrics(traj).joints
     assert np.isfinite(j1.settling_time) and j1.hunting and not j1.settled
     assert not j2.hunting and j2.settled
+
+
+def test_drift_rate_is_the_mean_rate_over_the_offset_rows():
+    from twolink_mj.sim.metrics import drift_rate, steady_offset
+
+    t = np.arange(1001) * 0.01  # 10 s
+    x = 0.3 + 2e-3 * t + 1e-4 * np.sin(40 * t)
+    # The last 10 % is rows 900..1000 (101 rows, ceil(0.1 n)), t = 9.00 .. 10.00 s.
+    expected = (x[-1] - x[900]) / (t[-1] - t[900])
+    assert drift_rate(t, x) == pytest.approx(expected, rel=1e-12)
+    assert steady_offset(x) == pytest.approx(np.mean(x[900:]), rel=1e-12)
+    assert np.isnan(drift_rate(t[:1], x[:1]))

@@ -35,7 +35,14 @@ from twolink_mj.plant.builder import build_plant, nominal_params
 from twolink_mj.plant.dynamics import gravity, mass_matrix
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PlantPerturbation
-from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, RunConfig, execute, paper_joints
+from twolink_mj.runs.config import (
+    PAPER_Q0,
+    PAPER_QD,
+    RunConfig,
+    RunResult,
+    execute,
+    paper_joints,
+)
 from twolink_mj.sim import delay_limit
 from twolink_mj.sim.disturbance import Disturbances, TorqueDisturbance
 from twolink_mj.sim.trajectory import Trajectory
@@ -89,34 +96,62 @@ def test_final_error_is_the_closed_form_offset(plant, push, params, offset):
     assert np.max(np.abs(traj.qdot[-1])) < 1e-6
 
 
-def test_coulomb_friction_stops_the_arm_inside_its_dead_band():
-    friction = np.array([2.0, 1.0])  # [N m]
-    # No gravity on the plant nor in the controller's model: the law at rest commands M̂ K e.
-    config = RunConfig(
-        gravity=0.0,
-        duration=5.0,
-        q0=(0.3, 0.2),
-        q_target=(1.2, -0.8),
-        plant=PlantPerturbation.of({"friction1": friction[0], "friction2": friction[1]}),
-    )
-    traj = execute(config).trajectory
-    k1 = config.joints[0].k1
+FRICTION_CASE = dict(gravity=0.0, q0=(0.3, 0.2), q_target=(1.2, -0.8))
+FRICTION = np.array([2.0, 1.0])  # [N m]
+
+
+def _friction_run(duration: float, **extra: float) -> tuple[RunConfig, RunResult]:
+    edits = {"friction1": FRICTION[0], "friction2": FRICTION[1], **extra}
+    config = RunConfig(duration=duration, plant=PlantPerturbation.of(edits), **FRICTION_CASE)
+    return config, execute(config)
+
+
+def _motor_use(config: RunConfig, traj: Trajectory) -> np.ndarray:
+    """|M̂ K e| / f per row: the law's torque at rest against the friction, (n, 2)."""
     e = np.asarray(config.q_target) - traj.q
+    k1 = config.joints[0].k1
     commanded = np.einsum("nij,nj->ni", mass_matrix(config.nominal(), traj.q), k1 * e)
-    use = np.abs(commanded) / friction  # > 1: the motor beats the friction
-    # MuJoCo's frictionloss is a soft constraint: below the threshold the arm does not stop
-    # dead but creeps (here at a few mrad/s), so "at rest" means |q̇| < 0.01 rad/s. From the
-    # first such row on the arm stays at rest, and inside the band at every row.
+    return np.abs(commanded) / FRICTION  # > 1: the motor beats the friction
+
+
+def test_coulomb_friction_creeps_inside_its_dead_band_as_mujoco_models_it():
+    # No gravity on the plant nor in the controller's model: the law at rest commands M̂ K e.
+    # MuJoCo's frictionloss is a soft constraint: inside the band the arm does not stop dead
+    # but creeps. After 5 s it is at 0.895 / 0.935 of the band, creeping at 1.9 / 4.9 mrad/s;
+    # after 60 s it has crept on to 0.62 / 0.56 of it, still at 1.3 / 2.9 mrad/s.
+    config, result = _friction_run(60.0)
+    traj = result.trajectory
+    use = _motor_use(config, traj)
     moving = np.nonzero(np.any(np.abs(traj.qdot) >= 0.01, axis=1))[0]
     rest = moving[-1] + 1
     assert 1.0 < traj.t[rest] < 3.0
-    assert np.max(use[rest:]) <= 1.0
-    # It stopped because of the friction, near the band's edge, far from the target:
-    assert np.all(use[-1] > 0.8)
-    assert np.all(np.abs(e[-1]) > 0.1)
-    assert np.max(np.abs(traj.qdot[-1])) < 5e-3  # the creep, the soft constraint's slack
-    frictionless = execute(dataclasses.replace(config, plant=PlantPerturbation())).trajectory
-    assert np.max(np.abs(np.asarray(config.q_target) - frictionless.q[-1])) < 1e-5
+    assert np.max(use[rest:]) <= 1.0  # inside the band from then on
+    at5 = int(np.searchsorted(traj.t, 5.0))
+    np.testing.assert_allclose(use[at5], (0.895, 0.935), atol=1e-3)
+    np.testing.assert_allclose(np.abs(traj.qdot[at5]), (1.89e-3, 4.90e-3), rtol=0.01)
+    np.testing.assert_allclose(use[-1], (0.623, 0.559), atol=1e-3)
+    np.testing.assert_allclose(np.abs(traj.qdot[-1]), (1.31e-3, 2.93e-3), rtol=0.01)
+    # The drift metric is that creep: the mean rate over the last 10 % (54-60 s).
+    m = result.metrics.joints
+    for j in range(2):
+        tail = traj.t >= 54.0 - 1e-9
+        slope = (traj.q[-1, j] - traj.q[tail][0, j]) / (traj.t[-1] - traj.t[tail][0])
+        assert m[j].drift_rate == pytest.approx(slope, rel=1e-9)
+    assert 1e-3 < abs(m[0].drift_rate) < 5e-3 and 1e-3 < abs(m[1].drift_rate) < 5e-3
+    frictionless = execute(dataclasses.replace(config, duration=5.0, plant=PlantPerturbation()))
+    assert np.max(np.abs(np.asarray(config.q_target) - frictionless.trajectory.q[-1])) < 1e-5
+
+
+def test_a_hard_friction_constraint_holds_the_arm_inside_its_dead_band():
+    # friction_impedance = 0.9999 (MuJoCo's largest): the arm stops in the band and stays.
+    config, result = _friction_run(20.0, friction_impedance=0.9999)
+    traj = result.trajectory
+    use = _motor_use(config, traj)
+    at5 = int(np.searchsorted(traj.t, 5.0))
+    assert np.max(np.abs(traj.qdot[at5:])) <= 1e-4  # measured 4.9e-6 rad/s
+    assert np.max(use[at5:]) <= 1.0 and np.all(use[-1] > 0.85)  # at 0.896 / 0.977 of it
+    np.testing.assert_allclose(traj.q[-1], traj.q[at5], rtol=0, atol=1e-4)
+    assert np.all(np.abs(np.asarray(config.q_target) - traj.q[-1]) > 0.1)
 
 
 # -- delay ------------------------------------------------------------------------------------

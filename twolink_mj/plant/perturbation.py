@@ -14,7 +14,12 @@ it read from the unedited file. The keys (``PLANT_KEYS``), with their units and 
 * ``gain1/2``: relative actuator gain error: the motor's gear is scaled by (1 + gain), so the
   joint gets (1 + gain) × the command, and × the motor's limits (``ctrlrange``, ``forcerange``
   are in the motor's own units, before the gear);
-* ``gravity`` [m/s^2]: the plant's g (down), whatever the controller believes.
+* ``gravity`` [m/s^2]: the plant's g (down), whatever the controller believes;
+* ``friction_impedance`` [-]: how hard the Coulomb friction holds, both joints. MuJoCo solves
+  ``frictionloss`` as a soft (regularised) constraint: inside the dead band the joint does not
+  stop but creeps, at a rate ∝ (1 − d)/d for the constraint's impedance d (``solimp_friction``
+  d0 = dwidth = d; MuJoCo's default is 0.9, which lets the paper's arm creep at a few mrad/s).
+  0.9999, MuJoCo's largest, holds it to about 1e-5 rad/s.
 """
 
 from __future__ import annotations
@@ -72,14 +77,27 @@ def _keys() -> dict[str, PlantKey]:
     keys = [
         PlantKey("payload", "kg", 0.0, 100.0, False, "point mass added at the tip"),
         PlantKey("gravity", "m/s^2", 0.0, 100.0, False, "the plant's g, pointing down"),
-    ]
+        PlantKey(
+            "friction_impedance", "-", 1e-4, 0.9999, False,
+            "impedance d of the soft friction constraint, both joints (MuJoCo's default 0.9 "
+            "creeps at mrad/s; 0.9999 sticks)",
+        ),
+    ]  # fmt: skip
     for j, where in ((1, "elbow"), (2, "tip")):
         keys.append(PlantKey(f"mass{j}", "kg", 0.0, 100.0, True, f"point mass at the {where}"))
     for j in (1, 2):
         keys += [
             PlantKey(f"length{j}", "m", 0.0, 10.0, True, f"length of link {j}"),
             PlantKey(f"damping{j}", "N m s/rad", 0.0, 1e3, False, f"viscous damping of joint {j}"),
-            PlantKey(f"friction{j}", "N m", 0.0, 1e3, False, f"Coulomb friction of joint {j}"),
+            PlantKey(
+                f"friction{j}",
+                "N m",
+                0.0,
+                1e3,
+                False,
+                f"Coulomb friction of joint {j}, MuJoCo's soft frictionloss: inside the dead "
+                "band the arm creeps at 1-5 mrad/s (see friction_impedance)",
+            ),
             PlantKey(f"armature{j}", "kg m^2", 0.0, 100.0, False, f"rotor inertia of joint {j}"),
             PlantKey(
                 f"gain{j}", "relative", -0.99, 10.0, False, f"actuator {j} applies (1 + gain) τ"
@@ -87,7 +105,7 @@ def _keys() -> dict[str, PlantKey]:
         ]
     order = ["mass1", "mass2", "payload", "length1", "length2"]
     order += [f"{k}{j}" for k in ("damping", "friction", "armature", "gain") for j in (1, 2)]
-    order.append("gravity")
+    order += ["gravity", "friction_impedance"]
     by_name = {k.name: k for k in keys}
     return {name: by_name[name] for name in order}
 
@@ -197,6 +215,10 @@ class PlantPerturbation:
                 joint.frictionloss = values[f"friction{j}"]
             if f"armature{j}" in values:
                 joint.armature = values[f"armature{j}"]
+            if "friction_impedance" in values:
+                imp = np.array(joint.solimp_friction, dtype=float)
+                imp[0:2] = values["friction_impedance"]
+                joint.solimp_friction = imp.tolist()
         for j, act in enumerate(spec.actuators, start=1):
             gain = values.get(f"gain{j}")
             if gain is not None:

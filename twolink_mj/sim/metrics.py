@@ -284,9 +284,8 @@ def steady_offset(err: Array, fraction: float = OFFSET_FRACTION) -> float:
 def drift_rate(t: Array, x: Array, fraction: float = OFFSET_FRACTION) -> float:
     """Mean rate of ``x`` over the last ``fraction`` of the run [unit of x / s]; NaN if too short.
 
-    The rate from the row that starts the last ``fraction`` of the rows (the rows
-    :func:`steady_offset` averages, and the one before them) to the last row:
-    (x[-1] − x[s]) / (t[-1] − t[s]).
+    Over the rows :func:`steady_offset` averages (at least the last two):
+    (x[-1] − x[s]) / (t[-1] − t[s]) with s the first of them.
 
     Args:
         t: times [s], (n,).
@@ -296,8 +295,8 @@ def drift_rate(t: Array, x: Array, fraction: float = OFFSET_FRACTION) -> float:
     n = len(x)
     if n < 2:
         return float("nan")
-    k = min(n - 1, max(1, int(np.ceil(fraction * n - 1e-9))))
-    start = n - 1 - k
+    k = min(n, max(1, int(np.ceil(fraction * n - 1e-9))))
+    start = min(n - k, n - 2)
     span = float(t[-1] - t[start])
     return float((x[-1] - x[start]) / span) if span > 0 else float("nan")
 

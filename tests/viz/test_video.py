@@ -322,3 +322,31 @@ def test_a_tracking_runs_reference_path_is_drawn_where_its_tip_path_projects(tmp
         u, v = project(model, data, cam, (x, 0.0, y), 320, 240)
         assert green(drawn)[int(v) - 2 : int(v) + 3, int(u) - 2 : int(u) + 3].any(), (t, u, v)
     assert green(drawn).sum() > 100 and not green(bare).any()
+
+
+def test_metrics_overlay_says_n_a_for_a_moving_reference_and_reads_a_step():
+    from twolink_mj.viz.video import metrics_text
+
+    joint = {"settling_time": 0.732, "overshoot_pct": 4.33, "offset": -8.1e-4, "band": 0.05,
+             "band_reference": "step"}  # fmt: skip
+    step = metrics_text({"joint1": joint, "joint2": joint})
+    assert step is not None and "0.732, 0.732" in step.values and "4.33, 4.33" in step.values
+    moving = {k: None for k in ("settling_time", "overshoot_pct")}
+    overlay = metrics_text(
+        {"reference": "moving", "joint1": {**joint, **moving}, "joint2": {**joint, **moving}}
+    )
+    assert overlay is not None and overlay.values.splitlines()[0] == "n/a, n/a"
+    assert overlay.values.splitlines()[2] == "n/a, n/a"
+
+
+def test_metrics_table_marks_a_moving_references_step_rows_n_a():
+    from twolink_mj.control.reference import QuinticReference
+    from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, RunConfig, execute
+    from twolink_mj.viz.metrics_table import metrics_markdown
+
+    config = RunConfig(duration=0.5, reference=QuinticReference(PAPER_Q0, PAPER_QD, 0.4))
+    metrics = execute(config).metrics
+    assert metrics.moving
+    text = metrics_markdown(metrics)
+    assert "| overshoot | n/a | n/a | rad |" in text and "n/a: the reference moves" in text
+    assert "| drift, last 10 % |" in text

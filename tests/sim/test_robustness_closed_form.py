@@ -440,3 +440,15 @@ def test_arm_under_the_torque_hold_decays_below_and_grows_above(w0, period, dura
     assert (ratio < 1.0) if side < 0 else (ratio > 1.0)
     assert np.log(ratio) == pytest.approx(np.log(predicted), rel=0.1)
     assert e.max() < 0.05  # it stayed near θd: the linear loop is the arm
+
+
+def test_simulate_help_states_the_tested_limits(capsys):
+    from twolink_mj.cli.main import main
+
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    torque = (D_STAR_TORQUE[(4.0, 0.01)], D_STAR_TORQUE[(4.0, 0.001)])
+    synthetic = (D_STAR[(4.0, 0.01)], D_STAR[(4.0, 0.001)])
+    assert f"d* = {torque[0]} periods at 10 ms, {torque[1]} at 1 ms under --hold torque" in text
+    assert f"({synthetic[0]}, {synthetic[1]} under synthetic" in text

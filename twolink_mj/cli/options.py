@@ -150,7 +150,9 @@ def add_disturbances(parser: argparse.ArgumentParser) -> None:
         metavar="PERIODS",
         default=0,
         help="delay between measuring and applying, in whole control periods "
-        "(--control-every steps each) [default: 0]",
+        "(--control-every steps each); the paper's design is stable up to d* = 15 periods at "
+        "10 ms, 158 at 1 ms under --hold torque (17, 183 under synthetic: the delayed torque "
+        "delays the gravity compensation too; docs/robustness.md) [default: 0]",
     )
     g.add_argument(
         "--disturbance",

@@ -420,3 +420,23 @@ def test_tau_max_with_limits_is_refused_and_rows_carry_the_applied_limit(tmp_pat
     assert sorted((r["tau_max"], r["limit"]) for r in rows) == [(60.0, "60"), (80.0, "80")]
     for r in rows:  # the limit the row names is the one the torques met
         assert r["peak_tau"] <= r["tau_max"] + 1e-9
+
+
+def test_the_paper_swing_under_the_torque_hold_diverges_below_the_small_signal_limit(tmp_path):
+    # d* = 15 periods at 10 ms holds near θd; the full swing of π with stale M̂, Ĝ settles at
+    # d = 11 and diverges at d = 12 (docs/robustness.md quotes both).
+    from twolink_mj.experiments.sweep.plots import delay_marks
+
+    out = tmp_path / "swing"
+    args = [
+        "sweep", "--vary", "delay=11,12", "--control-every", "10", "--maneuver", "paper",
+        "--duration", "20", "--controllers", "one_step", "--executor", "local",
+        "--out", str(out), "--worst", "0", "--no-plots",
+    ]  # fmt: skip
+    assert main(args) == 0
+    below, above = sorted(_results(out).to_pylist(), key=lambda r: r["delay"])
+    assert below["settled"] and below["status"] == "complete"
+    assert max(abs(below["final_error_1"]), abs(below["final_error_2"])) < 1e-9
+    assert above["status"] == "diverged"
+    marks = delay_marks(SweepSettings(maneuver=MANEUVERS["paper"], control_every=10), [below])
+    assert [m[0] for m in marks] == [15.0]

@@ -77,7 +77,8 @@ def delay_marks(settings: SweepSettings, rows: Sequence[Mapping[str, Any]]) -> l
 
     The paper's law on a perfect model under ``hold="torque"`` (what a sweep runs), linearised
     at the target (:func:`twolink_mj.sim.delay_limit.largest_stable_delay`), at the sweep's
-    control period. None when the plant's gravity is varied (then the model is not the plant).
+    control period: a small-signal limit, which a large swing can break below it. None when
+    the plant's gravity is varied (then the model is not the plant).
     """
     from twolink_mj.plant.builder import nominal_params
     from twolink_mj.plant.mjcf import load_model
@@ -105,7 +106,7 @@ def delay_marks(settings: SweepSettings, rows: Sequence[Mapping[str, Any]]) -> l
     marks = []
     for w0, zeta, qd1, qd2 in combos:
         d = largest_stable_delay(params, paper_joints(w0, zeta), (qd1, qd2), period)
-        label = f"d* = {d} (paper's law, w0 = {w0:g}, ζ = {zeta:.3g}, torque hold)"
+        label = f"d* = {d} (paper's law linearised at θd, w0 = {w0:g}, ζ = {zeta:.3g}, torque hold)"
         marks.append((float(d), label))
     return marks
 

@@ -62,7 +62,7 @@ class JointMetrics:
             it never settles within the run, or if the reference moves.
         band: relative band half-width (0.05 for ±5 %).
         band_reference: what the band is relative to (``"step"`` or ``"final"``).
-        band_halfwidth: the band's half-width [rad].
+        band_halfwidth: the band's half-width [rad]; NaN if the reference moves.
         overshoot: furthest excursion past θd in the direction of the step [rad], >= 0;
             NaN if the reference moves.
         overshoot_pct: ``overshoot`` as a percentage of the step size |θd - θ(0)| [%].

@@ -44,11 +44,12 @@ import numpy as np
 from scipy.stats import truncnorm
 
 from twolink_mj.control.design import ZETA_PAPER, design_from_spec
+from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.perturbation import PLANT_KEYS, PlantPerturbation
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.sim.disturbance import Disturbances
-from twolink_mj.validate import finite, non_negative, positive
+from twolink_mj.validate import finite
 
 INF = math.inf
 
@@ -110,6 +111,11 @@ def _disturbance_rule(name: str) -> Callable[[float], object]:
     return lambda v: Disturbances(**{name: int(v) if name == "delay" else v})  # type: ignore[arg-type]
 
 
+def _mpc_rule(name: str) -> Callable[[float], object]:
+    # The weights' own check (MPCSpec's), on a spec whose other fields are valid.
+    return lambda v: MPCSpec(horizon=1, control_horizon=1, step=1.0, **{name: v})
+
+
 def _finite_rule(name: str) -> Callable[[float], object]:
     return lambda v: finite(name, v)
 
@@ -158,15 +164,14 @@ def _keys() -> dict[str, SweepKey]:
         ),
         SweepKey(
             "mpc_q_e", "1/rad^2", 0.0, INF, "N-step MPC weight of the angle error",
-            rule=lambda v: non_negative("MPC weight q_e", v),
+            rule=_mpc_rule("q_e"),
         ),
         SweepKey(
             "mpc_q_d", "s^2/rad^2", 0.0, INF, "N-step MPC weight of the rate error",
-            rule=lambda v: non_negative("MPC weight q_d", v),
+            rule=_mpc_rule("q_d"),
         ),
         SweepKey(
-            "mpc_r", "s^4/rad^2", 0.0, INF, "N-step MPC weight of v", False, True,
-            rule=lambda v: positive("MPC weight r", v),
+            "mpc_r", "s^4/rad^2", 0.0, INF, "N-step MPC weight of v", rule=_mpc_rule("r"),
         ),
         SweepKey(
             "tau_max", "N m", 0.0, INF, "torque limit of both joints (not with --limits)", False,

@@ -19,12 +19,15 @@ from types import FrameType
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 _received: int | None = None
+_raising = True
 
 
 def _handler(signum: int, _frame: FrameType | None) -> None:
     global _received
-    _received = signum
-    raise KeyboardInterrupt
+    if _received is None or _raising:  # the first signal decides the exit code
+        _received = signum
+    if _raising:
+        raise KeyboardInterrupt
 
 
 def install() -> None:
@@ -35,6 +38,17 @@ def install() -> None:
         return
     for sig in HANDLED:
         signal.signal(sig, _handler)
+
+
+@contextlib.contextmanager
+def recorded_only() -> Iterator[None]:
+    """For the block, a signal is recorded but raises nothing (the command's last line)."""
+    global _raising
+    _raising = False
+    try:
+        yield
+    finally:
+        _raising = True
 
 
 def received() -> int | None:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from twolink_mj.cli.config_file import add_config_arguments, load_toml
 from twolink_mj.cli.options import add_metrics, add_plant, number
+from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress
 from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
@@ -31,9 +32,7 @@ from twolink_mj.runs.folder import (
     MANIFEST,
     atomic_write,
     manifest,
-    output_lock,
-    prepare_output_dir,
-    staged_run,
+    run_folder,
     write_json,
 )
 from twolink_mj.sim.trajectory import check_rows
@@ -78,12 +77,7 @@ def _names(text: str) -> list[str]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The compare command's options."""
     add_config_arguments(parser)
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=Path("runs/compare"),
-        help="output folder [default: runs/compare]",
-    )
+    add_output(parser, Path("runs/compare"))
     parser.add_argument(
         "--controllers",
         type=_names,
@@ -237,8 +231,7 @@ def run(args: argparse.Namespace) -> int:
     if "nmpc" in controllers:
         settings.nmpc.control_every(base.opt.timestep)  # refuse a bad period before any run
     check_rows(settings.duration / base.opt.timestep + 1, what="each run")
-    out = prepare_output_dir(args.out)
-    with output_lock(out):
+    with run_folder(args.out, COMMAND, overwrite=args.overwrite) as folder:
         start = time.perf_counter()
         status = "complete"
         failure: Exception | None = None
@@ -263,7 +256,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("no run finished; nothing written") if failure is None else failure
         summaries = [r.summary() for r in runs]
         md = table_markdown(summaries)
-        with staged_run(out, parameters=settings.as_dict()) as stage:
+        with folder.staged(parameters=settings.as_dict()) as stage:
             staged = [
                 write_text(stage.dir / TABLE_MD, md),
                 write_text(stage.dir / TABLE_CSV, table_csv(summaries)),
@@ -274,6 +267,7 @@ def run(args: argparse.Namespace) -> int:
                 staged.append(write_compare_recording(stage.dir / RECORDING, runs))
             info = manifest(
                 settings.as_dict(),
+                kind=COMMAND,
                 status=status,
                 runs=len(runs),
                 wall_time_s=round(elapsed, 3),

@@ -27,8 +27,8 @@ else:  # pragma: no cover
 # Options that say where a run goes or how it is shown, not what it is: never stored for a
 # replay, and not taken from one.
 NOT_REPLAYED = frozenset(
-    {"out", "config", "replay", "save", "connect", "url", "serve", "grpc_port", "web_port",
-     "headless", "command", "quiet", "viewer", "realtime"}
+    {"out", "overwrite", "config", "replay", "save", "connect", "url", "serve", "grpc_port",
+     "web_port", "headless", "command", "quiet", "viewer", "realtime"}
 )  # fmt: skip
 
 

@@ -10,6 +10,7 @@ need not pay. The names and help lines come from :mod:`twolink_mj.cli.commands`.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -26,6 +27,7 @@ EXIT_USAGE = 2
 EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a reader that went away
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -74,32 +76,64 @@ def main(argv: Sequence[str] | None = None) -> int:
     130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
     """
     signals.install()
-    os.environ.setdefault("RERUN_ANALYTICS", "0")
     words = list(sys.argv[1:] if argv is None else argv)
     command = next((w for w in words if not w.startswith("-")), None)
-    parser = build_parser(command)
-    if find(command) is not None:
-        assert command is not None
-        words = attach_negative_values(_subparser(parser, command), words)
-    args = parser.parse_args(words)
+    name = command if find(command) is not None else None
     try:
+        os.environ.setdefault("RERUN_ANALYTICS", "0")
+        # Inside the try: importing a subcommand takes seconds, and a signal then is an
+        # interrupt like any other (one line, 130 or 143), not an import's traceback.
+        parser = build_parser(command)
+        if name is not None:
+            words = attach_negative_values(_subparser(parser, name), words)
+        args = parser.parse_args(words)
         args = _with_files(parser, args, words)
-        return int(args._run(args) or 0)
+        code = int(args._run(args) or 0)
+        sys.stdout.flush()  # here, where a closed pipe can still be answered quietly
+        return code
     except SimulationDiverged as exc:
-        print(f"twolink {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_DIVERGED
+        return _fail(name, f"error: {exc}", EXIT_DIVERGED)
     except Interrupted as exc:
-        print(f"twolink {args.command}: {exc}", file=sys.stderr)
-        return _interrupted()
+        return _fail(name, str(exc), _interrupted())
     except WriteFailed as exc:
-        print(f"twolink {args.command}: failed: {exc}", file=sys.stderr)
-        return EXIT_FAILED
+        return _fail(name, f"failed: {exc}", EXIT_FAILED)
     except TwolinkError as exc:
-        print(f"twolink {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return _fail(name, f"error: {exc}", EXIT_USAGE)
     except KeyboardInterrupt:
-        print(f"twolink {args.command}: interrupted", file=sys.stderr)
-        return _interrupted()
+        return _fail(name, "interrupted", _interrupted())
+    except BrokenPipeError:
+        return _broken_pipe()
+    except Exception:
+        # A native module that a signal stopped mid-import (mujoco's pybind11 init turns the
+        # KeyboardInterrupt into "ImportError: initialization failed") or mid-call.
+        if signals.received() is None:
+            raise
+        return _fail(name, "interrupted", _interrupted())
+
+
+def _fail(command: str | None, message: str, code: int) -> int:
+    """Print ``twolink COMMAND: message`` as the one line on stderr and return ``code``."""
+    with signals.recorded_only():  # a second Ctrl-C now must not add a traceback
+        prefix = f"twolink {command}" if command else "twolink"
+        print(f"{prefix}: {message}", file=sys.stderr)
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:
+            _broken_pipe()
+    return code
+
+
+def _broken_pipe() -> int:
+    """End quietly when stdout's reader went away (``twolink simulate | head -1``).
+
+    The run is complete on disk (stdout is only written after the commit). Python would report
+    the failed flush of stdout at exit as ``Exception ignored``; pointing stdout at
+    ``/dev/null`` lets that flush succeed. The exit code is the shell's for SIGPIPE.
+    """
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    return EXIT_BROKEN_PIPE
 
 
 def _with_files(

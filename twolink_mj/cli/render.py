@@ -14,7 +14,9 @@ from pathlib import Path
 
 from twolink_mj.cli.options import number
 from twolink_mj.cli.progress import Progress, add_quiet
-from twolink_mj.viz.gl_backend import resolve_backend
+from twolink_mj.errors import ConfigError
+from twolink_mj.runs.folder import folder_contents
+from twolink_mj.viz.gl_backend import check_rendering
 from twolink_mj.viz.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, CameraSpec
 from twolink_mj.viz.video import MAX_FPS, VIDEO, VideoOptions, render_run
 
@@ -191,11 +193,12 @@ def _camera_from_args(args: argparse.Namespace) -> CameraSpec:
 def video_options_from_args(args: argparse.Namespace) -> VideoOptions | None:
     """Checked video options, or None when the command's ``--video`` was not given.
 
-    Also checks ``MUJOCO_GL`` names a usable backend, so a command can refuse before it works.
+    Also checks that ``MUJOCO_GL`` names a backend that renders here (a small GL context is
+    made and freed), so a command can refuse before it works or makes a folder.
 
     Raises:
         ConfigError: for a value out of range.
-        RenderError: for an invalid ``MUJOCO_GL``.
+        RenderError: for an invalid ``MUJOCO_GL``, or one that cannot render here.
     """
     if not getattr(args, "video", True):
         return None
@@ -214,7 +217,7 @@ def video_options_from_args(args: argparse.Namespace) -> VideoOptions | None:
         text=args.video_text,
         path=getattr(args, "video_output", None),
     )
-    resolve_backend()
+    check_rendering()
     return options
 
 
@@ -269,6 +272,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Render the run folder."""
+    """Render the run folder (refusing an --output inside another run's folder)."""
+    if args.video_output is not None:
+        check_video_folder(args.run_dir, args.video_output)
     render_from_args(args.run_dir, args)
     return 0
+
+
+def check_video_folder(run_dir: Path, output: Path) -> None:
+    """Refuse an ``--output`` whose folder holds a run other than ``run_dir``.
+
+    A video belongs to the run it shows: in that run's folder it is listed in its manifest
+    (:func:`twolink_mj.viz.video.render_run`); in another run's folder it would be a file of
+    neither. A folder that holds no run (or none yet) takes it.
+
+    Raises:
+        ConfigError: naming what the folder holds and what to give instead.
+    """
+    folder = Path(output).parent
+    if folder.resolve() == Path(run_dir).resolve():
+        return
+    contents = folder_contents(folder)
+    if contents.kind is not None or contents.note:
+        raise ConfigError(
+            f"--output {str(output)!r} is in a folder that holds {contents.describe()}; the "
+            "video would be mixed into that run: give a path in RUN_DIR, or in a folder that "
+            "holds no run"
+        )

@@ -7,12 +7,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.experiments.paper.reproduce import CHOSEN_DIR, STAGES, reproduce
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.config import PAPER_DURATION
-from twolink_mj.runs.folder import list_in_manifest, output_lock, prepare_output_dir, staged_run
+from twolink_mj.runs.folder import list_in_manifest, run_folder
 from twolink_mj.viz.video import check_before_run
 
 COMMAND = "reproduce-paper"
@@ -31,9 +32,7 @@ VIDEO_NAME = "chosen-design.mp4"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The reproduce-paper command's options."""
-    parser.add_argument(
-        "--out", type=Path, default=Path("runs/paper"), help="output folder [default: runs/paper]"
-    )
+    add_output(parser, Path("runs/paper"))
     add_video_arguments(parser)
     add_quiet(parser)
 
@@ -61,9 +60,12 @@ def run(args: argparse.Namespace) -> int:
     options = video_options_from_args(args)  # refuse bad video options or MUJOCO_GL first
     if options is not None:
         check_before_run(options, load_model(), duration=PAPER_DURATION)
-    out = prepare_output_dir(args.out)
     start = time.perf_counter()
-    with output_lock(out), staged_run(out) as stage:
+    with (
+        run_folder(args.out, COMMAND, overwrite=args.overwrite) as folder,
+        folder.staged() as stage,
+    ):
+        out = folder.path
         log = _stages(args.quiet)
         result = reproduce(stage.dir, log=log)
         args.video_output = stage.dir / VIDEO_NAME

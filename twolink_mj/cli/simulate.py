@@ -22,6 +22,7 @@ from twolink_mj.cli.options import (
     add_run_extras,
     number,
 )
+from twolink_mj.cli.output_options import add_output, output_dir
 from twolink_mj.cli.reference_options import add_reference, run_config_with_reference
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.cli.rerun_options import add_rerun_args, live_run, recording_targets
@@ -34,7 +35,7 @@ from twolink_mj.errors import (
 )
 from twolink_mj.plant.params import unmodeled
 from twolink_mj.runs.config import RunConfig, ideal_loop, result_of
-from twolink_mj.runs.folder import output_lock, prepare_output_dir, staged_run, write_run
+from twolink_mj.runs.folder import run_folder, write_run
 from twolink_mj.sim.closed_loop import reference_tip
 from twolink_mj.sim.metrics import RunMetrics
 from twolink_mj.sim.trajectory import check_rows
@@ -57,12 +58,7 @@ _PROGRESS_MIN_STEPS = 50_000
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The simulate command's options."""
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=Path("runs/simulate"),
-        help="output folder [default: runs/simulate]",
-    )
+    add_output(parser, Path("runs/simulate"), replay=True)
     add_plant(parser)
     add_maneuver(parser)
     add_design(parser)
@@ -184,7 +180,10 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
             "of this plant (stated in manifest.json under plant.unmodeled)",
             file=sys.stderr,
         )
-    targets = recording_targets(args, Path(args.out) / RECORDING)  # before the folder is made
+    out = output_dir(args)
+    if args.replay is not None and args.out is None:
+        print(f"twolink simulate: the replay goes into a new folder, {out}", file=sys.stderr)
+    targets = recording_targets(args, out / RECORDING)  # before the folder is made
     live = _live_view(args, config, model)
     n_steps = round(config.duration / model.opt.timestep)
     # --connect and --serve stream the run as it runs; the .rrd is written as without them.
@@ -196,9 +195,8 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     if streaming is not None:
         cleanup.callback(streaming.close)
     chunk = None if streaming is None else streaming.chunk
-    out = prepare_output_dir(args.out)
     progress = _progress if n_steps >= _PROGRESS_MIN_STEPS else None
-    with output_lock(out):
+    with run_folder(out, COMMAND, overwrite=args.overwrite) as folder:
         start = time.perf_counter()
         status = "complete"
         failure: Exception | None = None
@@ -222,7 +220,7 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
         elapsed = time.perf_counter() - start
         result = result_of(config, model, traj)
         metrics = result.metrics
-        with staged_run(out, parameters=config.as_dict()) as stage:
+        with folder.staged(parameters=config.as_dict()) as stage:
             rrd = stage.dir / RECORDING if args.save is None else targets.path
 
             def recording(_out: Path) -> Path:

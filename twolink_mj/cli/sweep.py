@@ -18,6 +18,7 @@ from twolink_mj.cli.options import (
     disturbances_from_args,
     number,
 )
+from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS
@@ -43,9 +44,7 @@ from twolink_mj.runs.folder import (
     MANIFEST,
     check_writable,
     manifest,
-    output_lock,
-    prepare_output_dir,
-    staged_run,
+    run_folder,
     write_json,
 )
 from twolink_mj.sim.trajectory import BATCH_ROW_BYTES, check_rows
@@ -94,9 +93,7 @@ class _Axes(argparse._AppendAction):
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The sweep command's options."""
     add_config_arguments(parser)
-    parser.add_argument(
-        "--out", type=Path, default=Path("runs/sweep"), help="output folder [default: runs/sweep]"
-    )
+    add_output(parser, Path("runs/sweep"))
     parser.add_argument(
         "--vary",
         action=_Axes,
@@ -247,15 +244,17 @@ def run(args: argparse.Namespace) -> int:
     check_rows(rows, what="each run")
     check_rows(rows, runs=max(1, args.batch_samples), what="each batch", row_bytes=BATCH_ROW_BYTES)
     check_writable(args.out)
-    if (Path(args.out) / PLAN).exists():
+    if (Path(args.out) / PLAN).exists() and not args.overwrite:
         check_plan(Path(args.out), spec.plan())  # another sweep's folder is refused untouched
-    out = prepare_output_dir(args.out)
-    with output_lock(out):
+    with run_folder(args.out, COMMAND, overwrite=args.overwrite) as folder:
+        out = folder.path
+        if folder.replace:
+            folder = folder.clear()  # --overwrite: the parts are written as the sweep goes
         check_plan(out, spec.plan())
         start = time.perf_counter()
         # The plan and the parts are written as the sweep goes (what a rerun resumes from);
         # the outputs are staged and swapped in together at the end (runs/folder.py).
-        with staged_run(out, parameters=spec.plan(), keep=(PLAN,)) as stage:
+        with folder.staged(parameters=spec.plan(), keep=(PLAN,)) as stage:
             outcome = run_sweep(
                 spec, out, executor=args.executor, workers=args.workers, scheduler=args.scheduler,
                 progress=_progress(args.quiet), results_dir=stage.dir,
@@ -302,6 +301,7 @@ def _write_outputs(
                 files.append(worst)
     info = manifest(
         spec.plan(),
+        kind=COMMAND,
         status=status,
         runs=0 if outcome is None else outcome.table.num_rows,
         samples=None if outcome is None else outcome.n_samples,

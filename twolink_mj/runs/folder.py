@@ -33,10 +33,12 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import datetime
+import fcntl
 import hashlib
 import json
 import os
 import platform
+import re
 import shutil
 import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -62,7 +64,12 @@ MANIFEST = "manifest.json"
 LOCK = ".twolink.lock"
 STAGING = ".staging-"
 JOURNAL = ".commit"
+REPLACED = ".replaced-"
 COMPLETE = "complete"
+SWEEP_PLAN = "sweep.json"  # a sweep's plan, there from its start (experiments/sweep/store.py)
+# The kinds of run folder, by the command that writes them.
+KINDS = ("simulate", "compare", "sweep", "reproduce-paper")
+_TEMPORARY = re.compile(r"^\..+\.tmp-\d+")  # temporary_sibling's names
 
 
 def check_writable(path: str | Path, *, flag: str = "--out") -> Path:
@@ -90,14 +97,14 @@ def check_writable(path: str | Path, *, flag: str = "--out") -> Path:
     return out
 
 
-def prepare_output_dir(path: str | Path) -> Path:
+def prepare_output_dir(path: str | Path, *, flag: str = "--out") -> Path:
     """Create the output folder if needed and prove it is writable, before any work is done.
 
     Raises:
         ConfigError: naming the folder and the reason it cannot be written.
     """
     out = Path(path)
-    check_writable(out)
+    check_writable(out, flag=flag)
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / f".write-probe-{os.getpid()}"
@@ -107,60 +114,274 @@ def prepare_output_dir(path: str | Path) -> Path:
         reason = exc.strerror or str(exc)
         raise ConfigError(
             f"output dir {str(out)!r} cannot be written ({reason}); "
-            "pass --out with a writable folder"
+            f"pass {flag} with a writable folder"
         ) from exc
     return out
 
 
-def _pid_alive(pid: int) -> bool:
+def _machinery(name: str) -> bool:
+    """A top-level name of the folder's own machinery (lock, staging, temporary files)."""
+    return (
+        name == LOCK
+        or name.startswith((STAGING, REPLACED, ".write-probe-"))
+        or _TEMPORARY.match(name) is not None
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Contents:
+    """What an output folder holds, its machinery (lock, staging folders) left out.
+
+    Attributes:
+        kind: the command whose run it is (one of :data:`KINDS`), or None: empty, or not a run.
+        names: its top-level entries, sorted (folders end in ``/``).
+        note: why a folder with a manifest is not a run, or "".
+    """
+
+    kind: str | None
+    names: tuple[str, ...]
+    note: str = ""
+
+    @property
+    def empty(self) -> bool:
+        """True for a folder with nothing in it (or none at all)."""
+        return not self.names
+
+    def describe(self) -> str:
+        """``a simulate run (manifest.json, run.rrd, ...)``, as a message says it."""
+        shown = ", ".join(self.names[:4]) + (", ..." if len(self.names) > 4 else "")
+        if self.kind is not None:
+            what = "a sweep" if self.kind == "sweep" else f"a {self.kind} run"
+            return f"{what} ({shown})"
+        n = len(self.names)
+        what = self.note or ("an entry that is" if n == 1 else f"{n} entries that are")
+        return f"{what} not a twolink run ({shown})"
+
+
+def folder_contents(path: str | Path) -> Contents:
+    """What ``path`` holds: nothing, a run of one of :data:`KINDS`, or files that are not a run.
+
+    A run is named by its manifest's ``kind``; a manifest written before manifests had one is
+    recognised by its entries, and a sweep by its plan (``sweep.json``, there from its start).
+    """
+    out = Path(path)
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
+        entries = sorted(p for p in out.iterdir() if not _machinery(p.name))
+    except (FileNotFoundError, NotADirectoryError):
+        return Contents(None, ())
+    names = tuple(p.name + ("/" if p.is_dir() else "") for p in entries)
+    if not names:
+        return Contents(None, ())
+    present = {p.name for p in entries}
+    if MANIFEST not in present:
+        return Contents("sweep" if SWEEP_PLAN in present else None, names)
+    try:
+        info = json.loads((out / MANIFEST).read_text())
+    except (OSError, ValueError):
+        info = None
+    if not isinstance(info, dict):
+        return Contents(None, names, f"{MANIFEST} is unreadable:")
+    kind = _kind_of(info, present)
+    return Contents(kind, names, "" if kind else f"{MANIFEST} is a manifest of")
+
+
+def _kind_of(info: dict[str, Any], present: set[str]) -> str | None:
+    kind = info.get("kind")
+    if isinstance(kind, str):
+        return kind if kind in KINDS else None
+    params = info.get("parameters")
+    if SWEEP_PLAN in present or "tasks" in info:
+        return "sweep"
+    if "controllers" in info and "limits" in info:
+        return "compare"
+    if isinstance(params, dict) and "w0s_rad_s" in params:
+        return "reproduce-paper"
+    if isinstance(params, dict) and ("rows" in info or TRAJECTORY in present):
+        return "simulate"
+    return None
+
+
+def check_claim(out: Path, kind: str, *, overwrite: bool = False, flag: str = "--out") -> bool:
+    """Refuse a folder that holds another kind of run, or anything that is not a run.
+
+    Args:
+        out: the output folder.
+        kind: the kind of run about to be written (one of :data:`KINDS`).
+        overwrite: replace whatever the folder holds (the caller then does).
+        flag: the option that named the folder, for the message.
+
+    Returns:
+        True when the folder holds something (of any kind) that ``overwrite`` replaces.
+
+    Raises:
+        ConfigError: naming what the folder holds, and ``--overwrite``.
+    """
+    contents = folder_contents(out)
+    if contents.empty:
         return False
-    except PermissionError:
+    if overwrite:
         return True
-    return True
+    if contents.kind == kind:
+        return False
+    raise ConfigError(
+        f"output dir {str(out)!r} holds {contents.describe()}; twolink {kind} would mix its "
+        f"files with them or delete them: choose another {flag}, or pass --overwrite to "
+        "replace what it holds"
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class RunFolder:
+    """An output folder, made, locked and claimed for one run (:func:`run_folder`).
+
+    Attributes:
+        path: the folder.
+        kind: the run's kind (one of :data:`KINDS`).
+        replace: True with ``--overwrite`` on a folder that held something: the commit
+            removes every old file, not only the previous run's.
+    """
+
+    path: Path
+    kind: str
+    replace: bool = False
+
+    def staged(
+        self, *, parameters: Mapping[str, Any] | None = None, keep: Sequence[str] = ()
+    ) -> contextlib.AbstractContextManager[StagedRun]:
+        """:func:`staged_run` of this folder, with its kind and ``replace``."""
+        return staged_run(
+            self.path, kind=self.kind, parameters=parameters, keep=keep, replace=self.replace
+        )
+
+    def clear(self) -> RunFolder:
+        """Remove what the folder holds now, for a command that writes into it as it goes.
+
+        A sweep writes its plan and parts in place, so ``--overwrite`` cannot wait for the
+        commit: the old entries are renamed into ``.replaced-<pid>/`` with SIGINT and SIGTERM
+        held back (renames in one folder: no half-moved folder), then removed; a run killed
+        meanwhile leaves that hidden folder, which the next lock removes.
+
+        Returns:
+            This folder, with nothing left to replace.
+        """
+        aside = self.path / f"{REPLACED}{os.getpid()}"
+        entries = [p for p in self.path.iterdir() if not _machinery(p.name)]
+        if entries:
+            with signals.deferred():
+                try:
+                    aside.mkdir(exist_ok=True)
+                    for p in entries:
+                        os.replace(p, aside / p.name)
+                except OSError as exc:
+                    raise WriteFailed(f"{_reason(exc)} (clearing {self.path})") from exc
+            shutil.rmtree(aside, ignore_errors=True)
+        return dataclasses.replace(self, replace=False)
+
+
+@contextlib.contextmanager
+def run_folder(
+    path: str | Path, kind: str, *, overwrite: bool = False, flag: str = "--out"
+) -> Iterator[RunFolder]:
+    """Make ``path`` if needed, lock it, and claim it for a run of ``kind`` (:func:`check_claim`).
+
+    The one rule for every command's folder: a run never mixes its files with another
+    command's, nor deletes them, unless ``overwrite`` asks (``--overwrite``); a rerun of the same
+    command replaces its previous run (a sweep resumes). Folders this made are removed again
+    when the block leaves them empty (a refusal, or a failure before anything was written).
+
+    Raises:
+        ConfigError: the folder cannot be written, is in use, or holds something else.
+    """
+    out = Path(path)
+    with made_dirs(out, flag=flag):
+        with output_lock(out):
+            replace = check_claim(out, kind, overwrite=overwrite, flag=flag)
+            yield RunFolder(out, kind, replace)
+
+
+@contextlib.contextmanager
+def made_dirs(path: str | Path, *, flag: str = "--out") -> Iterator[Path]:
+    """:func:`prepare_output_dir` for the block; the folders it made are removed if left empty."""
+    out = Path(path)
+    made = []
+    probe = out.absolute()
+    while not probe.exists() and probe.parent != probe:
+        made.append(probe)
+        probe = probe.parent
+    prepare_output_dir(out, flag=flag)
+    try:
+        yield out
+    finally:
+        for folder in made:  # deepest first
+            try:
+                folder.rmdir()
+            except OSError:
+                break
 
 
 @contextlib.contextmanager
 def output_lock(out: Path) -> Iterator[None]:
-    """Hold the folder's lock for the block; refuse if a live process holds it.
+    """Hold the folder's lock for the block; refuse if another process holds it.
 
-    A lock left by a dead process (a killed run) is taken over.
+    The lock is ``fcntl.flock`` on ``OUT/.twolink.lock``, which holds the holder's pid for the
+    message. The kernel drops it when its process ends, however it ends (SIGKILL, an OOM kill,
+    a container restart), so a lock file left behind never refuses the folder: the next run
+    takes it over. With the lock held, it finishes or removes what a killed run left
+    (:func:`recover_staging`).
 
     Raises:
-        ConfigError: if another live run is writing into ``out``.
+        ConfigError: if another process holds the lock, naming the lock file, its pid and the
+            fix.
+        WriteFailed: if the lock file cannot be created.
     """
     lock = out / LOCK
-    for _ in range(2):
+    for _ in range(100):  # pragma: no branch - another run removing the lock file meanwhile
         try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or "0")
-            except (OSError, ValueError):
-                pid = 0
-            if pid and _pid_alive(pid) and pid != os.getpid():
-                raise ConfigError(
-                    f"output dir {str(out)!r} is in use by another run (pid {pid}); "
-                    "wait for it or choose another --out"
-                ) from None
-            lock.unlink(missing_ok=True)
-            continue
-        try:
-            with os.fdopen(fd, "w") as fh:
-                fh.write(str(os.getpid()))
+            fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
         except OSError as exc:
-            lock.unlink(missing_ok=True)
             raise WriteFailed(f"{_reason(exc)} (locking {out})") from exc
-        break
-    else:  # pragma: no cover - lost a race twice
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _lock_holder(fd)
+            os.close(fd)
+            raise ConfigError(
+                f"output dir {str(out)!r} is in use by another run ({holder} holds "
+                f"{str(lock)!r}); wait for it to end, or stop it, or choose another --out"
+            ) from None
+        except OSError as exc:  # pragma: no cover - a file system without locks
+            os.close(fd)
+            raise WriteFailed(f"{_reason(exc)} (locking {lock})") from exc
+        try:
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # the holder removed the file as we opened it: lock the new one
+    else:  # pragma: no cover
         raise ConfigError(f"could not lock output dir {str(out)!r}")
     try:
+        try:
+            os.ftruncate(fd, 0)
+            os.write(fd, str(os.getpid()).encode())
+        except OSError as exc:
+            raise WriteFailed(f"{_reason(exc)} (locking {out})") from exc
         recover_staging(out)
         yield
     finally:
-        lock.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            lock.unlink()  # still locked: a run that opened it meanwhile tries again
+        os.close(fd)
+
+
+def _lock_holder(fd: int) -> str:
+    """The pid written in a lock file, as the message says it."""
+    try:
+        text = os.pread(fd, 32, 0).decode(errors="replace").strip()
+    except OSError:
+        text = ""
+    return f"pid {text}" if text.isdigit() else "a process whose pid it does not name"
 
 
 def _reason(exc: OSError) -> str:
@@ -319,6 +540,7 @@ def write_run(
     model_path = resolved_model_path(result.config.model_path)
     info = manifest(
         result.config.as_dict(),
+        kind="simulate",
         status=status,
         rows=result.trajectory.n,
         wall_time_s=None if elapsed is None else round(elapsed, 4),
@@ -403,9 +625,18 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def manifest(parameters: dict[str, Any], **extra: Any) -> dict[str, Any]:
-    """What a run's ``manifest.json`` holds: parameters, versions, the command and the time."""
+def manifest(
+    parameters: dict[str, Any], *, kind: str | None = None, **extra: Any
+) -> dict[str, Any]:
+    """What a run's ``manifest.json`` holds: parameters, versions, the command and the time.
+
+    Args:
+        parameters: what decides the results.
+        kind: which command's run it is (one of :data:`KINDS`), for :func:`folder_contents`.
+        extra: the command's other entries (status, files, ...).
+    """
     return {
+        **({} if kind is None else {"kind": kind}),
         "command": [Path(sys.argv[0]).name, *sys.argv[1:]],
         "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "versions": package_versions(),
@@ -461,6 +692,11 @@ def _apply(out: Path, staging: Path) -> None:
     (out / MANIFEST).unlink(missing_ok=True)
     for name in journal["remove"]:
         (out / name).unlink(missing_ok=True)
+        for parent in Path(name).parents[:-1]:  # the folders that held it, if now empty
+            try:
+                (out / parent).rmdir()
+            except OSError:
+                break
     for name in [*(f for f in files if f != MANIFEST), MANIFEST]:
         src = staging / name
         if src.is_file():
@@ -469,22 +705,41 @@ def _apply(out: Path, staging: Path) -> None:
     shutil.rmtree(staging, ignore_errors=True)
 
 
-def recover_staging(out: Path) -> None:
-    """Finish the swap of a dead process's journaled staging folder; remove unjournaled ones.
-
-    Called with the folder's lock held (:func:`output_lock`).
-    """
-    for folder in out.glob(f"{STAGING}*"):
-        pid_text = folder.name[len(STAGING) :]
-        if not folder.is_dir() or not pid_text.isdigit():
+def _all_files(out: Path, keep: Sequence[str]) -> list[str]:
+    """Every file (and link) under ``out`` but its machinery and ``keep``, relative, POSIX."""
+    found = []
+    for entry in sorted(out.iterdir()):
+        if _machinery(entry.name) or entry.name in keep:
             continue
-        pid = int(pid_text)
-        if pid == os.getpid() or _pid_alive(pid):
+        if entry.is_dir() and not entry.is_symlink():
+            for root, dirs, names in os.walk(entry):
+                links = [d for d in dirs if os.path.islink(os.path.join(root, d))]
+                for name in [*names, *links]:
+                    found.append(Path(root, name).relative_to(out).as_posix())
+        else:
+            found.append(entry.name)
+    return sorted(found)
+
+
+def recover_staging(out: Path) -> None:
+    """Finish the swap of a killed run's journaled staging folder; remove unjournaled ones.
+
+    Called with the folder's lock held (:func:`output_lock`): every run writing into ``out``
+    holds it, so any staging folder but this process's own was left by a run that has ended,
+    whatever process its pid names now. A ``.replaced-<pid>`` folder (:meth:`RunFolder.clear`)
+    is removed.
+    """
+    for folder in sorted(out.glob(f"{STAGING}*")):
+        pid_text = folder.name[len(STAGING) :]
+        if not folder.is_dir() or not pid_text.isdigit() or int(pid_text) == os.getpid():
             continue
         if (folder / JOURNAL).is_file():
             with contextlib.suppress(OSError, ValueError, KeyError):
                 _apply(out, folder)
         shutil.rmtree(folder, ignore_errors=True)
+    for folder in out.glob(f"{REPLACED}*"):
+        if folder.is_dir() and folder.name != f"{REPLACED}{os.getpid()}":
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 class StagedRun:
@@ -497,14 +752,26 @@ class StagedRun:
     Attributes:
         out: the output folder.
         dir: the staging folder; write the run's files here (its layout is ``OUT``'s).
+        kind: the run's kind (one of :data:`KINDS`), for the manifest of a failed run.
         keep: files of ``OUT`` that belong to every run there and are never removed (a sweep's
             plan and parts).
+        replace: the commit removes every file of ``OUT`` (but ``keep``), not only those the
+            previous run's manifest lists (``--overwrite``).
     """
 
-    def __init__(self, out: Path, *, keep: Sequence[str] = ()) -> None:
+    def __init__(
+        self,
+        out: Path,
+        *,
+        kind: str | None = None,
+        keep: Sequence[str] = (),
+        replace: bool = False,
+    ) -> None:
         self.out = Path(out)
         self.dir = self.out / f"{STAGING}{os.getpid()}"
+        self.kind = kind
         self.keep = tuple(keep)
+        self.replace = replace
         self.committed = False
 
     def __enter__(self) -> StagedRun:
@@ -544,7 +811,10 @@ class StagedRun:
         rank = {f: i for i, f in enumerate(new_listed)}
         files = sorted((f for f in files if f != MANIFEST), key=lambda f: rank.get(f, len(rank)))
         files.append(MANIFEST)
-        old_listed, _ = _manifest_files(self.out / MANIFEST)
+        if self.replace:
+            old_listed = _all_files(self.out, self.keep)
+        else:
+            old_listed, _ = _manifest_files(self.out / MANIFEST)
         remove = sorted(set(old_listed) - set(files) - set(new_listed) - set(self.keep))
         try:
             (self.dir / JOURNAL).write_text(json.dumps({"files": files, "remove": remove}))
@@ -571,7 +841,10 @@ class StagedRun:
             self.discard()
             return []
         staged = [f for f in self.files() if f != MANIFEST]
-        info = manifest(dict(parameters or {}), status=f"failed: {reason}", files=staged, rows=None)
+        info = manifest(
+            dict(parameters or {}), kind=self.kind, status=f"failed: {reason}", files=staged,
+            rows=None,
+        )  # fmt: skip
         try:
             write_json(self.dir / MANIFEST, info)
             return self.commit()
@@ -582,7 +855,12 @@ class StagedRun:
 
 @contextlib.contextmanager
 def staged_run(
-    out: Path, *, parameters: Mapping[str, Any] | None = None, keep: Sequence[str] = ()
+    out: Path,
+    *,
+    kind: str | None = None,
+    parameters: Mapping[str, Any] | None = None,
+    keep: Sequence[str] = (),
+    replace: bool = False,
 ) -> Iterator[StagedRun]:
     """A :class:`StagedRun` of ``out`` that turns a failed write into one of the three states.
 
@@ -594,10 +872,12 @@ def staged_run(
 
     Args:
         out: the output folder, locked by the caller.
+        kind: the run's kind, for the manifest of a failed run.
         parameters: the run's parameters, for the manifest of a failed run.
         keep: see :class:`StagedRun`.
+        replace: see :class:`StagedRun`.
     """
-    with StagedRun(out, keep=keep) as stage:
+    with StagedRun(out, kind=kind, keep=keep, replace=replace) as stage:
         try:
             yield stage
         except WriteFailed as exc:

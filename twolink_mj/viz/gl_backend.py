@@ -117,6 +117,51 @@ def resolve_backend() -> str:
     return name
 
 
+_WORKS: set[str] = set()  # the backends check_rendering has seen work in this process
+
+
+def check_rendering() -> str:
+    """Refuse a backend that cannot render, before a command does any work or makes a folder.
+
+    Resolves ``MUJOCO_GL`` (:func:`resolve_backend`), then creates a small GL context and
+    MuJoCo's rendering context on an empty model, and frees both: a missing library (osmesa
+    without libosmesa6) or display (glfw without one) is found here, not after the run. Once
+    per backend and process.
+
+    Returns:
+        The backend's name.
+
+    Raises:
+        RenderError: as :func:`open_context`.
+    """
+    backend = resolve_backend()
+    if backend not in _WORKS:
+        import mujoco
+
+        gl, mjr = open_context(mujoco.MjModel.from_xml_string("<mujoco/>"), 8, 8, 100)
+        mjr.free()
+        _free_quietly(gl)
+        _WORKS.add(backend)
+    return backend
+
+
+def _new_context(module: Any, width: int, height: int) -> Any:
+    """``module.GLContext(width, height)``, without a failed one's ``Exception ignored``.
+
+    MuJoCo's GLContext classes free ``self._context`` in ``__del__``; an ``__init__`` that fails
+    before setting it (osmesa without its library) would make that raise AttributeError when
+    the object is collected, which Python prints as ``Exception ignored in: GLContext.__del__``.
+    """
+    cls = module.GLContext
+    gl = cls.__new__(cls)
+    try:
+        gl.__init__(width, height)
+    except BaseException:
+        vars(gl).setdefault("_context", None)
+        raise
+    return gl
+
+
 def open_context(model: Any, width: int, height: int, font_scale: int) -> tuple[Any, Any]:
     """Create and make current a GL context, then MuJoCo's rendering context on it.
 
@@ -141,7 +186,7 @@ def open_context(model: Any, width: int, height: int, font_scale: int) -> tuple[
         warnings.simplefilter("always")
         try:
             module = importlib.import_module(_MODULES[backend])
-            gl = module.GLContext(width, height)
+            gl = _new_context(module, width, height)
             gl.make_current()
             mjr = mujoco.MjrContext(model, font_scale)
         except Exception as exc:  # ImportError, OSError, AttributeError, mujoco.FatalError

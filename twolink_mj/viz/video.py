@@ -29,8 +29,10 @@ from numpy.typing import NDArray
 from twolink_mj.errors import ConfigError, WriteFailed
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.folder import (
+    MANIFEST,
+    list_in_manifest,
+    made_dirs,
     output_lock,
-    prepare_output_dir,
     read_run,
     temporary_sibling,
 )
@@ -525,6 +527,10 @@ def render_run(
         options: what to render; defaults to :class:`VideoOptions` ().
         progress: called with (frames done, frames in all) about every 10 % and at the end.
 
+    A video written into ``run_dir`` is added to the files its manifest lists, so that a rerun
+    into the folder replaces it with the rest of the run. A folder made for ``options.path`` is
+    removed again if the render fails before writing.
+
     Raises:
         ConfigError: for a bad folder or options.
         RenderError: if no GL backend works or ffmpeg fails.
@@ -536,8 +542,7 @@ def render_run(
     times, _ = frame_rows(traj, options)
     path = options.path if options.path is not None else run_dir / VIDEO
     gif_path = path.with_suffix(".gif") if options.gif else None
-    folder = prepare_output_dir(path.parent)
-    with output_lock(folder):
+    with made_dirs(path.parent, flag="--output") as folder, output_lock(folder):
         count = encode(
             iter_frames(model, traj, options, metrics=metrics),
             path,
@@ -547,6 +552,9 @@ def render_run(
             total=len(times),
             progress=progress,
         )
+        if folder.resolve() == run_dir.resolve() and (run_dir / MANIFEST).is_file():
+            # Listed, so that a rerun into the folder replaces the video with the rest.
+            list_in_manifest(run_dir, [p for p in (path, gif_path) if p is not None])
     return VideoResult(
         video=path,
         gif=gif_path,

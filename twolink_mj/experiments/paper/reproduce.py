@@ -169,6 +169,7 @@ def reproduce(out: Path, *, log: Callable[[str], None] = lambda _: None) -> Repr
             "fitting_gravity_m_s2": g,
             "chosen_w0_rad_s": CHOSEN_W0,
         },
+        kind="reproduce-paper",
         status="complete",
         wall_time_s=round(elapsed, 3),
         files=[str(p.relative_to(out)) for p in files],

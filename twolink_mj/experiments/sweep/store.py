@@ -19,9 +19,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.runs.folder import atomic_write
+from twolink_mj.runs.folder import SWEEP_PLAN, atomic_write
 
-PLAN = "sweep.json"
+PLAN = SWEEP_PLAN
 PARTS = "parts"
 RESULTS = "results.parquet"
 _PART = re.compile(r"^task-(\d{5,})\.parquet$")

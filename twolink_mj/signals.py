@@ -68,12 +68,29 @@ def check() -> None:
 
 @contextlib.contextmanager
 def deferred() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back for the block; one that arrived meanwhile is raised after."""
+    """Hold SIGINT and SIGTERM back for the block; one that arrived meanwhile is raised after.
+
+    Blocking them in this thread (``pthread_sigmask``) is not enough: a process-directed signal
+    goes to any thread that does not block it (OpenBLAS starts some with numpy), and Python
+    then runs the handler in the main thread all the same. So for the block the handlers only
+    record, and the first signal recorded is raised again once the old handlers are back. The
+    mask still matters to threads started in the block, which inherit it (the viewer's).
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, HANDLED)
+    caught: list[int] = []
+
+    def hold(signum: int, _frame: FrameType | None) -> None:
+        caught.append(signum)
+
+    old_handlers = {sig: signal.signal(sig, hold) for sig in HANDLED}
+    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, HANDLED)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+        if caught:
+            signal.raise_signal(caught[0])

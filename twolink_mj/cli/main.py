@@ -73,8 +73,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``twolink``; returns the exit code.
 
     0 ok, 1 a file could not be written (``failed: <reason>``), 2 bad input, 3 diverged,
-    130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
+    130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 141 stdout closed by its reader.
+
+    Called as the program (no ``argv``), it ends the process itself with ``os._exit`` when a
+    viewer window's thread outlived its window: a normal exit would hang in Mesa's exit
+    handlers (:func:`twolink_mj.viz.viewer.still_drawing`). Every file is written by then.
     """
+    code = _main(argv)
+    viewer = sys.modules.get("twolink_mj.viz.viewer")
+    if argv is None and viewer is not None and viewer.still_drawing():
+        with contextlib.suppress(OSError, ValueError):
+            _flush_stdout()
+            sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _main(argv: Sequence[str] | None) -> int:
     signals.install()
     words = list(sys.argv[1:] if argv is None else argv)
     command = next((w for w in words if not w.startswith("-")), None)
@@ -89,7 +104,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(words)
         args = _with_files(parser, args, words)
         code = int(args._run(args) or 0)
-        sys.stdout.flush()  # here, where a closed pipe can still be answered quietly
+        _flush_stdout()  # here, where a closed pipe can still be answered quietly
         return code
     except SimulationDiverged as exc:
         return _fail(name, f"error: {exc}", EXIT_DIVERGED)
@@ -117,10 +132,15 @@ def _fail(command: str | None, message: str, code: int) -> int:
         prefix = f"twolink {command}" if command else "twolink"
         print(f"{prefix}: {message}", file=sys.stderr)
         try:
-            sys.stdout.flush()
+            _flush_stdout()
         except BrokenPipeError:
             _broken_pipe()
     return code
+
+
+def _flush_stdout() -> None:
+    if sys.stdout is not None:  # None under contextlib.redirect_stdout(None)
+        sys.stdout.flush()
 
 
 def _broken_pipe() -> int:

@@ -18,6 +18,7 @@ import dataclasses
 import math
 import os
 import queue
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -53,6 +54,8 @@ KEY_KP_SUBTRACT, KEY_KP_ADD = 333, 334
 SPEEDS = (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0, 2.0, 4.0, 8.0)
 STEP_S = 1 / 30  # simulated time one arrow key moves a paused replay [s]: a video frame
 FRAME_S = 1 / 60  # wall time between the viewer's updates [s]
+CLOSE_S = 0.5  # longest wait for the viewer's thread to end after closing its window [s]
+_UNFINISHED: list[threading.Thread] = []  # viewer threads still running after their close()
 TRAIL_WIDTH = 3.0  # [px]
 KEYS_HELP = (
     "space\nright / left\n+ / -\nbackspace, R\nEsc",
@@ -158,9 +161,27 @@ class _Window:
         self.scenery = scenery_geoms(model)
         self._ghosts: dict[tuple[float, float], list[ExtraGeom]] = {}
         cam = make_camera(model, camera if camera is not None else CameraSpec())
-        self.handle = mujoco.viewer.launch_passive(
-            model, self.data, key_callback=key_callback, show_left_ui=False, show_right_ui=False
-        )
+        before = set(threading.enumerate())
+        self._threads: list[threading.Thread] = []
+        self.handle: Any = None
+        try:
+            self.handle = mujoco.viewer.launch_passive(
+                model, self.data, key_callback=key_callback, show_left_ui=False,
+                show_right_ui=False,
+            )  # fmt: skip
+        except BaseException:  # an interrupt while the window opens: no handle to close it
+            _UNFINISHED.extend(t for t in threading.enumerate() if t not in before)
+            raise
+        # launch_passive renders in a daemon thread that it keeps to itself; close() waits for
+        # it: a process that exits while it draws gets GLX errors or a segfault.
+        self._threads = [t for t in threading.enumerate() if t not in before]
+        try:
+            self._aim(cam)
+        except BaseException:
+            self.close()
+            raise
+
+    def _aim(self, cam: mujoco.MjvCamera) -> None:
         with self.handle.lock():
             self.handle.cam.type = cam.type
             self.handle.cam.fixedcamid = cam.fixedcamid
@@ -206,8 +227,28 @@ class _Window:
         self.handle.set_texts(texts)
         self.handle.sync()
 
-    def close(self) -> None:
+    def close(self, timeout: float = CLOSE_S) -> bool:
+        """Close the window and wait up to ``timeout`` [s] for its thread to end.
+
+        Returns:
+            True if the viewer's thread ended in time.
+        """
         self.handle.close()
+        deadline = time.monotonic() + timeout
+        for thread in self._threads:
+            thread.join(max(0.0, deadline - time.monotonic()))
+        _UNFINISHED.extend(t for t in self._threads if t.is_alive())
+        return not any(t.is_alive() for t in self._threads)
+
+
+def still_drawing() -> bool:
+    """True while a closed window's thread has not ended (:meth:`_Window.close` timed out).
+
+    A process must not then exit normally: Mesa's exit handlers wait for its render threads,
+    which wait for the viewer's, and the process hangs. ``twolink`` then ends with ``os._exit``
+    (:func:`twolink_mj.cli.main.main`).
+    """
+    return any(t.is_alive() for t in _UNFINISHED)
 
 
 def _font() -> int:

@@ -25,6 +25,7 @@ from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 from twolink_mj.control.log import ControlRecord
+from twolink_mj.errors import ConfigError
 
 ControlOutput = tuple[float, float] | tuple[float, float, float, float]
 TorqueFn = Callable[[float, float, float, float, float, float], tuple[float, float]]
@@ -41,6 +42,21 @@ class Controller(Protocol):
     def control(self, t: float, q1: float, q2: float, w1: float, w2: float) -> ControlOutput:
         """Torques (τ1, τ2) [N m], optionally followed by (v1, v2) [rad/s^2]."""
         ...
+
+
+def check_controller(controller: object) -> None:
+    """Refuse an object that lacks ``reset`` or ``control``, before a run starts.
+
+    Raises:
+        ConfigError: naming the class, the missing method and what a controller needs.
+    """
+    missing = [m for m in ("reset", "control") if not callable(getattr(controller, m, None))]
+    if missing:
+        raise ConfigError(
+            f"controller {type(controller).__name__} has no {' and no '.join(missing)} method; "
+            "a controller needs reset(t0, q, qdot) and control(t, q1, q2, w1, w2) -> "
+            "(tau1, tau2) (see twolink_mj.control.protocol.Controller)"
+        )
 
 
 @runtime_checkable

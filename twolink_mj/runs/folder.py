@@ -201,7 +201,9 @@ def _kind_of(info: dict[str, Any], present: set[str]) -> str | None:
     return None
 
 
-def check_claim(out: Path, kind: str, *, overwrite: bool = False, flag: str = "--out") -> bool:
+def check_claim(
+    out: str | Path, kind: str, *, overwrite: bool = False, flag: str = "--out"
+) -> bool:
     """Refuse a folder that holds another kind of run, or anything that is not a run.
 
     Args:
@@ -216,6 +218,7 @@ def check_claim(out: Path, kind: str, *, overwrite: bool = False, flag: str = "-
     Raises:
         ConfigError: naming what the folder holds, and ``--overwrite``.
     """
+    out = Path(out)
     contents = folder_contents(out)
     if contents.empty:
         return False
@@ -320,7 +323,7 @@ def made_dirs(path: str | Path, *, flag: str = "--out") -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def output_lock(out: Path) -> Iterator[None]:
+def output_lock(out: str | Path) -> Iterator[None]:
     """Hold the folder's lock for the block; refuse if another process holds it.
 
     The lock is ``fcntl.flock`` on ``OUT/.twolink.lock``, which holds the holder's pid for the
@@ -334,6 +337,7 @@ def output_lock(out: Path) -> Iterator[None]:
             fix.
         WriteFailed: if the lock file cannot be created.
     """
+    out = Path(out)
     lock = out / LOCK
     for _ in range(100):  # pragma: no branch - another run removing the lock file meanwhile
         try:
@@ -396,8 +400,9 @@ def temporary_sibling(path: Path) -> Path:
     return path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
 
 
-def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
+def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     """Call ``write(tmp)`` and rename ``tmp`` to ``path``; remove ``tmp`` if writing fails."""
+    path = Path(path)
     tmp = temporary_sibling(path)
     try:
         write(tmp)
@@ -411,7 +416,7 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
     return path
 
 
-def write_json(path: Path, obj: Any) -> Path:
+def write_json(path: str | Path, obj: Any) -> Path:
     """Write ``obj`` as indented JSON, atomically (NaN is written as null)."""
 
     def default(o: Any) -> Any:
@@ -441,7 +446,7 @@ def _nan_to_none(obj: Any) -> Any:
     return obj
 
 
-def save_trajectory(path: Path, traj: Trajectory, **extra: Array) -> Path:
+def save_trajectory(path: str | Path, traj: Trajectory, **extra: Array) -> Path:
     """Write the trajectory arrays (and any ``extra`` arrays) to an ``.npz``, atomically."""
 
     def write(tmp: Path) -> None:
@@ -499,7 +504,7 @@ def _load_arrays(path: Path) -> tuple[Trajectory, dict[str, Array]]:
     return traj, {k: v for k, v in arrays.items() if k not in meta}
 
 
-def save_run_trajectory(path: Path, result: RunResult) -> Path:
+def save_run_trajectory(path: str | Path, result: RunResult) -> Path:
     """The trajectory of a run, with the ideal linear loop's ``q_linear``/``qdot_linear``."""
     return save_trajectory(
         path, result.trajectory, q_linear=result.q_linear, qdot_linear=result.qdot_linear
@@ -507,7 +512,7 @@ def save_run_trajectory(path: Path, result: RunResult) -> Path:
 
 
 def write_run(
-    out: Path,
+    out: str | Path,
     result: RunResult,
     *,
     status: str = "complete",
@@ -529,6 +534,7 @@ def write_run(
     Returns:
         The paths written, the manifest last.
     """
+    out = Path(out)
     files: list[Path] = [
         save_run_trajectory(out / TRAJECTORY, result),
         write_json(out / METRICS, result.metrics.as_dict()),
@@ -671,18 +677,20 @@ def _manifest_files(path: Path) -> tuple[list[str], str | None]:
     return inside, status if isinstance(status, str) else None
 
 
-def list_in_manifest(folder: Path, paths: Sequence[Path]) -> Path:
+def list_in_manifest(folder: str | Path, paths: Sequence[str | Path]) -> Path:
     """Add ``paths`` (files written after the manifest, e.g. a video) to ``folder``'s manifest."""
+    folder = Path(folder)
     path = folder / MANIFEST
     info = json.loads(path.read_text())
-    names = [str(p.relative_to(folder)) if p.is_relative_to(folder) else str(p) for p in paths]
+    files = [Path(p) for p in paths]
+    names = [str(p.relative_to(folder)) if p.is_relative_to(folder) else str(p) for p in files]
     info["files"] = [*info.get("files", []), *(n for n in names if n not in info.get("files", []))]
     return write_json(path, info)
 
 
-def previous_status(out: Path) -> str | None:
+def previous_status(out: str | Path) -> str | None:
     """The status of the run now in ``out`` (its manifest's), or None if there is none."""
-    return _manifest_files(out / MANIFEST)[1]
+    return _manifest_files(Path(out) / MANIFEST)[1]
 
 
 def _apply(out: Path, staging: Path) -> None:
@@ -721,7 +729,7 @@ def _all_files(out: Path, keep: Sequence[str]) -> list[str]:
     return sorted(found)
 
 
-def recover_staging(out: Path) -> None:
+def recover_staging(out: str | Path) -> None:
     """Finish the swap of a killed run's journaled staging folder; remove unjournaled ones.
 
     Called with the folder's lock held (:func:`output_lock`): every run writing into ``out``
@@ -729,6 +737,7 @@ def recover_staging(out: Path) -> None:
     whatever process its pid names now. A ``.replaced-<pid>`` folder (:meth:`RunFolder.clear`)
     is removed.
     """
+    out = Path(out)
     for folder in sorted(out.glob(f"{STAGING}*")):
         pid_text = folder.name[len(STAGING) :]
         if not folder.is_dir() or not pid_text.isdigit() or int(pid_text) == os.getpid():
@@ -761,7 +770,7 @@ class StagedRun:
 
     def __init__(
         self,
-        out: Path,
+        out: str | Path,
         *,
         kind: str | None = None,
         keep: Sequence[str] = (),
@@ -855,7 +864,7 @@ class StagedRun:
 
 @contextlib.contextmanager
 def staged_run(
-    out: Path,
+    out: str | Path,
     *,
     kind: str | None = None,
     parameters: Mapping[str, Any] | None = None,
@@ -877,6 +886,7 @@ def staged_run(
         keep: see :class:`StagedRun`.
         replace: see :class:`StagedRun`.
     """
+    out = Path(out)
     with StagedRun(out, kind=kind, keep=keep, replace=replace) as stage:
         try:
             yield stage

@@ -42,7 +42,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from twolink_mj.control.protocol import Controller, ControlOutput, TorqueFn
+from twolink_mj.control.protocol import Controller, ControlOutput, TorqueFn, check_controller
 from twolink_mj.control.reference import Reference
 from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
 from twolink_mj.plant.mjcf import READOUT_SIZE, readout_sensors
@@ -124,6 +124,12 @@ def simulate(
         Interrupted: KeyboardInterrupt during the run; holds the partial run.
         ConfigError: a parameter is out of range.
     """
+    check_controller(controller)
+    if not isinstance(initial, InitialState):
+        raise ConfigError(
+            f"initial = {initial!r} must be an InitialState(q, qdot=(0.0, 0.0)) [rad], [rad/s] "
+            "(twolink_mj.sim.trajectory)"
+        )
     duration = positive("duration", duration)
     dt = positive("timestep", model.opt.timestep)
     if int(control_every) != control_every or control_every < 1:
@@ -510,7 +516,26 @@ def _loop(
         append_out(out)
     except KeyboardInterrupt:
         return None, True
+    except ConfigError:
+        raise
+    except (IndexError, TypeError, ValueError) as exc:
+        # Where the output is taken apart (here or in a wrapper of this module): not a pair of
+        # floats. An error inside the controller's own code is raised as it is.
+        if _raised_in_this_module(exc):
+            got = repr(out) if "out" in locals() else "an output"
+            raise ConfigError(
+                f"controller.control returned {got[:80]} ({type(exc).__name__}: {exc}); it must "
+                "return (tau1, tau2) [N m] or (tau1, tau2, v1, v2), floats, at every call"
+            ) from None
+        raise
     return None, False
+
+
+def _raised_in_this_module(exc: BaseException) -> bool:
+    tb = exc.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    return tb is not None and tb.tb_frame.f_code.co_filename == __file__
 
 
 def _too_fast(w1: float, w2: float) -> str:

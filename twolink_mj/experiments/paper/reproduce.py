@@ -128,13 +128,14 @@ def study(
     return published, runs, findings
 
 
-def reproduce(out: Path, *, log: Callable[[str], None] = lambda _: None) -> Reproduction:
+def reproduce(out: str | Path, *, log: Callable[[str], None] = lambda _: None) -> Reproduction:
     """Run everything and write the output folder ``out`` (which must exist and be writable).
 
     Args:
         out: the output folder.
         log: called with a line of progress at each stage.
     """
+    out = Path(out)
     start = time.perf_counter()
     published, runs, findings = study(log)
     g = findings.fitting_gravity

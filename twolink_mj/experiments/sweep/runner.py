@@ -142,13 +142,13 @@ Progress = Callable[[int, int, float], None]
 
 def run_sweep(
     spec: SweepSpec,
-    out: Path,
+    out: str | Path,
     *,
     executor: str = "local",
     workers: int | None = None,
     scheduler: str | None = None,
     progress: Progress | None = None,
-    results_dir: Path | None = None,
+    results_dir: str | Path | None = None,
 ) -> SweepOutcome:
     """Run (or resume) a sweep into ``out``; see the module docstring.
 
@@ -165,6 +165,8 @@ def run_sweep(
     Raises:
         ConfigError: a bad spec, or ``out`` holding another sweep.
     """
+    out = Path(out)
+    results_dir = None if results_dir is None else Path(results_dir)
     keys, table, tasks = plan_tasks(spec)
     if table.shape[0] == 0:
         raise ConfigError("the sweep has no samples: give at least one --vary")

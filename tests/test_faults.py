@@ -37,9 +37,19 @@ TIMEOUT = 60
 #   enospc:NAME  writing NAME fails with ENOSPC after writing its bytes to the temporary file;
 #   slow:NAME    writing NAME touches $MARKER, then waits (a signal arrives meanwhile);
 #   kill-commit: SIGKILL in the middle of the swap, after the first file is renamed in.
+# and NO_OSMESA=1 in the environment hides libOSMesa from PyOpenGL's loader.
 HARNESS = r"""
 import contextlib, errno, io, json, os, signal, sys, time, traceback
 from pathlib import Path
+if os.environ.get("NO_OSMESA"):  # a machine without libosmesa6: dlopen finds no libOSMesa
+    import ctypes, ctypes.util
+    find_library, dlopen = ctypes.util.find_library, ctypes.CDLL.__init__
+    def no_osmesa(self, name, *args, **kwargs):
+        if "osmesa" in str(name).lower():
+            raise OSError(f"{name}: cannot open shared object file: No such file or directory")
+        dlopen(self, name, *args, **kwargs)
+    ctypes.CDLL.__init__ = no_osmesa
+    ctypes.util.find_library = lambda name: None if "osmesa" in name.lower() else find_library(name)
 import twolink_mj.runs.folder as folder
 
 FAULT = [os.environ.get("FAULT", "")]
@@ -151,6 +161,15 @@ def status(out: Path) -> str:
 
 def snapshot(out: Path) -> dict[str, bytes]:
     return {str(p.relative_to(out)): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+
+
+def one_line(err: str) -> str:
+    """The stderr of a refused or stopped command: one line, no traceback, nothing ignored."""
+    lines = [line for line in err.replace("\r", "\n").splitlines() if line.strip()]
+    # Progress lines (compare, sweep) may come first; the message is the last line.
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert lines and lines[-1].startswith("twolink"), err
+    return lines[-1]
 
 
 def assert_clean(out: Path, *, ignore: set[str] = frozenset()) -> None:  # type: ignore[assignment]
@@ -549,3 +568,268 @@ def test_a_relative_model_is_stored_resolved(tmp_path):
     )  # fmt: skip
     assert again.returncode == 0, again.stderr
     assert status(tmp_path / "b" / "r2") == "complete"
+
+
+# -- one rule for every folder: never mix or delete another command's run ------------------------
+
+
+SWEEP_SMALL = ["sweep", "--vary", "mass2=1,1.5", "--controllers", "one_step", "--duration", "0.2",
+               "--executor", "local", "--worst", "0"]  # fmt: skip
+
+
+def test_a_folder_of_another_kind_is_refused_untouched(tmp_path):
+    from twolink_mj.cli.main import main
+
+    run_dir, sweep_dir, notes = tmp_path / "simulate", tmp_path / "mc", tmp_path / "notes"
+    simulate_here(run_dir, "--duration", "0.3")
+    with contextlib.redirect_stdout(None), contextlib.redirect_stderr(None):
+        assert main([*SWEEP_SMALL, "--out", str(sweep_dir)]) == 0
+    notes.mkdir()
+    (notes / "a.txt").write_text("mine")
+    before = {d: snapshot(d) for d in (run_dir, sweep_dir, notes)}
+    results = cases(
+        ([*SWEEP_SMALL, "--out", str(run_dir)], None),  # deleted the simulate run before
+        (["simulate", "--duration", "0.3", "--out", str(sweep_dir)], None),  # mixed into it
+        (["compare", "--quick", "--out", str(sweep_dir)], None),
+        (["reproduce-paper", "--out", str(run_dir)], None),
+        (["simulate", "--duration", "0.3", "--out", str(notes)], None),
+        (["render", str(run_dir), "--output", str(sweep_dir / "v.mp4")], None),
+    )
+    holds = ["a simulate run", "a sweep", "a sweep", "a simulate run", "not a twolink run (a.txt)",
+             "a sweep"]  # fmt: skip
+    for r, what in zip(results, holds, strict=True):
+        assert r["rc"] == 2, r
+        line = one_line(r["stderr"])
+        assert what in line, line
+    for r in results[:5]:
+        assert "pass --overwrite to replace what it holds" in r["stderr"]
+    assert "give a path in RUN_DIR" in results[5]["stderr"]
+    assert {d: snapshot(d) for d in before} == before
+
+
+def test_overwrite_replaces_another_kind_of_run_and_nothing_is_left_of_it(tmp_path):
+    from twolink_mj.cli.main import main
+
+    run_dir, sweep_dir = tmp_path / "simulate", tmp_path / "mc"
+    simulate_here(run_dir, "--duration", "0.3")
+    (run_dir / "stray.txt").write_text("not listed in the manifest")
+    with contextlib.redirect_stdout(None), contextlib.redirect_stderr(None):
+        assert main([*SWEEP_SMALL, "--out", str(sweep_dir)]) == 0
+    results = cases(
+        ([*SWEEP_SMALL, "--out", str(run_dir), "--overwrite"], None),
+        (["simulate", "--duration", "0.3", "--out", str(sweep_dir), "--overwrite"], None),
+    )
+    assert [r["rc"] for r in results] == [0, 0], results
+    info = json.loads((run_dir / "manifest.json").read_text())
+    assert info["kind"] == "sweep" and info["status"] == "complete"
+    assert not (run_dir / "trajectory.npz").exists() and not (run_dir / "stray.txt").exists()
+    assert_clean(run_dir, ignore={"parts", "sweep.json"})
+    info = json.loads((sweep_dir / "manifest.json").read_text())
+    assert info["kind"] == "simulate" and info["status"] == "complete"
+    assert_clean(sweep_dir)  # no parts/, plots/, sweep.json or summary.md left beside it
+
+
+def test_replay_without_out_writes_a_new_folder_beside_the_run(tmp_path, complete_run):
+    run_dir = copy_of(complete_run, tmp_path / "run")
+    before = snapshot(run_dir)
+    results = [
+        subprocess.run(
+            _cmd("simulate", "--replay", str(run_dir / "manifest.json")),
+            env=ENV,
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=TIMEOUT,
+        )  # fmt: skip
+        for _ in range(2)
+    ]
+    for r, name in zip(results, ("run-replay", "run-replay-2"), strict=True):
+        assert r.returncode == 0, r.stderr
+        assert f"the replay goes into a new folder, {tmp_path / name}" in r.stderr
+        assert status(tmp_path / name) == "complete"
+        assert_clean(tmp_path / name)
+        replayed = np.load(tmp_path / name / "trajectory.npz")
+        assert np.array_equal(replayed["q"], np.load(run_dir / "trajectory.npz")["q"])
+    assert snapshot(run_dir) == before  # the replayed run is never replaced
+
+
+# -- a refused MUJOCO_GL: exit 2, its message, no folder ---------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("backend", "extra", "message"),
+    [
+        ("glfw", {}, "there is no display"),
+        ("osmesa", {"NO_OSMESA": "1"}, "MUJOCO_GL='osmesa'"),
+    ],
+)
+def test_a_refused_mujoco_gl_leaves_no_folder(tmp_path, backend, extra, message):
+    env = {k: v for k, v in ENV.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(extra, MUJOCO_GL=backend, FAULT="none:")
+    saved = simulate_here(tmp_path / "saved", "--duration", "0.2")
+    argvs = [
+        ["simulate", "--video", "--duration", "0.2", "--out", str(tmp_path / "sim" / "run")],
+        ["render", str(saved), "--output", str(tmp_path / "render" / "v.mp4")],
+        ["reproduce-paper", "--video", "--out", str(tmp_path / "paper")],
+    ]
+    for argv in argvs:
+        r = subprocess.run(
+            [sys.executable, "-c", HARNESS, *argv], env=env, capture_output=True, text=True,
+            timeout=TIMEOUT,
+        )  # fmt: skip
+        assert r.returncode == 2, r.stderr
+        line = one_line(r.stderr)
+        assert message in line and "could not start OpenGL rendering" in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["saved"]  # not even an empty folder
+    assert not (saved / "video.mp4").exists()
+
+
+# -- signals from the first line of main: while the command still loads --------------------------
+
+
+def _handles_sigterm(pid: int) -> bool:
+    """True once the process catches SIGTERM (``SigCgt`` in /proc): twolink's handler is in."""
+    try:
+        status_text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    caught = next(line for line in status_text.splitlines() if line.startswith("SigCgt:"))
+    return bool(int(caught.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_while_the_command_loads_is_one_line(tmp_path, sig, code):
+    """The handler goes in first, about 0.1-0.3 s after start; the command's imports and the
+    parse (1-3 s) follow, inside main's try. The signal is sent the moment it is in."""
+    commands = [
+        ["simulate", "--out", str(tmp_path / "s")],
+        ["compare", "--quick", "--out", str(tmp_path / "c")],
+        [*SWEEP_SMALL, "--out", str(tmp_path / "w")],
+        ["reproduce-paper", "--out", str(tmp_path / "p")],
+        ["render", str(tmp_path / "none")],
+        ["view", str(tmp_path / "none")],
+    ]
+    for argv in commands:
+        proc = start(*argv)
+        wait_for(
+            "the signal handler", lambda p=proc: _handles_sigterm(p.pid) or p.poll() is not None
+        )
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=TIMEOUT)
+        assert proc.returncode == code, (argv[0], err)
+        assert one_line(err) == f"twolink {argv[0]}: interrupted", err
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- locks that cannot strand a folder -----------------------------------------------------------
+
+
+def test_a_lock_file_left_behind_never_refuses_the_folder(tmp_path, complete_run):
+    out = copy_of(complete_run, tmp_path / "run")
+    # What a SIGKILL, an OOM kill or a container restart leaves: a lock file naming a pid that
+    # now belongs to another live process (pid 1, this test's parent), and its staging folder.
+    for pid in (1, os.getppid()):
+        (out / ".twolink.lock").write_text(str(pid))
+        (out / f".staging-{pid}").mkdir()
+        (out / f".staging-{pid}" / "trajectory.npz").write_bytes(b"half")
+        (r,) = cases((["simulate", "--out", str(out), "--duration", "0.3", "--w0", "8"], None))
+        assert r["rc"] == 0, r
+        assert status(out) == "complete"
+        assert_clean(out)  # the lock released, the stale staging folder gone
+
+
+def test_a_held_lock_names_the_lock_file_its_pid_and_the_fix(tmp_path, complete_run):
+    out = copy_of(complete_run, tmp_path / "run")
+    before = snapshot(out)
+    with output_lock(out):  # held by this process, as a running command holds it
+        (r,) = cases((["simulate", "--out", str(out), "--duration", "0.3"], None))
+    assert r["rc"] == 2, r
+    line = one_line(r["stderr"])
+    assert f"pid {os.getpid()} holds '{out / '.twolink.lock'}'" in line, line
+    assert "wait for it to end, or stop it, or choose another --out" in line
+    assert snapshot(out) == before
+
+
+# -- quiet failure paths ---------------------------------------------------------------------------
+
+
+def test_a_closed_stdout_ends_quietly_with_the_run_complete(tmp_path):
+    out = tmp_path / "run"
+    proc = start("simulate", "--out", str(out), "--duration", "0.3")
+    assert proc.stdout is not None
+    proc.stdout.close()  # `| head -1` after its line: every write now fails with EPIPE
+    _, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 141, err  # 128 + SIGPIPE, as a shell reports a closed pipe
+    assert "Traceback" not in err and "Exception ignored" not in err and "Broken" not in err, err
+    assert status(out) == "complete"
+    assert_clean(out)
+
+
+def test_the_python_api_takes_str_paths(tmp_path, monkeypatch):
+    from twolink_mj.experiments.compare.maneuvers import MANEUVERS
+    from twolink_mj.experiments.compare.registry import CompareSettings
+    from twolink_mj.experiments.sweep.runner import SweepSpec, run_sweep
+    from twolink_mj.experiments.sweep.space import parse_axis
+    from twolink_mj.experiments.sweep.task import SweepSettings
+    from twolink_mj.runs.config import RunConfig, execute
+    from twolink_mj.runs.folder import load_trajectory, read_run, save_trajectory, write_run
+
+    monkeypatch.chdir(tmp_path)
+    result = execute(RunConfig(duration=0.2))
+    assert save_trajectory("x.npz", result.trajectory) == Path("x.npz")
+    assert np.array_equal(load_trajectory("x.npz").q, result.trajectory.q)
+    Path("run").mkdir()
+    with output_lock("run"):
+        write_run("run", result)
+    assert np.array_equal(read_run("run").trajectory.q, result.trajectory.q)
+    spec = SweepSpec(
+        axes=(parse_axis("mass2=1,1.5"),), controllers=("one_step",), limits=(None,), samples=1,
+        settings=SweepSettings(maneuver=MANEUVERS["paper"], compare=CompareSettings(duration=0.2)),
+    )  # fmt: skip
+    Path("out").mkdir()
+    outcome = run_sweep(spec, "out", results_dir="out")
+    assert outcome.complete and outcome.table.num_rows == 2
+    assert Path("out/results.parquet").is_file() and Path("out/sweep.json").is_file()
+
+
+class _Pair:
+    def reset(self, t0, q, qdot):
+        self.calls = 0
+
+    def control(self, t, q1, q2, w1, w2):
+        self.calls += 1
+        return (0.0, 0.0)
+
+
+class _One(_Pair):
+    def control(self, t, q1, q2, w1, w2):
+        self.calls += 1
+        return (0.0,)
+
+
+class _Drifting(_Pair):
+    def control(self, t, q1, q2, w1, w2):
+        self.calls += 1
+        return (0.0, 0.0) if self.calls < 5 else (0.0,)
+
+
+class _NoReset:
+    def control(self, t, q1, q2, w1, w2):
+        return (0.0, 0.0)
+
+
+def test_a_bad_controller_or_initial_state_is_a_config_error_at_the_first_bad_call():
+    from twolink_mj.errors import ConfigError
+    from twolink_mj.plant.mjcf import load_model
+    from twolink_mj.sim.closed_loop import simulate
+    from twolink_mj.sim.trajectory import InitialState
+
+    model, start_state = load_model(), InitialState((0.0, 0.0))
+    for controller, calls in ((_One(), 1), (_Drifting(), 5)):
+        with pytest.raises(ConfigError, match=r"returned \(0\.0,\).*must return \(tau1, tau2\)"):
+            simulate(model, controller, start_state, duration=0.1, target=(0.0, 0.0))
+        assert controller.calls == calls  # raised at the first bad call, not after the run
+    with pytest.raises(ConfigError, match="_NoReset has no reset method; a controller needs"):
+        simulate(model, _NoReset(), start_state, duration=0.1, target=(0.0, 0.0))
+    with pytest.raises(ConfigError, match=r"initial = \(0\.0, 0\.0\) must be an InitialState"):
+        simulate(model, _Pair(), (0.0, 0.0), duration=0.1, target=(0.0, 0.0))  # type: ignore[arg-type]

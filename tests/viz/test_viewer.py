@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import signal
 import subprocess
 import sys
 import threading
@@ -255,3 +256,65 @@ def test_simulate_viewer_paces_the_run_and_writes_the_same_run(xvfb, tmp_path):
     for name in ("t", "q", "qdot", "tau"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert sorted(p.name for p in live.iterdir()) == sorted(p.name for p in plain.iterdir())
+
+
+# --- signals, and an X server that goes away ---
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_view_closes_and_exits_within_a_second_of_a_signal(saved_run, xvfb, tmp_path, sig, code):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "twolink_mj", "view", str(saved_run)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(DISPLAY=xvfb),
+        cwd=tmp_path,
+    )
+    _wait_for_line(proc, "viewer open", 60)
+    sent = time.monotonic()
+    proc.send_signal(sig)
+    try:
+        proc.wait(timeout=10)
+    finally:
+        proc.kill()
+        _, err = proc.communicate()
+    elapsed = time.monotonic() - sent
+    assert proc.returncode == code, err
+    assert elapsed < 1.0, elapsed  # it used to print a GLX error and hang for over 25 s
+    assert err.strip().splitlines()[-1] == "twolink view: interrupted", err
+    assert "Traceback" not in err and "X Error" not in err and "Exception ignored" not in err
+
+
+def test_view_exits_when_its_x_server_goes_away(saved_run, require_system, tmp_path):
+    require_system("xvfb")
+    read, write = os.pipe()
+    server = subprocess.Popen(
+        ["Xvfb", "-displayfd", str(write), "-screen", "0", "640x480x24", "-nolisten", "tcp"],
+        pass_fds=(write,),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    os.close(write)
+    with os.fdopen(read) as f:
+        display = f":{f.readline().strip()}"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "twolink_mj", "view", str(saved_run)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(DISPLAY=display),
+        cwd=tmp_path,
+    )
+    try:
+        _wait_for_line(proc, "viewer open", 60)
+    finally:
+        server.kill()
+        server.wait()
+    try:
+        proc.wait(timeout=10)  # Xlib ends the process on a lost connection
+    finally:
+        proc.kill()
+        _, err = proc.communicate()
+    assert proc.returncode == 1, err
+    assert "Traceback" not in err, err

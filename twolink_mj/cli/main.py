@@ -75,13 +75,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     0 ok, 1 a file could not be written (``failed: <reason>``), 2 bad input, 3 diverged,
     130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 141 stdout closed by its reader.
 
-    Called as the program (no ``argv``), it ends the process itself with ``os._exit`` when a
-    viewer window's thread outlived its window: a normal exit would hang in Mesa's exit
-    handlers (:func:`twolink_mj.viz.viewer.still_drawing`). Every file is written by then.
+    Called as the program (no ``argv``), it ends the process itself with ``os._exit`` after
+    ``view``, and after any command whose viewer window's thread outlived the window: a normal
+    exit would hang in Mesa's exit handlers (:func:`twolink_mj.viz.viewer.still_drawing`), and
+    after a window it spends about a second tearing down GLX and the interpreter, which
+    ``view`` (it writes nothing) need not wait for. Every file is written by then.
     """
-    code = _main(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    code = _main(words)
     viewer = sys.modules.get("twolink_mj.viz.viewer")
-    if argv is None and viewer is not None and viewer.still_drawing():
+    ending = viewer is not None and (viewer.still_drawing() or _command(words) == "view")
+    if argv is None and ending:
         with contextlib.suppress(OSError, ValueError):
             _flush_stdout()
             sys.stderr.flush()
@@ -89,10 +93,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
-def _main(argv: Sequence[str] | None) -> int:
+def _command(words: Sequence[str]) -> str | None:
+    """The subcommand's name: the first word that is not an option."""
+    return next((w for w in words if not w.startswith("-")), None)
+
+
+def _main(words: list[str]) -> int:
     signals.install()
-    words = list(sys.argv[1:] if argv is None else argv)
-    command = next((w for w in words if not w.startswith("-")), None)
+    command = _command(words)
     name = command if find(command) is not None else None
     try:
         os.environ.setdefault("RERUN_ANALYTICS", "0")

@@ -832,4 +832,4 @@ def test_a_bad_controller_or_initial_state_is_a_config_error_at_the_first_bad_ca
     with pytest.raises(ConfigError, match="_NoReset has no reset method; a controller needs"):
         simulate(model, _NoReset(), start_state, duration=0.1, target=(0.0, 0.0))
     with pytest.raises(ConfigError, match=r"initial = \(0\.0, 0\.0\) must be an InitialState"):
-        simulate(model, _Pair(), (0.0, 0.0), duration=0.1, target=(0.0, 0.0))  # type: ignore[arg-type]
+        simulate(model, _Pair(), (0.0, 0.0), duration=0.1, target=(0.0, 0.0))

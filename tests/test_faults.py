@@ -408,6 +408,7 @@ def test_a_signal_during_the_run_writes_the_partial_run(tmp_path, complete_run, 
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=TIMEOUT)
     assert proc.returncode == code, err
+    assert one_line(err).startswith("twolink simulate: interrupted at t = "), err
     assert status(out) == "interrupted"
     assert_clean(out)  # the lock is released, the old run.rrd replaced, nothing mixed
 
@@ -433,6 +434,7 @@ def test_a_signal_while_writing_keeps_the_previous_run(tmp_path, complete_run):
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=TIMEOUT)
     assert proc.returncode == 143, err
+    assert one_line(err) == "twolink simulate: interrupted", err
     assert snapshot(out) == before
     assert_clean(out)
 
@@ -477,7 +479,7 @@ def test_ctrl_c_in_a_process_pool_stops_the_sweep_and_keeps_its_parts(tmp_path):
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
     _, err = proc.communicate(timeout=TIMEOUT)
     assert proc.returncode == 130, err
-    assert "Traceback" not in err
+    assert one_line(err).startswith("twolink sweep: interrupted after "), err
     info = json.loads((out / "manifest.json").read_text())
     assert info["status"] == "interrupted"
     assert 1 <= info["tasks"]["done"] < info["tasks"]["total"]
@@ -833,3 +835,16 @@ def test_a_bad_controller_or_initial_state_is_a_config_error_at_the_first_bad_ca
         simulate(model, _NoReset(), start_state, duration=0.1, target=(0.0, 0.0))
     with pytest.raises(ConfigError, match=r"initial = \(0\.0, 0\.0\) must be an InitialState"):
         simulate(model, _Pair(), (0.0, 0.0), duration=0.1, target=(0.0, 0.0))
+
+
+def test_a_video_rendered_into_its_run_goes_with_the_run(tmp_path):
+    from twolink_mj.cli.main import main
+
+    out = simulate_here(tmp_path / "run", "--duration", "0.2")
+    with contextlib.redirect_stdout(None), contextlib.redirect_stderr(None):
+        assert main(["render", str(out), "--fps", "5", "--resolution", "64x48"]) == 0
+    assert "video.mp4" in json.loads((out / "manifest.json").read_text())["files"]
+    assert_clean(out)
+    simulate_here(out, "--duration", "0.2", "--w0", "8")  # a rerun: the old video is not its
+    assert not (out / "video.mp4").exists()
+    assert_clean(out)

@@ -16,7 +16,7 @@ from twolink_mj.cli.options import number
 from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.errors import ConfigError
 from twolink_mj.runs.folder import folder_contents
-from twolink_mj.viz.gl_backend import check_rendering
+from twolink_mj.viz.gl_backend import check_rendering, resolve_backend
 from twolink_mj.viz.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, CameraSpec
 from twolink_mj.viz.video import MAX_FPS, VIDEO, VideoOptions, render_run
 
@@ -190,11 +190,12 @@ def _camera_from_args(args: argparse.Namespace) -> CameraSpec:
     return CameraSpec(name=None if name == FREE_CAMERA else name, **free)
 
 
-def video_options_from_args(args: argparse.Namespace) -> VideoOptions | None:
+def video_options_from_args(args: argparse.Namespace, *, probe: bool = True) -> VideoOptions | None:
     """Checked video options, or None when the command's ``--video`` was not given.
 
-    Also checks that ``MUJOCO_GL`` names a backend that renders here (a small GL context is
-    made and freed), so a command can refuse before it works or makes a folder.
+    Also checks that ``MUJOCO_GL`` names a backend, and with ``probe`` that it renders here (a
+    small GL context is made and freed, about 0.3 s with EGL on a 2-core machine, once per
+    process), so a command can refuse before it works or makes a folder.
 
     Raises:
         ConfigError: for a value out of range.
@@ -217,7 +218,10 @@ def video_options_from_args(args: argparse.Namespace) -> VideoOptions | None:
         text=args.video_text,
         path=getattr(args, "video_output", None),
     )
-    check_rendering()
+    if probe:
+        check_rendering()
+    else:
+        resolve_backend()
     return options
 
 
@@ -233,7 +237,9 @@ def render_from_args(run_dir: str | Path, args: argparse.Namespace) -> list[Path
     Raises:
         ConfigError, ModelError, RenderError: see :func:`twolink_mj.viz.video.render_run`.
     """
-    options = video_options_from_args(args)
+    # No probe: the render itself opens a context at once (and a folder it made is removed
+    # again if that fails); the commands that render after a run probed before it.
+    options = video_options_from_args(args, probe=False)
     if options is None:
         return []
     if options.evened:

@@ -848,3 +848,31 @@ def test_a_video_rendered_into_its_run_goes_with_the_run(tmp_path):
     simulate_here(out, "--duration", "0.2", "--w0", "8")  # a rerun: the old video is not its
     assert not (out / "video.mp4").exists()
     assert_clean(out)
+
+
+def test_a_forked_worker_of_a_killed_run_does_not_hold_its_folder(tmp_path, complete_run):
+    out = copy_of(complete_run, tmp_path / "run")
+    child_pid = tmp_path / "child.pid"
+    # A run that forks a worker (a sweep's process pool) and is then SIGKILLed: the worker lives on.
+    script = (
+        "import os, signal, sys, time\n"
+        "from twolink_mj.runs.folder import output_lock\n"
+        f"with output_lock({str(out)!r}):\n"
+        "    pid = os.fork()\n"
+        "    if pid == 0:\n"
+        "        time.sleep(60)\n"
+        "        os._exit(0)\n"
+        f"    open({str(child_pid)!r}, 'w').write(str(pid))\n"
+        "    os.kill(os.getpid(), signal.SIGKILL)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", script], env=ENV, timeout=TIMEOUT)
+    assert r.returncode == -signal.SIGKILL
+    worker = int(child_pid.read_text())
+    try:
+        assert (out / ".twolink.lock").exists()  # left behind, its worker still alive
+        (second,) = cases((["simulate", "--out", str(out), "--duration", "0.3"], None))
+        assert second["rc"] == 0, second
+        assert status(out) == "complete"
+        assert_clean(out)
+    finally:
+        os.kill(worker, signal.SIGKILL)

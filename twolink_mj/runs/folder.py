@@ -322,6 +322,22 @@ def made_dirs(path: str | Path, *, flag: str = "--out") -> Iterator[Path]:
                 break
 
 
+_HELD: set[int] = set()  # the lock files' descriptors this process holds
+
+
+def _close_held_in_child() -> None:
+    # A forked worker (a sweep's process pool) would share the lock: it would outlive a killed
+    # parent and hold the folder. Only the process that took the lock holds it.
+    for fd in list(_HELD):
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    _HELD.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_close_held_in_child)
+
+
 @contextlib.contextmanager
 def output_lock(out: str | Path) -> Iterator[None]:
     """Hold the folder's lock for the block; refuse if another process holds it.
@@ -365,6 +381,7 @@ def output_lock(out: str | Path) -> Iterator[None]:
         os.close(fd)  # the holder removed the file as we opened it: lock the new one
     else:  # pragma: no cover
         raise ConfigError(f"could not lock output dir {str(out)!r}")
+    _HELD.add(fd)
     try:
         try:
             os.ftruncate(fd, 0)
@@ -376,6 +393,7 @@ def output_lock(out: str | Path) -> Iterator[None]:
     finally:
         with contextlib.suppress(OSError):
             lock.unlink()  # still locked: a run that opened it meanwhile tries again
+        _HELD.discard(fd)
         os.close(fd)
 
 

@@ -25,7 +25,9 @@ a staging folder of a dead process with no journal is removed.
 Every file is written under a temporary name in its folder and renamed into place
 (:func:`atomic_write`), so no file is ever truncated under its final name; an ``OSError``
 (ENOSPC, EIO, ...) while writing becomes :class:`~twolink_mj.errors.WriteFailed` (exit 1). A
-lock file refuses a second run writing into the same folder at the same time.
+lock (``fcntl.flock`` on ``OUT/.twolink.lock``) refuses a second run writing into the same
+folder at the same time, and :func:`run_folder` refuses a folder that holds another kind of
+run, or anything that is not a run, unless asked to replace it (``--overwrite``).
 """
 
 from __future__ import annotations
@@ -345,8 +347,9 @@ def output_lock(out: str | Path) -> Iterator[None]:
     The lock is ``fcntl.flock`` on ``OUT/.twolink.lock``, which holds the holder's pid for the
     message. The kernel drops it when its process ends, however it ends (SIGKILL, an OOM kill,
     a container restart), so a lock file left behind never refuses the folder: the next run
-    takes it over. With the lock held, it finishes or removes what a killed run left
-    (:func:`recover_staging`).
+    takes it over. A forked child (a sweep's worker) closes its copy at once, so that it never
+    holds the folder after its parent. With the lock held, this finishes or removes what a
+    killed run left (:func:`recover_staging`).
 
     Raises:
         ConfigError: if another process holds the lock, naming the lock file, its pid and the

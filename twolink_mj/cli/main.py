@@ -10,6 +10,7 @@ need not pay. The names and help lines come from :mod:`twolink_mj.cli.commands`.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -26,6 +27,7 @@ EXIT_USAGE = 2
 EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a reader that went away
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -71,35 +73,95 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``twolink``; returns the exit code.
 
     0 ok, 1 a file could not be written (``failed: <reason>``), 2 bad input, 3 diverged,
-    130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
+    130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 141 stdout closed by its reader.
+
+    Called as the program (no ``argv``), it ends the process itself with ``os._exit`` after
+    ``view``, and after any command whose viewer window's thread outlived the window: a normal
+    exit would hang in Mesa's exit handlers (:func:`twolink_mj.viz.viewer.still_drawing`), and
+    after a window it spends about a second tearing down GLX and the interpreter, which
+    ``view`` (it writes nothing) need not wait for. Every file is written by then.
     """
-    signals.install()
-    os.environ.setdefault("RERUN_ANALYTICS", "0")
     words = list(sys.argv[1:] if argv is None else argv)
-    command = next((w for w in words if not w.startswith("-")), None)
-    parser = build_parser(command)
-    if find(command) is not None:
-        assert command is not None
-        words = attach_negative_values(_subparser(parser, command), words)
-    args = parser.parse_args(words)
+    code = _main(words)
+    viewer = sys.modules.get("twolink_mj.viz.viewer")
+    ending = viewer is not None and (viewer.still_drawing() or _command(words) == "view")
+    if argv is None and ending:
+        with contextlib.suppress(OSError, ValueError):
+            _flush_stdout()
+            sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _command(words: Sequence[str]) -> str | None:
+    """The subcommand's name: the first word that is not an option."""
+    return next((w for w in words if not w.startswith("-")), None)
+
+
+def _main(words: list[str]) -> int:
+    signals.install()
+    command = _command(words)
+    name = command if find(command) is not None else None
     try:
+        os.environ.setdefault("RERUN_ANALYTICS", "0")
+        # Inside the try: importing a subcommand takes seconds, and a signal then is an
+        # interrupt like any other (one line, 130 or 143), not an import's traceback.
+        parser = build_parser(command)
+        if name is not None:
+            words = attach_negative_values(_subparser(parser, name), words)
+        args = parser.parse_args(words)
         args = _with_files(parser, args, words)
-        return int(args._run(args) or 0)
+        code = int(args._run(args) or 0)
+        _flush_stdout()  # here, where a closed pipe can still be answered quietly
+        return code
     except SimulationDiverged as exc:
-        print(f"twolink {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_DIVERGED
+        return _fail(name, f"error: {exc}", EXIT_DIVERGED)
     except Interrupted as exc:
-        print(f"twolink {args.command}: {exc}", file=sys.stderr)
-        return _interrupted()
+        return _fail(name, str(exc), _interrupted())
     except WriteFailed as exc:
-        print(f"twolink {args.command}: failed: {exc}", file=sys.stderr)
-        return EXIT_FAILED
+        return _fail(name, f"failed: {exc}", EXIT_FAILED)
     except TwolinkError as exc:
-        print(f"twolink {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return _fail(name, f"error: {exc}", EXIT_USAGE)
     except KeyboardInterrupt:
-        print(f"twolink {args.command}: interrupted", file=sys.stderr)
-        return _interrupted()
+        return _fail(name, "interrupted", _interrupted())
+    except BrokenPipeError:
+        return _broken_pipe()
+    except Exception:
+        # A native module that a signal stopped mid-import (mujoco's pybind11 init turns the
+        # KeyboardInterrupt into "ImportError: initialization failed") or mid-call.
+        if signals.received() is None:
+            raise
+        return _fail(name, "interrupted", _interrupted())
+
+
+def _fail(command: str | None, message: str, code: int) -> int:
+    """Print ``twolink COMMAND: message`` as the one line on stderr and return ``code``."""
+    with signals.recorded_only():  # a second Ctrl-C now must not add a traceback
+        prefix = f"twolink {command}" if command else "twolink"
+        print(f"{prefix}: {message}", file=sys.stderr)
+        try:
+            _flush_stdout()
+        except BrokenPipeError:
+            _broken_pipe()
+    return code
+
+
+def _flush_stdout() -> None:
+    if sys.stdout is not None:  # None under contextlib.redirect_stdout(None)
+        sys.stdout.flush()
+
+
+def _broken_pipe() -> int:
+    """End quietly when stdout's reader went away (``twolink simulate | head -1``).
+
+    The run is complete on disk (stdout is only written after the commit). Python would report
+    the failed flush of stdout at exit as ``Exception ignored``; pointing stdout at
+    ``/dev/null`` lets that flush succeed. The exit code is the shell's for SIGPIPE.
+    """
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    return EXIT_BROKEN_PIPE
 
 
 def _with_files(

@@ -14,7 +14,9 @@ from pathlib import Path
 
 from twolink_mj.cli.options import number
 from twolink_mj.cli.progress import Progress, add_quiet
-from twolink_mj.viz.gl_backend import resolve_backend
+from twolink_mj.errors import ConfigError
+from twolink_mj.runs.folder import folder_contents
+from twolink_mj.viz.gl_backend import check_rendering, resolve_backend
 from twolink_mj.viz.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, CameraSpec
 from twolink_mj.viz.video import MAX_FPS, VIDEO, VideoOptions, render_run
 
@@ -188,14 +190,16 @@ def _camera_from_args(args: argparse.Namespace) -> CameraSpec:
     return CameraSpec(name=None if name == FREE_CAMERA else name, **free)
 
 
-def video_options_from_args(args: argparse.Namespace) -> VideoOptions | None:
+def video_options_from_args(args: argparse.Namespace, *, probe: bool = True) -> VideoOptions | None:
     """Checked video options, or None when the command's ``--video`` was not given.
 
-    Also checks ``MUJOCO_GL`` names a usable backend, so a command can refuse before it works.
+    Also checks that ``MUJOCO_GL`` names a backend, and with ``probe`` that it renders here (a
+    small GL context is made and freed, about 0.3 s with EGL on a 2-core machine, once per
+    process), so a command can refuse before it works or makes a folder.
 
     Raises:
         ConfigError: for a value out of range.
-        RenderError: for an invalid ``MUJOCO_GL``.
+        RenderError: for an invalid ``MUJOCO_GL``, or one that cannot render here.
     """
     if not getattr(args, "video", True):
         return None
@@ -214,7 +218,10 @@ def video_options_from_args(args: argparse.Namespace) -> VideoOptions | None:
         text=args.video_text,
         path=getattr(args, "video_output", None),
     )
-    resolve_backend()
+    if probe:
+        check_rendering()
+    else:
+        resolve_backend()
     return options
 
 
@@ -230,7 +237,9 @@ def render_from_args(run_dir: str | Path, args: argparse.Namespace) -> list[Path
     Raises:
         ConfigError, ModelError, RenderError: see :func:`twolink_mj.viz.video.render_run`.
     """
-    options = video_options_from_args(args)
+    # No probe: the render itself opens a context at once (and a folder it made is removed
+    # again if that fails); the commands that render after a run probed before it.
+    options = video_options_from_args(args, probe=False)
     if options is None:
         return []
     if options.evened:
@@ -269,6 +278,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Render the run folder."""
+    """Render the run folder (refusing an --output inside another run's folder)."""
+    if args.video_output is not None:
+        check_video_folder(args.run_dir, args.video_output)
     render_from_args(args.run_dir, args)
     return 0
+
+
+def check_video_folder(run_dir: Path, output: Path) -> None:
+    """Refuse an ``--output`` whose folder holds a run other than ``run_dir``.
+
+    A video belongs to the run it shows: in that run's folder it is listed in its manifest
+    (:func:`twolink_mj.viz.video.render_run`); in another run's folder it would be a file of
+    neither. A folder that holds no run (or none yet) takes it.
+
+    Raises:
+        ConfigError: naming what the folder holds and what to give instead.
+    """
+    folder = Path(output).parent
+    if folder.resolve() == Path(run_dir).resolve():
+        return
+    contents = folder_contents(folder)
+    if contents.kind is not None or contents.note:
+        raise ConfigError(
+            f"--output {str(output)!r} is in a folder that holds {contents.describe()}; the "
+            "video would be mixed into that run: give a path in RUN_DIR, or in a folder that "
+            "holds no run"
+        )

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -96,7 +97,7 @@ def test_final_error_is_the_closed_form_offset(plant, push, params, offset):
     assert np.max(np.abs(traj.qdot[-1])) < 1e-6
 
 
-FRICTION_CASE = dict(gravity=0.0, q0=(0.3, 0.2), q_target=(1.2, -0.8))
+FRICTION_CASE: dict[str, Any] = dict(gravity=0.0, q0=(0.3, 0.2), q_target=(1.2, -0.8))
 FRICTION = np.array([2.0, 1.0])  # [N m]
 
 

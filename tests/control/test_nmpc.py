@@ -8,7 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC, forward_dynamics_expr, rk4_map
-from twolink_mj.errors import ConfigError
+from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.plant import dynamics
 from twolink_mj.plant.torque_box import TorqueLimits, limited_model
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
@@ -44,7 +44,7 @@ def test_rk4_map_converges_to_a_tight_ode_solve(params):
     assert errors[0] / errors[1] > 10 and errors[1] / errors[2] > 10
 
 
-@pytest.mark.parametrize("solver", ["ipopt", "sqp"])
+@pytest.mark.parametrize("solver", ["ipopt", "fatrop", "sqp"])
 def test_nmpc_converges_on_the_papers_maneuver_within_the_box(model, params, solver):
     limit = 50.0
     plant = limited_model(TorqueLimits((limit, limit)), base=model)
@@ -66,7 +66,7 @@ def test_nmpc_converges_on_the_papers_maneuver_within_the_box(model, params, sol
     np.testing.assert_allclose(traj.qdot[-1], 0.0, atol=1e-3)
 
 
-@pytest.mark.parametrize("solver", ["ipopt", "sqp"])
+@pytest.mark.parametrize("solver", ["ipopt", "fatrop", "sqp"])
 def test_a_solve_cut_short_reports_max_iter_and_falls_back_inside_the_box(params, solver):
     nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(max_iter=1, solver=solver), tau_max=20.0)
     tau1, tau2 = nmpc.control(0.0, *PAPER_Q0, 0.0, 0.0)
@@ -83,3 +83,82 @@ def test_bad_specs_are_refused():
         NMPCSpec(r=-1.0)
     with pytest.raises(ConfigError, match="solver"):
         NMPCSpec(solver="acados")
+
+
+class _Twin:
+    """Drives two NMPCs with the same measured states; applies the first one's torque."""
+
+    def __init__(self, first: NonlinearMPC, second: NonlinearMPC) -> None:
+        self.first, self.second = first, second
+        self.gaps: list[float] = []
+
+    def reset(self, t0, q, qdot):
+        self.first.reset(t0, q, qdot)
+        self.second.reset(t0, q, qdot)
+
+    def control(self, t, q1, q2, w1, w2):
+        tau = self.first.control(t, q1, q2, w1, w2)
+        other = self.second.control(t, q1, q2, w1, w2)
+        self.gaps.append(float(np.max(np.abs(np.subtract(tau, other)))))
+        return tau
+
+
+def test_fatrop_solves_the_same_nlp_as_ipopt_at_every_call_of_a_run(model, params):
+    # Both interior-point solvers to 1e-12: where a torque bound is active with a vanishing
+    # multiplier (degenerate), a looser tol leaves each iterate up to 1e-2 N m inside the bound,
+    # a difference of the solvers' stopping points, not of the NLP.
+    limit = 50.0
+    plant = limited_model(TorqueLimits((limit, limit)), base=model)
+    spec = NMPCSpec(tol=1e-12, max_iter=200)
+    fatrop = NonlinearMPC(
+        params, PAPER_QD, spec=NMPCSpec(**{**spec.as_dict(), "solver": "fatrop"}), tau_max=limit
+    )
+    ipopt = NonlinearMPC(params, PAPER_QD, spec=spec, tau_max=limit)
+    twin = _Twin(fatrop, ipopt)
+    simulate(plant, twin, InitialState(PAPER_Q0), duration=1.0, target=PAPER_QD, control_every=20)
+    assert fatrop.control_record().failures() == 0 and ipopt.control_record().failures() == 0
+    assert fatrop.control_record().at_limit.any(axis=1).sum() >= 10  # the box is active
+    assert len(twin.gaps) == 51
+    assert max(twin.gaps) <= 1e-6  # [N m], the first move of every call
+
+
+class _InterruptedConversion:
+    """What CasADi hands numpy when a Ctrl-C lands inside DM.__array__ (issue 18)."""
+
+    def __array__(self, dtype=None, copy=None):
+        raise SystemError(
+            "<function DM.__array__> returned a result with an exception set"
+        ) from KeyboardInterrupt()
+
+
+class _SolverInterruptedAt:
+    """The real solver, whose k-th solution is interrupted while it is converted."""
+
+    def __init__(self, solver, k: int) -> None:
+        self.solver, self.k, self.calls = solver, k, 0
+
+    def __call__(self, **args):
+        sol = dict(self.solver(**args))
+        self.calls += 1
+        if self.calls == self.k:
+            sol["x"] = _InterruptedConversion()
+        return sol
+
+    def stats(self):
+        return self.solver.stats()
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
+def test_a_ctrl_c_while_the_solution_is_converted_is_an_interrupt_with_the_partial_run(
+    model, params, solver
+):
+    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver=solver), tau_max=50.0)
+    nmpc._solver = _SolverInterruptedAt(nmpc._solver, k=4)
+    with pytest.raises(Interrupted) as info:
+        simulate(
+            model, nmpc, InitialState(PAPER_Q0), duration=1.0, target=PAPER_QD, control_every=20
+        )
+    traj = info.value.trajectory
+    assert not traj.complete
+    assert 3 * 20 <= traj.n <= 4 * 20  # three calls held for 20 steps each, then the 4th
+    assert nmpc.log.status == ["solved"] * 3

@@ -10,7 +10,7 @@ from pathlib import Path
 from twolink_mj.cli.config_file import add_config_arguments, load_toml
 from twolink_mj.cli.options import add_metrics, add_plant, number
 from twolink_mj.cli.progress import Progress
-from twolink_mj.control.nmpc import NMPCSpec
+from twolink_mj.control.nmpc import NMPC_SOLVERS, NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
 from twolink_mj.experiments.compare.overlays import write_overlays
@@ -167,6 +167,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=nm.step,
         help=f"interval length [s] [default: {nm.step:g}]",
     )
+    g.add_argument(
+        "--nmpc-solver",
+        choices=[x for x in NMPC_SOLVERS if x != "sqp"],
+        default=nm.solver,
+        help=f"NLP solver of nmpc (nmpc_sqp is always the SQP) [default: {nm.solver}]",
+    )
     add_metrics(parser)
     add_plant(parser)
 
@@ -185,7 +191,12 @@ def settings_from_args(args: argparse.Namespace) -> CompareSettings:
         step=args.mpc_step,
         r=args.mpc_r,
     )
-    nmpc = NMPCSpec(period=args.nmpc_period, horizon=args.nmpc_horizon, step=args.nmpc_step)
+    nmpc = NMPCSpec(
+        period=args.nmpc_period,
+        horizon=args.nmpc_horizon,
+        step=args.nmpc_step,
+        solver=args.nmpc_solver,
+    )
     return CompareSettings(
         mpc=mpc,
         nmpc=nmpc,

@@ -1,4 +1,4 @@
-"""Nonlinear MPC on the full arm dynamics with the torque box, by CasADi and IPOPT (or SQP).
+"""Nonlinear MPC on the full arm dynamics with the torque box, by CasADi and IPOPT (or FATROP, SQP).
 
 Multiple shooting over N intervals of δ seconds: the states x_k = (θ, θ̇) and torques τ_k are
 all decision variables, tied by x_{k+1} = F(x_k, τ_k), where F integrates the arm's forward
@@ -16,17 +16,34 @@ Why CasADi + IPOPT: both ship in the ``casadi`` wheel (no compiler, no downloads
 exact sparse derivatives, and IPOPT is the reference interior-point NLP solver; warm-started
 from the previous solution it needs a few iterations per control instant. acados would be
 faster, but it needs its C library built from source and a template renderer binary fetched at
-run time, which this environment cannot do. CasADi's own SQP method (``solver="sqp"``: exact
-Hessian, its active-set QP solver qrqp) is offered too: from a warm start it needs one or two
-QPs per instant and is about 3x faster than IPOPT here, but has no globalization as robust as
-IPOPT's filter line search, so IPOPT stays the default.
+run time, which this environment cannot do. Two other solvers of the same wheel are offered:
+
+* ``solver="fatrop"``: FATROP, an interior-point method like IPOPT that factors the KKT system
+  stage by stage (Riccati) instead of with a general sparse solver. It needs the variables and
+  constraints in stage order (x_0, τ_0, x_1, ..; the gaps likewise), which the builder keeps,
+  and CasADi's ``structure_detection="auto"``. It solves the same NLP as IPOPT (tested: the
+  first moves agree to 1e-6 N m at every call of a run when both are solved to 1e-12), but it
+  is not faster here: the KKT solve is a small part of a call, and most of the time goes to
+  CasADi's evaluation of the exact Hessian of the Lagrangian (about 164k SX instructions for
+  N = 20, evaluated by CasADi's virtual machine), which every solver pays per iteration;
+  FATROP has no warm start of its multipliers and needs a few more iterations than IPOPT.
+* ``solver="sqp"``: CasADi's SQP method (exact Hessian, its active-set QP solver qrqp): from a
+  warm start it needs one or two QPs per instant and is about 3x faster than IPOPT here, but
+  has no globalization as robust as IPOPT's filter line search, so IPOPT stays the default. Its
+  QP is about 5% of a call (the Hessian and Jacobian are the rest), so a structure-exploiting
+  QP solver (HPIPM) would not make it faster.
 
 The NMPC is slower than the control period of the linear laws, so it runs at its own period
 (``NMPCSpec.period``, 20 ms by default: the simulation's ``control_every`` = period / timestep),
-the torque held in between. Failure handling: a solve that IPOPT does not report as successful
-is logged with its status, and the torque then comes from the fallback: the first torque of
-IPOPT's last iterate, which stays inside the bounds (an interior-point property), clipped to
-the box.
+the torque held in between. Failure handling: a solve that the solver does not report as
+successful is logged with its status, and the torque then comes from the fallback: the first
+torque of the solver's last iterate, which stays inside the bounds (an interior-point property;
+SQP's iterates satisfy the simple bounds too), clipped to the box.
+
+A Ctrl-C during a call always ends as ``KeyboardInterrupt``: the solver may turn it into a failed
+solve or a ``RuntimeError``, and one that lands while CasADi's results are converted to numpy
+comes back as a ``SystemError`` (``DM.__array__ returned a result with an exception set``);
+both are raised again as the interrupt that they are (see :mod:`twolink_mj.signals`).
 """
 
 from __future__ import annotations
@@ -47,8 +64,8 @@ from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.validate import non_negative, positive
 
-NMPCSolver = Literal["ipopt", "sqp"]
-NMPC_SOLVERS: tuple[str, ...] = ("ipopt", "sqp")
+NMPCSolver = Literal["fatrop", "ipopt", "sqp"]
+NMPC_SOLVERS: tuple[str, ...] = ("fatrop", "ipopt", "sqp")
 
 _STATUS = {
     "Solve_Succeeded": "solved",
@@ -74,8 +91,10 @@ class NMPCSpec:
         p_d: weight of ‖θ̇_N‖² [s^2/rad^2].
         r: weight of ‖τ - G(θd)‖² for each interval [1/(N m)^2].
         max_iter: iteration limit per solve.
-        tol: convergence tolerance (IPOPT's tol; SQP's primal and dual tolerances).
-        solver: ``"ipopt"`` (interior point) or ``"sqp"`` (CasADi sqpmethod with qrqp).
+        tol: convergence tolerance (IPOPT's and FATROP's tol; SQP's primal and dual
+            tolerances).
+        solver: ``"ipopt"`` (interior point, the default), ``"fatrop"`` (interior point with a
+            stage-wise Riccati factorization) or ``"sqp"`` (CasADi sqpmethod with qrqp).
     """
 
     horizon: int = 20
@@ -166,6 +185,21 @@ def rk4_map(params: ArmParams, step: float, substeps: int) -> ca.Function:
     return ca.Function("F", [x, tau], [xk])
 
 
+def _is_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` is a Ctrl-C that CasADi's Python layer wrapped in another exception.
+
+    CasADi reports a ``KeyboardInterrupt`` raised inside its callbacks as a ``RuntimeError``
+    naming it; one raised by the signal handler while a CasADi conversion (``DM.__array__``)
+    runs in C comes back as ``SystemError`` with the interrupt as its cause.
+    """
+    seen: BaseException | None = exc
+    while seen is not None:
+        if isinstance(seen, KeyboardInterrupt) or "KeyboardInterrupt" in str(seen):
+            return True
+        seen = seen.__cause__ or seen.__context__
+    return signals.received() is not None
+
+
 class NonlinearMPC(BoxedController):
     """Multiple-shooting NMPC with IPOPT, warm-started from the previous solution.
 
@@ -249,6 +283,18 @@ class NonlinearMPC(BoxedController):
                 "ipopt.mu_init": 1e-3,
             }
             self._solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
+        elif s.solver == "fatrop":
+            opts |= {
+                # The stage structure (x_k, τ_k blocks, gaps x_{k+1} - F) is read from the
+                # sparsity; every constraint is an equality (the gaps and x_0 = x).
+                "structure_detection": "auto",
+                "equality": [True] * (4 * (n + 1)),
+                "fatrop.print_level": 0,
+                "fatrop.max_iter": s.max_iter,
+                "fatrop.tol": s.tol,
+                "fatrop.mu_init": 1e-3,  # as IPOPT's: the warm start is near the solution
+            }
+            self._solver = ca.nlpsol("nmpc", "fatrop", nlp, opts)
         else:
             opts |= {
                 "qpsol": "qrqp",
@@ -294,6 +340,24 @@ class NonlinearMPC(BoxedController):
         stage = np.concatenate((x0, tau))
         return np.concatenate((np.tile(stage, n), x0))
 
+    def _read(self, sol: dict[str, Any]) -> tuple[np.ndarray, str, int, tuple[Any, Any]]:
+        """(z, status, iterations, (λ_x, λ_g)) of a solve, as numpy arrays and names."""
+        stats = self._solver.stats()
+        iterations = int(stats.get("iter_count", 0))
+        if self.spec.solver == "fatrop":
+            # FATROP's return_status is a number (0: converged); its limit is the iterations.
+            if stats.get("success"):
+                status = "solved"
+            else:
+                status = "max_iter" if iterations >= self.spec.max_iter else "failed"
+        else:
+            status = _STATUS.get(str(stats.get("return_status")), "failed")
+            if status == "failed" and stats.get("success"):
+                status = "solved"
+        z = np.asarray(sol["x"]).reshape(-1)
+        lam = (np.asarray(sol["lam_x"]).reshape(-1), np.asarray(sol["lam_g"]).reshape(-1))
+        return z, status, iterations, lam
+
     def control(self, t: float, q1: float, q2: float, w1: float, w2: float) -> tuple[float, float]:
         """Torques [N m] for the measured state."""
         start = time.perf_counter()
@@ -313,26 +377,19 @@ class NonlinearMPC(BoxedController):
             args["lam_g0"] = self._lam_g
         try:
             sol = self._solver(**args)
-        except RuntimeError as exc:
-            # A Ctrl-C that lands in CasADi's own Python calls comes back as a RuntimeError.
-            if "KeyboardInterrupt" in str(exc):
+            signals.check()  # CasADi turns a Ctrl-C inside the solver into a failed solve
+            z, status, iterations, lam = self._read(sol)
+        except (RuntimeError, SystemError) as exc:
+            if _is_interrupt(exc):
                 raise KeyboardInterrupt from None
             raise
-        signals.check()  # CasADi turns a Ctrl-C inside IPOPT into a failed solve
-        stats = self._solver.stats()
-        status = _STATUS.get(str(stats.get("return_status")), "failed")
-        if status == "failed" and stats.get("success"):
-            status = "solved"
-        iterations = int(stats.get("iter_count", 0))
-        z = np.asarray(sol["x"]).reshape(-1)
         fallback = status != "solved" or not np.all(np.isfinite(z))
         if fallback:
             self._z0 = self._lam_x = self._lam_g = None
             z = np.nan_to_num(z, nan=0.0, posinf=0.0, neginf=0.0)
         else:
             self._z0 = z.copy()
-            self._lam_x = np.asarray(sol["lam_x"]).reshape(-1)
-            self._lam_g = np.asarray(sol["lam_g"]).reshape(-1)
+            self._lam_x, self._lam_g = lam
         tau1, tau2 = float(z[4]), float(z[5])
         # IPOPT stays strictly inside bounds; "at the limit" allows its barrier's margin.
         tol = AT_LIMIT_TOL

@@ -8,7 +8,8 @@ Controllers (``CONTROLLERS``):
 * ``mpc_pred``: the same, box predicted along the previous plan;
 * ``lq``: LQ on the linearized arm, clipped;
 * ``ct_pd``: computed-torque PD (critically damped), clipped;
-* ``nmpc``: nonlinear MPC on the full dynamics (CasADi + IPOPT), at its own period;
+* ``nmpc``: nonlinear MPC on the full dynamics (CasADi + IPOPT, or FATROP with
+  ``CompareSettings.nmpc.solver``), at its own period;
 * ``nmpc_sqp``: the same problem solved by CasADi's SQP method with qrqp;
 * ``one_step_of``: the paper's one-step law minus a disturbance observer's d̂ (offset-free);
 * ``one_step_of_ao``: the same, angles only: θ and θ̇ from the observer;
@@ -66,7 +67,7 @@ class CompareSettings:
     Attributes:
         joints: the paper's one-step design of each joint (``one_step``, ``mpc_n1``).
         mpc: the multi-step MPC (``mpc``, ``mpc_pred``).
-        nmpc: the nonlinear MPC (``nmpc``).
+        nmpc: the nonlinear MPC (``nmpc``; its ``solver`` picks IPOPT or FATROP).
         duration: simulated time of each run [s].
         band: settling band, relative.
         band_reference: what the band is relative to.

@@ -173,7 +173,9 @@ def test_a_nan_measurement_is_reported_and_does_not_poison_the_next_solve(params
     mpc.control(0.0, float("nan"), PAPER_Q0[1], 0.0, 0.0)
     assert mpc.log.status[0] not in ("solved", "inactive") and mpc.log.fallback == [True]
     tau1, tau2, _, _ = mpc.control(0.0, *PAPER_Q0, 0.0, 0.0)
-    assert mpc.log.status[1] == "solved" and abs(tau1) == TIGHT and abs(tau2) <= TIGHT
+    # DAQP holds the active row to round-off (1e-14 N m), inside or out before the clip.
+    assert mpc.log.status[1] == "solved" and abs(tau1) == pytest.approx(TIGHT, abs=1e-9)
+    assert abs(tau2) <= TIGHT
 
 
 def test_bad_settings_are_refused(params):

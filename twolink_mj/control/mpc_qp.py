@@ -1,4 +1,4 @@
-"""The constrained multi-step MPC: a QP in the moves at every control instant, solved by OSQP.
+"""The constrained multi-step MPC: a QP in the moves at every control instant, by DAQP or OSQP.
 
 The torque box |τi| <= τmax,i becomes linear in v through τ = M(q) v + b(q, q̇), b = C + G:
 
@@ -16,14 +16,20 @@ Optional rate limits |θ̇i,k| <= θ̇max at k = 1..N are linear in the moves to
 can be infeasible (a joint already faster than θ̇max, say), which is how the failure path is
 exercised.
 
-Why OSQP: it is maintained (osqp.org, the Stellato et al. ADMM solver), is installed with a
-wheel on every platform, takes P, q, A, l, u directly, updates q, l, u and the values of A in
-place without a new factorization of the pattern, warm-starts from the last solution by default,
-detects primal infeasibility with a certificate, and polishes to the exact active set so that
-the solution satisfies the KKT conditions to round-off. Its cost here is Python call overhead of
-tens of µs; when the unconstrained optimum already satisfies every row (most of the time once
-near the target) that optimum is the QP's solution and OSQP is not called (status
-``"inactive"``).
+Why DAQP (``qp_solver="daqp"``, the default): the QP is small and dense (2 Nu = 6 moves, 2 Nu
+or 2 N rows), which is what a dual active-set method is made for. DAQP (Arnström, Bemporad,
+Axehill; on PyPI as a wheel) factors the Hessian once, keeps its workspace across solves
+(``daqp.Model``: no allocation per solve), warm-starts from the last active set, and returns
+the exact solution of the active set it finds (the KKT system solved to round-off, 1e-14 here)
+with its multipliers; it detects infeasibility. A solve costs a few µs, less than the Python
+around it. OSQP (``qp_solver="osqp"``; osqp.org, the Stellato et al. ADMM solver) stays
+available: it updates q, l, u and the values of A in place, warm-starts, and polishes to the
+active set, but its polish solves a regularized KKT system with three refinement steps, which
+leaves it up to 4e-8 rad/s^2 from the exact solution on this problem (with ten refinement steps
+both agree to 1e-12; tested), and its Python calls cost tens of µs. When the unconstrained
+optimum already satisfies every row (most of the time once near the target) that optimum is
+the QP's solution and no solver is called (status ``"inactive"``); with the box frozen at the
+current state, that check is made on floats, without building the rows.
 
 Failure handling: any status other than solved (infeasible, max iterations, inaccurate, error)
 is logged, and the torque then comes from the defined fallback: the unconstrained optimum's
@@ -33,9 +39,11 @@ first move, its torque clipped to the box (``fallback=True`` in the log).
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import Literal
 
+import daqp
 import numpy as np
 import osqp
 import scipy.sparse as sp
@@ -53,6 +61,8 @@ from twolink_mj.validate import positive
 Array = NDArray[np.float64]
 ConstraintModel = Literal["frozen", "predicted"]
 CONSTRAINT_MODELS: tuple[str, ...] = ("frozen", "predicted")
+QPSolverName = Literal["daqp", "osqp"]
+QP_SOLVERS: tuple[str, ...] = ("daqp", "osqp")
 
 _STATUS = {
     osqp.SolverStatus.OSQP_SOLVED: "solved",
@@ -61,6 +71,9 @@ _STATUS = {
     osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE: "infeasible",
     osqp.SolverStatus.OSQP_MAX_ITER_REACHED: "max_iter",
 }
+# DAQP's exit flags (darnstrom.github.io/daqp/parameters): 1 optimal, -1 infeasible,
+# -4 iteration limit; the others (cycling, unbounded, non-convex, ...) are failures.
+_DAQP_STATUS = {1: "solved", -1: "infeasible", -4: "max_iter"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,7 +107,7 @@ class QPSolution:
         x: primal solution [rad/s^2], (n,).
         y: multipliers, (m,): > 0 on active upper bounds, < 0 on active lower bounds.
         status: the controller's status for this solve.
-        iterations: ADMM iterations.
+        iterations: solver iterations (ADMM for OSQP, active-set changes for DAQP).
     """
 
     P: Array
@@ -140,6 +153,8 @@ class ConstrainedMPC(BoxedController):
         limits: the torque box, or None for none.
         constraints: how the box is predicted over the horizon (``"frozen"``/``"predicted"``).
         qdot_max: rate limit over the horizon [rad/s], or None.
+        qp_solver: ``"daqp"`` (dense active set, the default) or ``"osqp"`` (ADMM, polished).
+        eps: OSQP's absolute and relative tolerance (DAQP's primal tolerance is fixed, 1e-9).
         log: the per-call log.
     """
 
@@ -152,16 +167,20 @@ class ConstrainedMPC(BoxedController):
         tau_max: float | tuple[float, float] | TorqueLimits | None = None,
         constraints: ConstraintModel = "frozen",
         qdot_max: float | None = None,
+        qp_solver: QPSolverName = "daqp",
         eps: float = 1e-7,
         max_iter: int = 4000,
     ) -> None:
         if constraints not in CONSTRAINT_MODELS:
             raise ConfigError(f"constraints = {constraints!r}; valid: {CONSTRAINT_MODELS}")
+        if qp_solver not in QP_SOLVERS:
+            raise ConfigError(f"qp_solver = {qp_solver!r}; valid: {QP_SOLVERS}")
         if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
             raise ConfigError(f"max_iter = {max_iter!r} must be a whole number >= 1")
         super().__init__(params, q_target, tau_max)
         self.problem = CondensedProblem.build(spec)
         self.constraints: ConstraintModel = constraints
+        self.qp_solver: QPSolverName = qp_solver
         self.qdot_max = None if qdot_max is None else positive("qdot_max", qdot_max)
         self.eps = positive("eps", eps)
         n, nu = spec.horizon, spec.control_horizon
@@ -170,7 +189,22 @@ class ConstrainedMPC(BoxedController):
         self._n_rows = self._n_tau + (0 if self.qdot_max is None else 2 * n)
         self._last: tuple[Array, Array, Array, Array, Array, Array, str, int] | None = None
         self._plan = np.zeros(self._n_moves)
+        # z_free = -K4 (e1, w1, e2, w2): both joints' gains in one interleaved matrix.
+        gain = self.problem.gain
+        self._neg_gain4 = np.zeros((self._n_moves, 4))
+        self._neg_gain4[0::2, 0:2] = -gain
+        self._neg_gain4[1::2, 2:4] = -gain
+        # The QP's linear term 2 G ξ_j, interleaved, likewise (CondensedProblem.gradient).
+        self._cross4 = np.zeros((self._n_moves, 4))
+        self._cross4[0::2, 0:2] = 2.0 * self.problem.cross
+        self._cross4[1::2, 2:4] = 2.0 * self.problem.cross
+        # The box frozen at the current state, with no rate rows: the rows of block k bound
+        # the torque of move k, so the check of the unconstrained optimum needs no matrices.
+        self._float_check = (
+            self.limits is not None and constraints == "frozen" and self.qdot_max is None
+        )
         self._solver: osqp.OSQP | None = None
+        self._daqp: daqp.Model | None = None
         if self._n_rows:
             self._setup_rows()
             self._setup_solver(max_iter=int(max_iter))
@@ -204,6 +238,11 @@ class ConstrainedMPC(BoxedController):
             self._rate_free = self.problem.sx[1::2]
         self._a = a
         self._pattern_t = pattern.T.copy()
+        # Buffers of the rows' per-call values: no allocation but the returned l and u.
+        self._m_buf = np.empty((n_blocks, 4))
+        self._bias_buf = np.empty((n_blocks, 2))
+        tmax = (0.0, 0.0) if self.limits is None else self.limits.tau_max
+        self._tmax_rows = np.tile(tmax, n_blocks)
 
     def _rows(
         self,
@@ -214,19 +253,24 @@ class ConstrainedMPC(BoxedController):
         xi1: Array,
         xi2: Array,
         shift: tuple[float, float] | None = None,
+        terms: tuple[float, float, float, float, float] | None = None,
     ) -> tuple[Array, Array, Array, tuple[float, float, float, float, float]]:
-        """(A, l, u) at the current state, and M, b there (moves u = v + shift, if given)."""
-        terms = self._terms(q1, q2, w1, w2)
+        """(A, l, u) at the current state, and M, b there (moves u = v + shift, if given).
+
+        ``terms`` are M and b at the state if the caller has them already.
+        """
+        if terms is None:
+            terms = self._terms(q1, q2, w1, w2)
         m11, m12, m22, b1, b2 = terms
         a = self._a
         lo = np.empty(self._n_rows)
         hi = np.empty(self._n_rows)
         if self.limits is not None:
-            t1, t2 = self.limits.tau_max
-            n_blocks = self._n_tau // 2
             if self.constraints == "frozen":
-                m = np.tile((m11, m12, m12, m22), n_blocks)
-                bias = np.tile((b1, b2), n_blocks)
+                self._m_buf[:] = (m11, m12, m12, m22)
+                self._bias_buf[:] = (b1, b2)
+                m = self._m_buf.reshape(-1)
+                bias = self._bias_buf.reshape(-1)
             else:
                 m_k, bias = self._predicted_terms(xi1, xi2)
                 m = m_k.reshape(-1)
@@ -235,7 +279,7 @@ class ConstrainedMPC(BoxedController):
                 # Moves u = v + d̂: M v + b = M u + (b - M d̂).
                 bias = bias - (m.reshape(-1, 2, 2) @ np.asarray(shift)).reshape(-1)
             a[self._m_rows, self._m_cols] = m
-            tmax = np.tile((t1, t2), n_blocks)
+            tmax = self._tmax_rows
             lo[: self._n_tau] = -tmax - bias
             hi[: self._n_tau] = tmax - bias
         if self.qdot_max is not None:
@@ -261,6 +305,21 @@ class ConstrainedMPC(BoxedController):
         return mass_matrix(self.params, q), coriolis(self.params, q, w) + gravity(self.params, q)
 
     def _setup_solver(self, *, max_iter: int) -> None:
+        if self.qp_solver == "daqp":
+            model = daqp.Model()
+            model.setup(
+                self.problem.qp_hessian,
+                np.zeros(self._n_moves),
+                np.where(self._pattern_t.T, 1.0, 0.0),
+                np.ones(self._n_rows),
+                -np.ones(self._n_rows),
+            )
+            # P is positive definite (CondensedProblem.build checks): no proximal term, so the
+            # solution is the exact one of its active set. A row counts as violated beyond
+            # 1e-9 (N m or rad/s), where OSQP's polished solution would hold it active.
+            model.settings = {"eps_prox": 0.0, "primal_tol": 1e-9, "iter_limit": max_iter}
+            self._daqp = model
+            return
         p_upper = sp.triu(sp.csc_matrix(self.problem.qp_hessian)).tocsc()
         # A placeholder with every structural entry nonzero fixes the pattern for updates.
         pattern = self._pattern_t.T
@@ -289,6 +348,8 @@ class ConstrainedMPC(BoxedController):
         self._plan = np.zeros(self._n_moves)
         if self._solver is not None:
             self._solver.warm_start(x=np.zeros(self._n_moves), y=np.zeros(self._n_rows))
+        if self._daqp is not None:
+            self._daqp.update(sense=np.zeros(self._n_rows, dtype=np.int32))
 
     def control(
         self, t: float, q1: float, q2: float, w1: float, w2: float
@@ -314,22 +375,32 @@ class ConstrainedMPC(BoxedController):
         None (the plain MPC) leaves every number as it was.
         """
         d1, d2 = self.q_target
-        xi1 = np.array((q1 - d1, w1))
-        xi2 = np.array((q2 - d2, w2))
-        z_free = self.problem.unconstrained(xi1, xi2)
+        e1, e2 = q1 - d1, q2 - d2
+        x4 = np.array((e1, w1, e2, w2))
+        z_free = self._neg_gain4 @ x4
         status, iterations, fallback = "inactive", 0, False
         if not self._n_rows:
             z = z_free
             terms = self._terms(q1, q2, w1, w2)
         else:
-            a, lo, hi, terms = self._rows(q1, q2, w1, w2, xi1, xi2, shift)
-            az = a @ z_free
-            if np.all(az <= hi) and np.all(az >= lo):
+            terms = self._terms(q1, q2, w1, w2)
+            if self._float_check and self._inside_frozen_box(terms, z_free, shift):
                 z = z_free
                 self._last = None
             else:
-                z, status, iterations, fallback = self._solve(a, lo, hi, xi1, xi2, z_free)
-        if np.all(np.isfinite(z)):
+                xi1 = np.array((e1, w1))
+                xi2 = np.array((e2, w2))
+                a, lo, hi, terms = self._rows(q1, q2, w1, w2, xi1, xi2, shift, terms)
+                az = a @ z_free
+                # (The float check has found a row violated already.)
+                if not self._float_check and (az <= hi).all() and (az >= lo).all():
+                    z = z_free
+                    self._last = None
+                else:
+                    z, status, iterations, fallback = self._solve(
+                        a, lo, hi, xi1, xi2, z_free, gradient=self._cross4 @ x4
+                    )
+        if np.isfinite(z).all():
             self._plan = z
         m11, m12, m22, b1, b2 = terms
         v1, v2 = float(z[0]), float(z[1])
@@ -340,6 +411,33 @@ class ConstrainedMPC(BoxedController):
         return self.finish(
             start, terms, tau1, tau2, v1, v2, status, fallback=fallback, iterations=iterations
         )
+
+    def _inside_frozen_box(
+        self,
+        terms: tuple[float, float, float, float, float],
+        z: Array,
+        shift: tuple[float, float] | None,
+    ) -> bool:
+        """Whether every move of z keeps the torque of the frozen box: the rows, on floats.
+
+        The same comparisons as ``l <= A z <= u`` of :meth:`_rows` (M z_k against
+        ±τmax - b), without building A.
+        """
+        m11, m12, m22, b1, b2 = terms
+        if shift is not None:
+            b1 = b1 - (m11 * shift[0] + m12 * shift[1])
+            b2 = b2 - (m12 * shift[0] + m22 * shift[1])
+        assert self.limits is not None
+        t1, t2 = self.limits.tau_max
+        lo1, hi1, lo2, hi2 = -t1 - b1, t1 - b1, -t2 - b2, t2 - b2
+        moves = z.tolist()
+        for k in range(0, len(moves), 2):
+            u1, u2 = moves[k], moves[k + 1]
+            r1 = m11 * u1 + m12 * u2
+            r2 = m12 * u1 + m22 * u2
+            if not (lo1 <= r1 <= hi1 and lo2 <= r2 <= hi2):
+                return False
+        return True
 
     def _solve(
         self,
@@ -352,14 +450,58 @@ class ConstrainedMPC(BoxedController):
         *,
         gradient: Array | None = None,
     ) -> tuple[Array, str, int, bool]:
-        """One OSQP solve; (moves, status, iterations, fallback used).
+        """One QP solve; (moves, status, iterations, fallback used).
 
         ``gradient`` replaces the QP's linear term 2 G ξ (the tracking MPC's hook,
         :class:`~twolink_mj.control.tracking.PreviewMPC`); None keeps it.
         """
+        q = self.problem.gradient(xi1, xi2) if gradient is None else gradient
+        if self._daqp is not None:
+            x, y, status, iterations = self._solve_daqp(self._daqp, a, lo, hi, q)
+        else:
+            x, y, status, iterations = self._solve_osqp(a, lo, hi, q)
+        if status == "solved" and x is not None and y is not None and np.isfinite(x).all():
+            self._last = (q, a.copy(), lo, hi, x, y, status, iterations)
+            return x, status, iterations, False
+        if status == "solved":
+            status = "failed"
+        self._last = None
+        # The next solve must not start from a diverged iterate or a wrong active set.
+        if self._daqp is not None:
+            self._daqp.update(sense=np.zeros(self._n_rows, dtype=np.int32))
+        else:
+            assert self._solver is not None
+            start = z_free if np.all(np.isfinite(z_free)) else np.zeros(self._n_moves)
+            self._solver.warm_start(x=start, y=np.zeros(self._n_rows))
+        return z_free, status, iterations, True
+
+    @staticmethod
+    def _solve_daqp(
+        model: daqp.Model, a: Array, lo: Array, hi: Array, q: Array
+    ) -> tuple[Array | None, Array | None, str, int]:
+        """(x, y, status, iterations) of DAQP from its last active set."""
+        # DAQP takes NaN without complaint. A comes from the same M(q) as the bounds' bias
+        # b(q, q̇) (and the rate rows' bounds from the state), so a NaN or inf anywhere in
+        # the data shows in these two products.
+        if not math.isfinite(float(lo @ hi) + float(q @ q)):
+            return None, None, "failed", 0
+        model.update(f=q, A=a, bupper=hi, blower=lo)
+        x, _, flag, info = model.solve()
+        signals.check()  # a Ctrl-C that arrived during the native solve
+        status = _DAQP_STATUS.get(int(flag), "failed")
+        return (
+            np.asarray(x, dtype=float),
+            np.asarray(info["lam"], dtype=float),
+            status,
+            int(info["iterations"]),
+        )
+
+    def _solve_osqp(
+        self, a: Array, lo: Array, hi: Array, q: Array
+    ) -> tuple[Array | None, Array | None, str, int]:
+        """(x, y, status, iterations) of OSQP, warm-started from its last solution."""
         solver = self._solver
         assert solver is not None
-        q = self.problem.gradient(xi1, xi2) if gradient is None else gradient
         try:
             # OSQP refuses non-finite data (a NaN measurement, say) by raising.
             solver.update(q=q, l=lo, u=hi, Ax=a.T[self._pattern_t])
@@ -367,31 +509,14 @@ class ConstrainedMPC(BoxedController):
             signals.check()  # OSQP's own SIGINT handler turns a Ctrl-C into a stopped solve
             status = _STATUS.get(result.info.status_val, "failed")
             iterations = int(result.info.iter)
-            x = result.x
         except (ValueError, osqp.OSQPException):
-            status, iterations, x = "failed", 0, None
-        if status == "solved" and x is not None and np.all(np.isfinite(x)):
-            self._last = (
-                q,
-                a.copy(),
-                lo,
-                hi,
-                np.asarray(x).copy(),
-                np.asarray(result.y).copy(),
-                status,
-                iterations,
-            )
-            return np.asarray(x, dtype=float), status, iterations, False
-        if status == "solved":
-            status = "failed"
-        self._last = None
-        # The next solve must not start from a diverged iterate.
-        start = z_free if np.all(np.isfinite(z_free)) else np.zeros(self._n_moves)
-        solver.warm_start(x=start, y=np.zeros(self._n_rows))
-        return z_free, status, iterations, True
+            return None, None, "failed", 0
+        x = None if result.x is None else np.asarray(result.x, dtype=float).copy()
+        y = None if result.y is None else np.asarray(result.y, dtype=float).copy()
+        return x, y, status, iterations
 
     def last_solution(self) -> QPSolution | None:
-        """The last QP that OSQP solved (None if the last call needed no solve or failed)."""
+        """The last QP that the solver solved (None if the last call needed no solve or failed)."""
         if self._last is None:
             return None
         q, a, lo, hi, x, y, status, iterations = self._last

@@ -39,7 +39,7 @@ from twolink_mj.control.baselines import LQ_Q_D, LQ_Q_E, LQ_R, LinearLawControll
 from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.design import JointDesign
 from twolink_mj.control.mpc_problem import MPCSpec
-from twolink_mj.control.mpc_qp import ConstrainedMPC, ConstraintModel
+from twolink_mj.control.mpc_qp import ConstrainedMPC, ConstraintModel, QPSolverName
 from twolink_mj.control.observer import (
     DisturbanceObserver,
     Estimate,
@@ -178,6 +178,7 @@ class OffsetFreeMPC(_Observed, ConstrainedMPC):
         qdot_max: float | None = None,
         observer: ObserverDesign | None = None,
         feedback: Feedback = "measured",
+        qp_solver: QPSolverName = "daqp",
         eps: float = 1e-7,
         max_iter: int = 4000,
     ) -> None:
@@ -188,6 +189,7 @@ class OffsetFreeMPC(_Observed, ConstrainedMPC):
             tau_max=tau_max,
             constraints=constraints,
             qdot_max=qdot_max,
+            qp_solver=qp_solver,
             eps=eps,
             max_iter=max_iter,
         )

@@ -31,7 +31,7 @@ from twolink_mj.control.baselines import LQ_Q_D, LQ_Q_E, LQ_R, PD_W, PD_ZETA, lq
 from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.design import JointDesign
 from twolink_mj.control.mpc_problem import MPCSpec, prediction_matrices
-from twolink_mj.control.mpc_qp import ConstrainedMPC, ConstraintModel
+from twolink_mj.control.mpc_qp import ConstrainedMPC, ConstraintModel, QPSolverName
 from twolink_mj.control.reference import Reference
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.params import ArmParams
@@ -182,6 +182,7 @@ class PreviewMPC(ConstrainedMPC):
         *,
         tau_max: float | tuple[float, float] | TorqueLimits | None = None,
         constraints: ConstraintModel = "frozen",
+        qp_solver: QPSolverName = "daqp",
         eps: float = 1e-7,
         max_iter: int = 4000,
     ) -> None:
@@ -192,6 +193,7 @@ class PreviewMPC(ConstrainedMPC):
             reference_start(self.reference),
             tau_max=tau_max,
             constraints=constraints,
+            qp_solver=qp_solver,
             eps=eps,
             max_iter=max_iter,
         )

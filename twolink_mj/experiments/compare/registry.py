@@ -31,7 +31,7 @@ from typing import Any
 from twolink_mj.control.baselines import computed_torque_pd, lq_controller, one_step_clipped
 from twolink_mj.control.design import JointDesign
 from twolink_mj.control.mpc_problem import MPCSpec
-from twolink_mj.control.mpc_qp import ConstrainedMPC
+from twolink_mj.control.mpc_qp import QP_SOLVERS, ConstrainedMPC, QPSolverName
 from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC
 from twolink_mj.control.offset_free import LQIController, OffsetFreeMPC, one_step_offset_free
 from twolink_mj.control.reference import Reference
@@ -68,6 +68,8 @@ class CompareSettings:
         joints: the paper's one-step design of each joint (``one_step``, ``mpc_n1``).
         mpc: the multi-step MPC (``mpc``, ``mpc_pred``).
         nmpc: the nonlinear MPC (``nmpc``; its ``solver`` picks IPOPT or FATROP).
+        qp_solver: the QP solver of the constrained MPCs (``mpc_n1``, ``mpc``, ``mpc_pred``,
+            ``mpc_of`` and their tracking versions): ``"daqp"`` or ``"osqp"``.
         duration: simulated time of each run [s].
         band: settling band, relative.
         band_reference: what the band is relative to.
@@ -76,6 +78,7 @@ class CompareSettings:
     joints: tuple[JointDesign, JointDesign] = dataclasses.field(default_factory=paper_joints)
     mpc: MPCSpec = DEFAULT_MPC
     nmpc: NMPCSpec = dataclasses.field(default_factory=NMPCSpec)
+    qp_solver: QPSolverName = "daqp"
     duration: float = DEFAULT_DURATION
     band: float = 0.05
     band_reference: BandReference = "step"
@@ -83,6 +86,8 @@ class CompareSettings:
     def __post_init__(self) -> None:
         positive("duration", self.duration)
         positive("band", self.band)
+        if self.qp_solver not in QP_SOLVERS:
+            raise ConfigError(f"qp_solver = {self.qp_solver!r}; valid: {QP_SOLVERS}")
         if self.band_reference not in BAND_REFERENCES:
             raise ConfigError(f"band_reference = {self.band_reference!r}; valid: {BAND_REFERENCES}")
 
@@ -92,6 +97,7 @@ class CompareSettings:
             "joints": [j.as_dict() for j in self.joints],
             "mpc": self.mpc.as_dict(),
             "nmpc": self.nmpc.as_dict(),
+            "qp_solver": self.qp_solver,
             "duration_s": self.duration,
             "band": self.band,
             "band_reference": self.band_reference,
@@ -141,24 +147,28 @@ CONTROLLERS: dict[str, ControllerEntry] = {
             "mpc_n1",
             "paper's one-step MPC as a QP with the torque box",
             lambda p, m, lim, s: ConstrainedMPC(
-                p, MPCSpec.paper(s.joints[0]), m.q_target, tau_max=lim
+                p, MPCSpec.paper(s.joints[0]), m.q_target, tau_max=lim, qp_solver=s.qp_solver
             ),
-            track=lambda p, r, lim, s: PreviewMPC(p, MPCSpec.paper(s.joints[0]), r, tau_max=lim),
+            track=lambda p, r, lim, s: PreviewMPC(
+                p, MPCSpec.paper(s.joints[0]), r, tau_max=lim, qp_solver=s.qp_solver
+            ),
         ),
         ControllerEntry(
             "mpc",
             "N-step MPC, box frozen at the current state",
-            lambda p, m, lim, s: ConstrainedMPC(p, s.mpc, m.q_target, tau_max=lim),
-            track=lambda p, r, lim, s: PreviewMPC(p, s.mpc, r, tau_max=lim),
+            lambda p, m, lim, s: ConstrainedMPC(
+                p, s.mpc, m.q_target, tau_max=lim, qp_solver=s.qp_solver
+            ),
+            track=lambda p, r, lim, s: PreviewMPC(p, s.mpc, r, tau_max=lim, qp_solver=s.qp_solver),
         ),
         ControllerEntry(
             "mpc_pred",
             "N-step MPC, box along the predicted trajectory",
             lambda p, m, lim, s: ConstrainedMPC(
-                p, s.mpc, m.q_target, tau_max=lim, constraints="predicted"
+                p, s.mpc, m.q_target, tau_max=lim, constraints="predicted", qp_solver=s.qp_solver
             ),
             track=lambda p, r, lim, s: PreviewMPC(
-                p, s.mpc, r, tau_max=lim, constraints="predicted"
+                p, s.mpc, r, tau_max=lim, constraints="predicted", qp_solver=s.qp_solver
             ),
         ),
         ControllerEntry(
@@ -206,7 +216,9 @@ CONTROLLERS: dict[str, ControllerEntry] = {
         ControllerEntry(
             "mpc_of",
             "offset-free N-step MPC, target shifted by the observer's disturbance",
-            lambda p, m, lim, s: OffsetFreeMPC(p, s.mpc, m.q_target, tau_max=lim),
+            lambda p, m, lim, s: OffsetFreeMPC(
+                p, s.mpc, m.q_target, tau_max=lim, qp_solver=s.qp_solver
+            ),
         ),
         ControllerEntry(
             "lqi",

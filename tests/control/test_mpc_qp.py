@@ -5,11 +5,13 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import osqp
 import pytest
+import scipy.sparse as sp
 
 from twolink_mj.control.baselines import one_step_clipped
 from twolink_mj.control.mpc_problem import MPCSpec
-from twolink_mj.control.mpc_qp import ConstrainedMPC
+from twolink_mj.control.mpc_qp import ConstrainedMPC, QPSolution
 from twolink_mj.errors import ConfigError
 from twolink_mj.experiments.compare.registry import DEFAULT_MPC
 from twolink_mj.plant.torque_box import TorqueLimits, limited_model
@@ -143,10 +145,13 @@ def test_constrained_mpc_settles_no_slower_than_the_clipped_one_step_law(model, 
     assert one_step_qp[1] > clipped[1]
 
 
-def test_an_infeasible_qp_reports_its_status_and_uses_the_fallback(params):
+@pytest.mark.parametrize("qp_solver", ["daqp", "osqp"])
+def test_an_infeasible_qp_reports_its_status_and_uses_the_fallback(params, qp_solver):
     # A rate limit of 1 rad/s while joint 1 already turns at 5 rad/s: no torque in the box can
     # bring the rate back within 1 rad/s at the first prediction step.
-    mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, qdot_max=1.0)
+    mpc = ConstrainedMPC(
+        params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, qdot_max=1.0, qp_solver=qp_solver
+    )
     tau1, tau2, v1, v2 = mpc.control(0.0, PAPER_Q0[0], PAPER_Q0[1], 5.0, 0.0)
     rec = mpc.control_record()
     assert rec.status == ("infeasible",)
@@ -161,15 +166,23 @@ def test_an_infeasible_qp_reports_its_status_and_uses_the_fallback(params):
     assert mpc.log.status[-1] in ("solved", "inactive")
 
 
-def test_a_solver_that_stops_early_reports_max_iter(params):
-    mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, max_iter=1)
+@pytest.mark.parametrize("qp_solver", ["daqp", "osqp"])
+def test_a_solver_that_stops_early_reports_max_iter(params, qp_solver):
+    mpc = ConstrainedMPC(
+        params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, max_iter=1, qp_solver=qp_solver
+    )
     mpc.control(0.0, *PAPER_Q0, 0.0, 0.0)
     assert mpc.log.status == ["max_iter"] and mpc.log.fallback == [True]
 
 
+@pytest.mark.parametrize("qp_solver", ["daqp", "osqp"])
 @pytest.mark.parametrize("constraints", ["frozen", "predicted"])
-def test_a_nan_measurement_is_reported_and_does_not_poison_the_next_solve(params, constraints):
-    mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints=constraints)
+def test_a_nan_measurement_is_reported_and_does_not_poison_the_next_solve(
+    params, constraints, qp_solver
+):
+    mpc = ConstrainedMPC(
+        params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints=constraints, qp_solver=qp_solver
+    )
     mpc.control(0.0, float("nan"), PAPER_Q0[1], 0.0, 0.0)
     assert mpc.log.status[0] not in ("solved", "inactive") and mpc.log.fallback == [True]
     tau1, tau2, _, _ = mpc.control(0.0, *PAPER_Q0, 0.0, 0.0)
@@ -185,3 +198,97 @@ def test_bad_settings_are_refused(params):
         ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=-5.0)
     with pytest.raises(ConfigError, match="qdot_max"):
         ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, qdot_max=0.0)
+    with pytest.raises(ConfigError, match="qp_solver = 'qpoases'; valid"):
+        ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, qp_solver="qpoases")
+
+
+# The configurations of the comparison's constrained MPCs, and one with rate rows as well.
+CONFIGS = {
+    "mpc_n1": dict(spec=MPCSpec.paper(paper_joints()[0])),
+    "mpc": dict(spec=DEFAULT_MPC),
+    "mpc_pred": dict(spec=DEFAULT_MPC, constraints="predicted"),
+    "mpc_rate": dict(spec=DEFAULT_MPC, qdot_max=6.0),
+}
+
+
+def _osqp_polished(sol: QPSolution) -> tuple[np.ndarray, np.ndarray]:
+    """OSQP's polished solution of the same QP, from a fresh solver (the reference).
+
+    Polishing at OSQP's default of 3 refinement steps leaves up to 4e-8 from the exact solution
+    of the active set on these QPs (its KKT system is regularized by 1e-6); 10 steps take it to
+    round-off, which is what 1e-9 can be checked against.
+    """
+    solver = osqp.OSQP()
+    solver.setup(
+        sp.triu(sp.csc_matrix(sol.P)).tocsc(), sol.q, sp.csc_matrix(sol.A), sol.l, sol.u,
+        verbose=False, eps_abs=1e-7, eps_rel=1e-7, max_iter=100_000, polishing=True,
+        polish_refine_iter=10,
+    )  # fmt: skip
+    result = solver.solve(raise_error=False)
+    assert result.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+    assert result.info.status_polish == 1  # polished: the exact active set was found
+    return np.asarray(result.x), np.asarray(result.y)
+
+
+def _assert_same_as_osqp(sol: QPSolution) -> None:
+    x, y = _osqp_polished(sol)
+    np.testing.assert_array_equal(sol.y != 0.0, y != 0.0)  # the same active set
+    np.testing.assert_array_less(np.abs(sol.x - x), 1e-9)  # [rad/s^2]
+
+
+def _osqp_status(p, q, a, lo, hi) -> int:
+    solver = osqp.OSQP()
+    solver.setup(
+        sp.triu(sp.csc_matrix(p)).tocsc(), q, sp.csc_matrix(a), lo, hi,
+        verbose=False, eps_abs=1e-7, eps_rel=1e-7, max_iter=100_000,
+    )  # fmt: skip
+    return solver.solve(raise_error=False).info.status_val
+
+
+@pytest.mark.parametrize("config", list(CONFIGS))
+def test_daqp_equals_osqps_polished_solution_on_1000_random_states(params, config):
+    kw = dict(CONFIGS[config])
+    mpc = ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw)
+    posed: list[tuple[np.ndarray, ...]] = []
+    solve = mpc._solve
+
+    def spy(a, lo, hi, xi1, xi2, z_free, *, gradient=None):
+        q = mpc.problem.gradient(xi1, xi2) if gradient is None else gradient
+        posed[:] = [q, a.copy(), lo, hi]
+        return solve(a, lo, hi, xi1, xi2, z_free, gradient=gradient)
+
+    mpc._solve = spy
+    rng = np.random.default_rng(1000)
+    solved = active_rows = infeasible = 0
+    while solved < 1000:
+        q = rng.uniform(-np.pi, np.pi, 2)
+        w = rng.uniform(-4.0, 4.0, 2)
+        mpc.control(0.0, q[0], q[1], w[0], w[1])
+        status = mpc.log.status[-1]
+        if status == "inactive":  # the unconstrained optimum was inside the box: no QP
+            continue
+        if status == "infeasible":  # the predicted box can be (a fast joint, a large bias)
+            infeasible += 1
+            assert _osqp_status(mpc.problem.qp_hessian, *posed) in (
+                osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
+                osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
+            )
+            continue
+        assert status == "solved"
+        sol = mpc.last_solution()
+        assert sol is not None
+        _assert_same_as_osqp(sol)
+        solved += 1
+        active_rows += int(np.count_nonzero(sol.y))
+    assert active_rows >= 1000  # every solved QP had an active row
+    assert infeasible == 0 or config in ("mpc_pred", "mpc_rate")
+
+
+@pytest.mark.parametrize("config", ["mpc_n1", "mpc", "mpc_pred"])
+def test_daqp_equals_osqps_polished_solution_at_every_call_of_a_run(model, params, config):
+    kw = dict(CONFIGS[config])
+    rec = Recorder(ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw))
+    _run(model, rec, duration=1.5)
+    assert len(rec.solutions) > 100
+    for sol in rec.solutions:
+        _assert_same_as_osqp(sol)

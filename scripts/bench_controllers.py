@@ -1,11 +1,15 @@
 """Time each controller per call on the paper's maneuver, against a bare mj_step in the same run.
 
 Every controller of ``twolink compare`` runs the paper's maneuver under a tight limit (50 N m by
-default, where the constraints are active for a fifth of the calls) and without one; each
-controller times its own ``control()`` calls. The median, the 99th percentile and the median of
-the calls that needed a solver are printed, with their ratio to one bare ``mj_step`` of the same
-model timed in the same process, and the two goals of issue 5: constrained MPC <= 50 µs median,
-NMPC within its control period.
+default, where the constraints are active for about an eighth of the calls) and without one;
+each controller times its own ``control()`` calls. The constrained MPCs run once per QP solver
+(OSQP, DAQP) and the NMPC once per NLP solver (IPOPT, FATROP), so that each pair is side by
+side. Printed per case: the median and 99th percentile of the calls, the median of the calls
+that needed a solver, and for the QP MPCs the median of the solver's own call (update and
+solve), each as µs and as a ratio to one bare ``mj_step`` of the same model, timed right
+before and after the case (the smaller of the two: the machine's load drifts). Then the goals
+of issue 21: constrained MPC median <= 2x mj_step with its solver call <= 1x; NMPC on FATROP
+median <= 150x mj_step with its p99 within the control period.
 
     python scripts/bench_controllers.py [--limit 50] [--duration 3] [--repeats 3]
 """
@@ -13,25 +17,62 @@ NMPC within its control period.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import functools
 import time
+from collections.abc import Callable
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from twolink_mj.control.log import OK_STATUSES
+from twolink_mj.control.mpc_qp import ConstrainedMPC
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS
 from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
 from twolink_mj.experiments.compare.runner import run_one
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label
 
+QP_CONTROLLERS = ("mpc_n1", "mpc", "mpc_pred", "mpc_of")
+SOLVE_S: list[float] = []  # the QP solver's own calls [s], from the wrappers below
 
-def bare_step_us(model: mujoco.MjModel, n_steps: int) -> float:
+
+def _timed(fn: Callable[..., Any]) -> Callable[..., Any]:
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        start = time.perf_counter()
+        out = fn(*args, **kwargs)
+        SOLVE_S.append(time.perf_counter() - start)
+        return out
+
+    return wrapper
+
+
+def bare_step_us(model: mujoco.MjModel, n_steps: int = 2000, repeats: int = 3) -> float:
+    """One bare mj_step [µs], the best of ``repeats`` loops of ``n_steps``."""
     data = mujoco.MjData(model)
-    start = time.perf_counter()
-    for _ in range(n_steps):
-        mujoco.mj_step(model, data)
-    return (time.perf_counter() - start) / n_steps * 1e6
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(n_steps):
+            mujoco.mj_step(model, data)
+        best = min(best, (time.perf_counter() - start) / n_steps)
+    return best * 1e6
+
+
+def variants(name: str, base: CompareSettings) -> list[tuple[str, CompareSettings]]:
+    """(solver label, settings) of each solver a controller is run with."""
+    if name in QP_CONTROLLERS:
+        return [(s, dataclasses.replace(base, qp_solver=s)) for s in ("osqp", "daqp")]
+    if name == "nmpc":
+        return [
+            (s, dataclasses.replace(base, nmpc=dataclasses.replace(base.nmpc, solver=s)))
+            for s in ("ipopt", "fatrop")
+        ]
+    if name == "nmpc_sqp":
+        return [("sqp", base)]
+    return [("—", base)]
 
 
 def main() -> None:
@@ -41,49 +82,86 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="runs per case; all calls pooled")
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
     args = parser.parse_args()
+    ConstrainedMPC._solve_daqp = staticmethod(_timed(ConstrainedMPC._solve_daqp))  # type: ignore[method-assign]
+    ConstrainedMPC._solve_osqp = _timed(ConstrainedMPC._solve_osqp)  # type: ignore[method-assign]
     base = load_model()
     settings = CompareSettings(duration=args.duration)
-    step_us = min(bare_step_us(base, 3000) for _ in range(5))
-    print(f"bare mj_step: {step_us:.2f} µs/step (RK4, dt = {base.opt.timestep * 1e3:g} ms)")
-    print(
-        f"{'controller':10} {'τmax':>5} {'median µs':>10} {'p99 µs':>9} {'max µs':>9} "
-        f"{'solver-call median µs':>22} {'calls':>6} {'period ms':>9} {'median/mj_step':>15}"
+    print(f"mj_step: bare RK4 step, dt = {base.opt.timestep * 1e3:g} ms, timed around each case")
+    head = (
+        f"{'controller':10} {'solver':7} {'τmax':>5} {'mj_step µs':>10} {'median µs':>10} "
+        f"{'p99 µs':>9} {'solver-call µs':>14} {'QP solve µs':>11} {'calls':>6} "
+        f"{'median/step':>11} {'p99/step':>9} {'solver-call/step':>16} {'QP solve/step':>13}"
     )
-    results: dict[tuple[str, str], tuple[float, float, float]] = {}
+    print(head)
+    # (controller, solver, limit) -> (median, p99, solver-call median, QP solve median, step,
+    # period), all in µs.
+    results: dict[tuple[str, str, str], tuple[float, float, float, float, float, float]] = {}
     for name in args.controllers.split(","):
-        for limits in (TorqueLimits((args.limit, args.limit)), None):
-            times, solver_times = [], []
-            period = 0.0
-            for _ in range(args.repeats):
-                run = run_one(base, MANEUVERS["paper"], limits, name, settings)
-                rec = run.record
-                times.append(rec.compute_s)
-                solver = np.array([s not in ("law", "inactive") for s in rec.status])
-                solver_times.append(rec.compute_s[solver])
-                period = run.trajectory.timestep * run.trajectory.control_every
-                assert all(s in OK_STATUSES for s in rec.status), rec.status_counts()
-            us = np.concatenate(times) * 1e6
-            solver_us = np.concatenate(solver_times) * 1e6
-            med, p99 = float(np.median(us)), float(np.percentile(us, 99))
-            solver_med = f"{np.median(solver_us):.1f}" if solver_us.size else "—"
-            results[(name, limit_label(limits))] = (med, p99, period)
-            print(
-                f"{name:10} {limit_label(limits):>5} {med:10.1f} {p99:9.1f} {us.max():9.1f} "
-                f"{solver_med:>22} {us.size:6d} {period * 1e3:9g} {med / step_us:15.2f}"
-            )
+        for solver, case_settings in variants(name, settings):
+            for limits in (TorqueLimits((args.limit, args.limit)), None):
+                times, solver_times, solve = [], [], []
+                period = 0.0
+                step_before = bare_step_us(base)
+                for _ in range(args.repeats):
+                    SOLVE_S.clear()
+                    run = run_one(base, MANEUVERS["paper"], limits, name, case_settings)
+                    rec = run.record
+                    times.append(rec.compute_s)
+                    needed = np.array([s not in ("law", "inactive") for s in rec.status])
+                    solver_times.append(rec.compute_s[needed])
+                    solve.append(np.asarray(SOLVE_S))
+                    period = run.trajectory.timestep * run.trajectory.control_every
+                    assert all(s in OK_STATUSES for s in rec.status), rec.status_counts()
+                step = min(step_before, bare_step_us(base))
+                us = np.concatenate(times) * 1e6
+                solver_us = np.concatenate(solver_times) * 1e6
+                solve_us = np.concatenate(solve) * 1e6
+                med, p99 = float(np.median(us)), float(np.percentile(us, 99))
+                s_med = float(np.median(solver_us)) if solver_us.size else float("nan")
+                qp_med = float(np.median(solve_us)) if solve_us.size else float("nan")
+                lim = limit_label(limits)
+                results[(name, solver, lim)] = (med, p99, s_med, qp_med, step, period * 1e6)
+
+                def show(x: float, width: int, digits: int = 1) -> str:
+                    return f"{x:{width}.{digits}f}" if x == x else f"{'—':>{width}}"
+
+                print(
+                    f"{name:10} {solver:7} {lim:>5} {step:10.2f} {med:10.1f} {p99:9.1f} "
+                    f"{show(s_med, 14)} {show(qp_med, 11)} {us.size:6d} {med / step:11.2f} "
+                    f"{p99 / step:9.1f} {show(s_med / step, 16, 2)} {show(qp_med / step, 13, 2)}"
+                )
     lim = limit_label(TorqueLimits((args.limit, args.limit)))
-    if ("mpc", lim) in results:
-        med = results[("mpc", lim)][0]
+    print()
+    for name, pair in [(n, ("osqp", "daqp")) for n in QP_CONTROLLERS] + [
+        ("nmpc", ("ipopt", "fatrop"))
+    ]:
+        for limit in (lim, "none"):
+            a, b = results.get((name, pair[0], limit)), results.get((name, pair[1], limit))
+            if a is None or b is None:
+                continue
+            print(
+                f"{name:8} τmax {limit:>4}: median {pair[0]} {a[0] / a[4]:8.2f}x "
+                f"{pair[1]} {b[0] / b[4]:8.2f}x mj_step; p99 {pair[0]} {a[1] / a[4]:8.1f}x "
+                f"{pair[1]} {b[1] / b[4]:8.1f}x; {pair[1]}/{pair[0]} median "
+                f"{(b[0] / b[4]) / (a[0] / a[4]):.2f}"
+            )
+    print()
+    mpc = results.get(("mpc", "daqp", lim))
+    if mpc is not None:
+        med, _, s_med, qp_med, step, _ = mpc
         print(
-            f"goal: constrained MPC (mpc, τmax {lim}) median {med:.1f} µs <= 50 µs: "
-            f"{'met' if med <= 50 else 'NOT met'}"
+            f"goal: constrained MPC (mpc, DAQP, τmax {lim}) median {med / step:.2f}x mj_step "
+            f"<= 2: {'met' if med <= 2 * step else 'NOT met'}; QP solve {qp_med / step:.2f}x "
+            f"<= 1: {'met' if qp_med <= step else 'NOT met'} (the whole call when a solve is "
+            f"needed: {s_med / step:.2f}x)"
         )
-    if ("nmpc", lim) in results:
-        med, p99, period = results[("nmpc", lim)]
+    nmpc = results.get(("nmpc", "fatrop", lim))
+    if nmpc is not None:
+        med, p99, _, _, step, period = nmpc
         print(
-            f"goal: NMPC (τmax {lim}) within its {period * 1e3:g} ms period: median "
-            f"{med / 1e3:.2f} ms {'met' if med <= period * 1e6 else 'NOT met'}, p99 "
-            f"{p99 / 1e3:.2f} ms {'met' if p99 <= period * 1e6 else 'NOT met'}"
+            f"goal: NMPC on FATROP (τmax {lim}) median {med / step:.0f}x mj_step <= 150: "
+            f"{'met' if med <= 150 * step else 'NOT met'}; p99 {p99 / 1e3:.2f} ms within its "
+            f"{period / 1e3:g} ms period: {'met' if p99 <= period else 'NOT met'}"
         )
 
 

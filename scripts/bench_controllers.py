@@ -6,8 +6,9 @@ each controller times its own ``control()`` calls. The constrained MPCs run once
 (OSQP, DAQP) and the NMPC once per NLP solver (IPOPT, FATROP), so that each pair is side by
 side. Printed per case: the median and 99th percentile of the calls, the median of the calls
 that needed a solver, and for the QP MPCs the median of the solver's own call (update and
-solve), each as µs and as a ratio to one bare ``mj_step`` of the same model, timed right
-before and after the case (the smaller of the two: the machine's load drifts). Then the goals
+solve), each as µs and as a ratio to one bare ``mj_step`` of the same model: the median of
+3000 steps timed one by one, right before and after the case (their mean: the machine's load
+drifts). Then the goals
 of issue 21: constrained MPC median <= 2x mj_step with its solver call <= 1x; NMPC on FATROP
 median <= 150x mj_step with its p99 within the control period.
 
@@ -49,16 +50,20 @@ def _timed(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-def bare_step_us(model: mujoco.MjModel, n_steps: int = 2000, repeats: int = 3) -> float:
-    """One bare mj_step [µs], the best of ``repeats`` loops of ``n_steps``."""
+def bare_step_us(model: mujoco.MjModel, n_steps: int = 3000) -> float:
+    """One bare mj_step [µs]: the median of ``n_steps`` steps, each timed on its own.
+
+    The same statistic as a controller's median per call, under the same load: on a shared
+    machine the best of a few loops would set the baseline in its quietest moment.
+    """
     data = mujoco.MjData(model)
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(n_steps):
-            mujoco.mj_step(model, data)
-        best = min(best, (time.perf_counter() - start) / n_steps)
-    return best * 1e6
+    times = np.empty(n_steps)
+    clock, step = time.perf_counter, mujoco.mj_step
+    for k in range(n_steps):
+        start = clock()
+        step(model, data)
+        times[k] = clock() - start
+    return float(np.median(times)) * 1e6
 
 
 def variants(name: str, base: CompareSettings) -> list[tuple[str, CompareSettings]]:
@@ -86,7 +91,10 @@ def main() -> None:
     ConstrainedMPC._solve_osqp = _timed(ConstrainedMPC._solve_osqp)  # type: ignore[method-assign]
     base = load_model()
     settings = CompareSettings(duration=args.duration)
-    print(f"mj_step: bare RK4 step, dt = {base.opt.timestep * 1e3:g} ms, timed around each case")
+    print(
+        f"mj_step: bare RK4 step, dt = {base.opt.timestep * 1e3:g} ms, median of single steps "
+        "timed before and after each case"
+    )
     head = (
         f"{'controller':10} {'solver':7} {'τmax':>5} {'mj_step µs':>10} {'median µs':>10} "
         f"{'p99 µs':>9} {'solver-call µs':>14} {'QP solve µs':>11} {'calls':>6} "
@@ -112,7 +120,7 @@ def main() -> None:
                     solve.append(np.asarray(SOLVE_S))
                     period = run.trajectory.timestep * run.trajectory.control_every
                     assert all(s in OK_STATUSES for s in rec.status), rec.status_counts()
-                step = min(step_before, bare_step_us(base))
+                step = 0.5 * (step_before + bare_step_us(base))
                 us = np.concatenate(times) * 1e6
                 solver_us = np.concatenate(solver_times) * 1e6
                 solve_us = np.concatenate(solve) * 1e6

@@ -14,6 +14,7 @@ from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.control.mpc_qp import ConstrainedMPC, QPSolution
 from twolink_mj.errors import ConfigError
 from twolink_mj.experiments.compare.registry import DEFAULT_MPC
+from twolink_mj.plant import dynamics
 from twolink_mj.plant.torque_box import TorqueLimits, limited_model
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
 from twolink_mj.sim.closed_loop import simulate
@@ -292,3 +293,19 @@ def test_daqp_equals_osqps_polished_solution_at_every_call_of_a_run(model, param
     assert len(rec.solutions) > 100
     for sol in rec.solutions:
         _assert_same_as_osqp(sol)
+
+
+def test_the_predicted_box_uses_m_and_b_of_the_batched_dynamics_along_the_plan(params, rng):
+    mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints="predicted")
+    for _ in range(20):
+        mpc._plan = rng.uniform(-30.0, 30.0, mpc._n_moves)
+        xi1, xi2 = rng.uniform(-2.0, 2.0, 2), rng.uniform(-2.0, 2.0, 2)
+        m, b = mpc._predicted_terms(xi1, xi2)
+        # The states of steps 0..N-1: now, then the plan's prediction (independently here).
+        x1 = mpc.problem.sx @ xi1 + mpc.problem.su @ mpc._plan[0::2]
+        x2 = mpc.problem.sx @ xi2 + mpc.problem.su @ mpc._plan[1::2]
+        q = np.column_stack((np.r_[xi1[0], x1[0:-2:2]], np.r_[xi2[0], x2[0:-2:2]])) + PAPER_QD
+        w = np.column_stack((np.r_[xi1[1], x1[1:-2:2]], np.r_[xi2[1], x2[1:-2:2]]))
+        np.testing.assert_allclose(m, dynamics.mass_matrix(params, q), rtol=1e-13, atol=1e-13)
+        bias = dynamics.coriolis(params, q, w) + dynamics.gravity(params, q)
+        np.testing.assert_allclose(b, bias, rtol=1e-12, atol=1e-12)

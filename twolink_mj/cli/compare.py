@@ -10,6 +10,7 @@ from pathlib import Path
 from twolink_mj.cli.config_file import add_config_arguments, load_toml
 from twolink_mj.cli.options import add_metrics, add_plant, number
 from twolink_mj.cli.progress import Progress
+from twolink_mj.control.mpc_qp import QP_SOLVERS
 from twolink_mj.control.nmpc import NMPC_SOLVERS, NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
@@ -147,6 +148,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_MPC.r,
         help=f"weight of v^2 [s^4/rad^2] [default: {DEFAULT_MPC.r:g}]",
     )
+    g.add_argument(
+        "--qp-solver",
+        choices=QP_SOLVERS,
+        default="daqp",
+        help="QP solver of mpc_n1, mpc, mpc_pred and mpc_of: daqp (dense active set, exact on "
+        "its active set) or osqp (ADMM, polished) [default: daqp]",
+    )
     nm = NMPCSpec()
     g = parser.add_argument_group("nonlinear MPC (nmpc, nmpc_sqp)")
     g.add_argument(
@@ -200,6 +208,7 @@ def settings_from_args(args: argparse.Namespace) -> CompareSettings:
     return CompareSettings(
         mpc=mpc,
         nmpc=nmpc,
+        qp_solver=args.qp_solver,
         duration=duration,
         band=args.band,
         band_reference=args.band_reference,

@@ -53,7 +53,6 @@ from twolink_mj import signals
 from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.mpc_problem import CondensedProblem, MPCSpec
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.dynamics import coriolis, gravity, mass_matrix
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.validate import positive
@@ -74,6 +73,8 @@ _STATUS = {
 # DAQP's exit flags (darnstrom.github.io/daqp/parameters): 1 optimal, -1 infeasible,
 # -4 iteration limit; the others (cycling, unbounded, non-convex, ...) are failures.
 _DAQP_STATUS = {1: "solved", -1: "infeasible", -4: "max_iter"}
+# Columns of (M11, M12, M22, b1, b2) that give M row by row: M11, M12, M21 = M12, M22.
+_MASS_ENTRIES = np.array([0, 1, 1, 2])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -289,20 +290,24 @@ class ConstrainedMPC(BoxedController):
         return a, lo, hi, terms
 
     def _predicted_terms(self, xi1: Array, xi2: Array) -> tuple[Array, Array]:
-        """M (N, 2, 2) and b (N, 2) at steps k = 0..N-1 of the previous plan's prediction."""
+        """M (N, 2, 2) and b (N, 2) at steps k = 0..N-1 of the previous plan's prediction.
+
+        On floats, step by step (:class:`~twolink_mj.control.linearization.ArmTerms`): for
+        N = 20 states that is a few times faster than the batched dynamics' array calls.
+        """
         p = self.problem
-        x1 = p.predict(xi1, self._plan[0::2])
-        x2 = p.predict(xi2, self._plan[1::2])
+        x1 = p.predict(xi1, self._plan[0::2]).tolist()
+        x2 = p.predict(xi2, self._plan[1::2]).tolist()
         d1, d2 = self.q_target
-        q = np.empty((p.spec.horizon, 2))
-        w = np.empty((p.spec.horizon, 2))
-        q[0] = (xi1[0] + d1, xi2[0] + d2)
-        w[0] = (xi1[1], xi2[1])
-        q[1:, 0] = x1[:-1, 0] + d1
-        q[1:, 1] = x2[:-1, 0] + d2
-        w[1:, 0] = x1[:-1, 1]
-        w[1:, 1] = x2[:-1, 1]
-        return mass_matrix(self.params, q), coriolis(self.params, q, w) + gravity(self.params, q)
+        terms = self._terms
+        e1, w1 = xi1.tolist()
+        e2, w2 = xi2.tolist()
+        rows = [terms(e1 + d1, e2 + d2, w1, w2)]
+        rows += [
+            terms(a[0] + d1, b[0] + d2, a[1], b[1]) for a, b in zip(x1[:-1], x2[:-1], strict=True)
+        ]
+        t = np.array(rows)  # (N, 5): M11, M12, M22, b1, b2
+        return t[:, _MASS_ENTRIES].reshape(-1, 2, 2), t[:, 3:5]
 
     def _setup_solver(self, *, max_iter: int) -> None:
         if self.qp_solver == "daqp":

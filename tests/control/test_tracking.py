@@ -3,6 +3,7 @@ error dynamics' closed form, the O(dt) hold error, and the MPC's preview under a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,6 +12,7 @@ from scipy.integrate import solve_ivp
 
 from twolink_mj.control.design import design_from_spec
 from twolink_mj.control.mpc_qp import ConstrainedMPC
+from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.control.reference import QuinticReference, SineReference, StepReference, start_state
 from twolink_mj.control.tracking import (
     PreviewMPC,
@@ -159,3 +161,18 @@ def test_design_of_the_tracking_law_is_eq_15(params):
     d = design_from_spec(4.0)
     ctrl = one_step_tracking(params, (d, d), StepReference((0.4, -0.3)))
     assert ctrl.gains == ((d.k1, d.k2, d.k3),) * 2
+
+
+def test_the_tracking_nmpc_on_fatrop_solves_ipopts_nlp(params):
+    # The tracking NMPC shares the shooting builder: FATROP finds its stage structure too.
+    ref = QuinticReference((0.3, 0.2), (1.2, -0.8), 1.5)
+    spec = NMPCSpec(tol=1e-12, max_iter=200)
+    fatrop, ipopt = (
+        TrackingNMPC(params, ref, spec=dataclasses.replace(spec, solver=s), tau_max=50.0)
+        for s in ("fatrop", "ipopt")
+    )
+    q0, w0 = start_state(ref)
+    for t, dq in ((0.0, 0.0), (0.3, 0.05), (0.6, -0.05)):
+        state = (q0[0] + dq, q0[1] - dq, w0[0], w0[1])
+        np.testing.assert_allclose(fatrop.control(t, *state), ipopt.control(t, *state), atol=1e-6)
+    assert fatrop.log.status == ["solved"] * 3 and ipopt.log.status == ["solved"] * 3

@@ -185,7 +185,7 @@ CONTROLLERS: dict[str, ControllerEntry] = {
         ),
         ControllerEntry(
             "nmpc",
-            "nonlinear MPC, CasADi + IPOPT multiple shooting",
+            "nonlinear MPC, CasADi + IPOPT (or FATROP) multiple shooting",
             lambda p, m, lim, s: NonlinearMPC(p, m.q_target, spec=s.nmpc, tau_max=lim),
             period=_nmpc_period,
             track=lambda p, r, lim, s: TrackingNMPC(p, r, spec=s.nmpc, tau_max=lim),

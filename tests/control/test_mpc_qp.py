@@ -250,7 +250,7 @@ def _osqp_status(p, q, a, lo, hi) -> int:
 def test_daqp_equals_osqps_polished_solution_on_1000_random_states(params, config):
     kw = dict(CONFIGS[config])
     mpc = ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw)
-    posed: list[tuple[np.ndarray, ...]] = []
+    posed: list[np.ndarray] = []  # q, A, l, u of the last QP posed
     solve = mpc._solve
 
     def spy(a, lo, hi, xi1, xi2, z_free, *, gradient=None):

@@ -22,15 +22,15 @@ Axehill; on PyPI as a wheel) factors the Hessian once, keeps its workspace acros
 (``daqp.Model``: no allocation per solve), warm-starts from the last active set, and returns
 the exact solution of the active set it finds (the KKT system solved to round-off, 1e-14 here)
 with its multipliers; it detects infeasibility. Its C solve takes about 1.4 µs on this problem,
-less than its Python wrapper around it (update and solve, about 10 µs). OSQP (``qp_solver="osqp"``; osqp.org, the Stellato et al. ADMM solver) stays
-available: it updates q, l, u and the values of A in place, warm-starts, and polishes to the
-active set, but its polish solves a regularized KKT system with three refinement steps, which
-leaves it up to 4e-8 rad/s^2 from the exact solution on this problem (with ten refinement steps
-both agree to 1e-13, and are tested to agree to 1e-9 with the same active set), and its Python
-calls cost about 100 µs. When the unconstrained
-optimum already satisfies every row (most of the time once near the target) that optimum is
-the QP's solution and no solver is called (status ``"inactive"``); with the box frozen at the
-current state, that check is made on floats, without building the rows.
+less than its Python wrapper (update and solve, about 10 µs). OSQP (``qp_solver="osqp"``;
+osqp.org, the Stellato et al. ADMM solver) stays available: it updates q, l, u and the values
+of A in place, warm-starts, and polishes to the active set, but its polish solves a regularized
+KKT system with three refinement steps, which leaves it up to 4e-8 rad/s^2 from the exact
+solution on this problem (with ten refinement steps both agree to 1e-13, and are tested to
+agree to 1e-9 with the same active set), and its Python calls cost about 100 µs. When the
+unconstrained optimum already satisfies every row (most of the time once near the target) that
+optimum is the QP's solution and no solver is called (status ``"inactive"``); with the box
+frozen at the current state, that check is made on floats, without building the rows.
 
 Failure handling: any status other than solved (infeasible, max iterations, inaccurate, error)
 is logged, and the torque then comes from the defined fallback: the unconstrained optimum's

@@ -54,11 +54,13 @@ from twolink_mj import signals
 from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.mpc_problem import CondensedProblem, MPCSpec
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant.dynamics import float_terms
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.validate import positive
 
 Array = NDArray[np.float64]
+Terms = tuple[float, float, float, float, float]  # M11, M12, M22 [kg m^2], b1, b2 [N m]
 ConstraintModel = Literal["frozen", "predicted"]
 CONSTRAINT_MODELS: tuple[str, ...] = ("frozen", "predicted")
 QPSolverName = Literal["daqp", "osqp"]
@@ -191,6 +193,7 @@ class ConstrainedMPC(BoxedController):
         self._n_rows = self._n_tau + (0 if self.qdot_max is None else 2 * n)
         self._last: tuple[Array, Array, Array, Array, Array, Array, str, int] | None = None
         self._plan = np.zeros(self._n_moves)
+        self._float_terms = float_terms(params)
         # z_free = -K4 (e1, w1, e2, w2): both joints' gains in one interleaved matrix.
         gain = self.problem.gain
         self._neg_gain4 = np.zeros((self._n_moves, 4))
@@ -200,11 +203,10 @@ class ConstrainedMPC(BoxedController):
         self._cross4 = np.zeros((self._n_moves, 4))
         self._cross4[0::2, 0:2] = 2.0 * self.problem.cross
         self._cross4[1::2, 2:4] = 2.0 * self.problem.cross
-        # The box frozen at the current state, with no rate rows: the rows of block k bound
-        # the torque of move k, so the check of the unconstrained optimum needs no matrices.
-        self._float_check = (
-            self.limits is not None and constraints == "frozen" and self.qdot_max is None
-        )
+        # With the torque box alone (no rate rows), the rows of block k bound the torque of
+        # move min(k, Nu-1) by M_k and b_k (the current state's when frozen): the check of the
+        # unconstrained optimum needs no matrices.
+        self._float_check = self.limits is not None and self.qdot_max is None
         self._solver: osqp.OSQP | None = None
         self._daqp: daqp.Model | None = None
         if self._n_rows:
@@ -255,11 +257,13 @@ class ConstrainedMPC(BoxedController):
         xi1: Array,
         xi2: Array,
         shift: tuple[float, float] | None = None,
-        terms: tuple[float, float, float, float, float] | None = None,
-    ) -> tuple[Array, Array, Array, tuple[float, float, float, float, float]]:
+        terms: Terms | None = None,
+        steps: list[Terms] | None = None,
+    ) -> tuple[Array, Array, Array, Terms]:
         """(A, l, u) at the current state, and M, b there (moves u = v + shift, if given).
 
-        ``terms`` are M and b at the state if the caller has them already.
+        ``terms`` (M and b at the state) and ``steps`` (:meth:`_predicted_steps`) if the
+        caller has them already.
         """
         if terms is None:
             terms = self._terms(q1, q2, w1, w2)
@@ -274,7 +278,7 @@ class ConstrainedMPC(BoxedController):
                 m = self._m_buf.reshape(-1)
                 bias = self._bias_buf.reshape(-1)
             else:
-                m_k, bias = self._predicted_terms(xi1, xi2)
+                m_k, bias = self._predicted_terms(xi1, xi2, steps)
                 m = m_k.reshape(-1)
                 bias = bias.reshape(-1)
             if shift is not None:
@@ -290,8 +294,18 @@ class ConstrainedMPC(BoxedController):
             hi[self._n_tau :] = self.qdot_max - free
         return a, lo, hi, terms
 
-    def _predicted_terms(self, xi1: Array, xi2: Array) -> tuple[Array, Array]:
+    def _predicted_terms(
+        self, xi1: Array, xi2: Array, steps: list[Terms] | None = None
+    ) -> tuple[Array, Array]:
         """M (N, 2, 2) and b (N, 2) at steps k = 0..N-1 of the previous plan's prediction.
+
+        ``steps`` are :meth:`_predicted_steps` if the caller has them already.
+        """
+        t = np.array(self._predicted_steps(xi1, xi2) if steps is None else steps)
+        return t[:, _MASS_ENTRIES].reshape(-1, 2, 2), t[:, 3:5]
+
+    def _predicted_steps(self, xi1: Array, xi2: Array) -> list[Terms]:
+        """(M11, M12, M22, b1, b2) at steps k = 0..N-1 of the previous plan's prediction.
 
         On floats, step by step (:class:`~twolink_mj.control.linearization.ArmTerms`): for
         N = 20 states that is a few times faster than the batched dynamics' array calls.
@@ -300,15 +314,14 @@ class ConstrainedMPC(BoxedController):
         x1 = p.predict(xi1, self._plan[0::2]).tolist()
         x2 = p.predict(xi2, self._plan[1::2]).tolist()
         d1, d2 = self.q_target
-        terms = self._terms
+        terms = self._float_terms  # the closure itself: 21 calls a control call
         e1, w1 = xi1.tolist()
         e2, w2 = xi2.tolist()
-        rows = [terms(e1 + d1, e2 + d2, w1, w2)]
-        rows += [
+        steps = [terms(e1 + d1, e2 + d2, w1, w2)]
+        steps += [
             terms(a[0] + d1, b[0] + d2, a[1], b[1]) for a, b in zip(x1[:-1], x2[:-1], strict=True)
         ]
-        t = np.array(rows)  # (N, 5): M11, M12, M22, b1, b2
-        return t[:, _MASS_ENTRIES].reshape(-1, 2, 2), t[:, 3:5]
+        return steps
 
     def _setup_solver(self, *, max_iter: int) -> None:
         if self.qp_solver == "daqp":
@@ -390,13 +403,16 @@ class ConstrainedMPC(BoxedController):
             terms = self._terms(q1, q2, w1, w2)
         else:
             terms = self._terms(q1, q2, w1, w2)
-            if self._float_check and self._inside_frozen_box(terms, z_free, shift):
+            xi1 = np.array((e1, w1))
+            xi2 = np.array((e2, w2))
+            steps = None
+            if self._float_check and self.constraints == "predicted":
+                steps = self._predicted_steps(xi1, xi2)
+            if self._float_check and self._inside_box(steps or [terms], z_free, shift):
                 z = z_free
                 self._last = None
             else:
-                xi1 = np.array((e1, w1))
-                xi2 = np.array((e2, w2))
-                a, lo, hi, terms = self._rows(q1, q2, w1, w2, xi1, xi2, shift, terms)
+                a, lo, hi, terms = self._rows(q1, q2, w1, w2, xi1, xi2, shift, terms, steps)
                 az = a @ z_free
                 # (The float check has found a row violated already.)
                 if not self._float_check and (az <= hi).all() and (az >= lo).all():
@@ -418,30 +434,28 @@ class ConstrainedMPC(BoxedController):
             start, terms, tau1, tau2, v1, v2, status, fallback=fallback, iterations=iterations
         )
 
-    def _inside_frozen_box(
-        self,
-        terms: tuple[float, float, float, float, float],
-        z: Array,
-        shift: tuple[float, float] | None,
-    ) -> bool:
-        """Whether every move of z keeps the torque of the frozen box: the rows, on floats.
+    def _inside_box(self, steps: list[Terms], z: Array, shift: tuple[float, float] | None) -> bool:
+        """Whether every move of z keeps the torque inside the box: the rows, on floats.
 
-        The same comparisons as ``l <= A z <= u`` of :meth:`_rows` (M z_k against
-        ±τmax - b), without building A.
+        ``steps`` holds M and b of each torque block ([the current state's] when frozen: one
+        for all); block k bounds move min(k, Nu-1). The same comparisons as ``l <= A z <= u``
+        of :meth:`_rows` (M_k z against ±τmax - b_k), without building A.
         """
-        m11, m12, m22, b1, b2 = terms
-        if shift is not None:
-            b1 = b1 - (m11 * shift[0] + m12 * shift[1])
-            b2 = b2 - (m12 * shift[0] + m22 * shift[1])
         assert self.limits is not None
         t1, t2 = self.limits.tau_max
-        lo1, hi1, lo2, hi2 = -t1 - b1, t1 - b1, -t2 - b2, t2 - b2
         moves = z.tolist()
-        for k in range(0, len(moves), 2):
-            u1, u2 = moves[k], moves[k + 1]
+        last = len(moves) - 2
+        n_blocks = self._n_tau // 2
+        for k in range(n_blocks):
+            m11, m12, m22, b1, b2 = steps[k] if len(steps) > 1 else steps[0]
+            if shift is not None:
+                b1 = b1 - (m11 * shift[0] + m12 * shift[1])
+                b2 = b2 - (m12 * shift[0] + m22 * shift[1])
+            j = min(2 * k, last)
+            u1, u2 = moves[j], moves[j + 1]
             r1 = m11 * u1 + m12 * u2
             r2 = m12 * u1 + m22 * u2
-            if not (lo1 <= r1 <= hi1 and lo2 <= r2 <= hi2):
+            if not (-t1 - b1 <= r1 <= t1 - b1 and -t2 - b2 <= r2 <= t2 - b2):
                 return False
         return True
 

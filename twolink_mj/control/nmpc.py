@@ -28,7 +28,7 @@ run time, which this environment cannot do. Two other solvers of the same wheel 
   Lagrangian (about 164k SX instructions for N = 20, run by CasADi's virtual machine), which
   every solver pays per iteration. FATROP in this wheel has no option to warm-start its
   multipliers (IPOPT's ``warm_start_init_point``) and takes a few more iterations than IPOPT;
-  its worst calls are slower (p99 up to 2x IPOPT's).
+  its worst calls are slower (p99 1.5-2.6x IPOPT's, measured).
 * ``solver="sqp"``: CasADi's SQP method (exact Hessian, its active-set QP solver qrqp): from a
   warm start it needs one or two QPs per instant and is about 3x faster than IPOPT here, but
   has no globalization as robust as IPOPT's filter line search, so IPOPT stays the default. Its

@@ -23,12 +23,12 @@ run time, which this environment cannot do. Two other solvers of the same wheel 
   constraints in stage order (x_0, τ_0, x_1, ..; the gaps likewise), which the builder keeps,
   and CasADi's ``structure_detection="auto"``. It solves the same NLP as IPOPT (tested: the
   first moves agree to 1e-6 N m at every call of a run when both are solved to 1e-12), and its
-  median call takes 0.6-0.9x IPOPT's on the same states, but no less: the KKT solve is a small
+  median call takes 0.6-0.9x IPOPT's (measured), but no less: the KKT solve is a small
   part of a call, and most of the time goes to CasADi's evaluation of the exact Hessian of the
   Lagrangian (about 164k SX instructions for N = 20, run by CasADi's virtual machine), which
   every solver pays per iteration. FATROP in this wheel has no option to warm-start its
   multipliers (IPOPT's ``warm_start_init_point``) and takes a few more iterations than IPOPT;
-  its worst calls are slower (p99 1.5-2.6x IPOPT's, measured).
+  its worst calls vary more (p99 0.8-2.6x IPOPT's across runs).
 * ``solver="sqp"``: CasADi's SQP method (exact Hessian, its active-set QP solver qrqp): from a
   warm start it needs one or two QPs per instant and is about 3x faster than IPOPT here, but
   has no globalization as robust as IPOPT's filter line search, so IPOPT stays the default. Its

@@ -11,7 +11,8 @@ from twolink_mj.cli.config_file import add_config_arguments, load_toml
 from twolink_mj.cli.options import add_metrics, add_plant, number
 from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress
-from twolink_mj.control.nmpc import NMPCSpec
+from twolink_mj.control.mpc_qp import QP_SOLVERS
+from twolink_mj.control.nmpc import NMPC_SOLVERS, NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
 from twolink_mj.experiments.compare.overlays import write_overlays
@@ -141,6 +142,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_MPC.r,
         help=f"weight of v^2 [s^4/rad^2] [default: {DEFAULT_MPC.r:g}]",
     )
+    g.add_argument(
+        "--qp-solver",
+        choices=QP_SOLVERS,
+        default="daqp",
+        help="QP solver of mpc_n1, mpc, mpc_pred and mpc_of: daqp (dense active set, exact on "
+        "its active set) or osqp (ADMM, polished) [default: daqp]",
+    )
     nm = NMPCSpec()
     g = parser.add_argument_group("nonlinear MPC (nmpc, nmpc_sqp)")
     g.add_argument(
@@ -161,6 +169,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=nm.step,
         help=f"interval length [s] [default: {nm.step:g}]",
     )
+    g.add_argument(
+        "--nmpc-solver",
+        choices=[x for x in NMPC_SOLVERS if x != "sqp"],
+        default=nm.solver,
+        help=f"NLP solver of nmpc (nmpc_sqp is always the SQP) [default: {nm.solver}]",
+    )
     add_metrics(parser)
     add_plant(parser)
 
@@ -179,10 +193,16 @@ def settings_from_args(args: argparse.Namespace) -> CompareSettings:
         step=args.mpc_step,
         r=args.mpc_r,
     )
-    nmpc = NMPCSpec(period=args.nmpc_period, horizon=args.nmpc_horizon, step=args.nmpc_step)
+    nmpc = NMPCSpec(
+        period=args.nmpc_period,
+        horizon=args.nmpc_horizon,
+        step=args.nmpc_step,
+        solver=args.nmpc_solver,
+    )
     return CompareSettings(
         mpc=mpc,
         nmpc=nmpc,
+        qp_solver=args.qp_solver,
         duration=duration,
         band=args.band,
         band_reference=args.band_reference,

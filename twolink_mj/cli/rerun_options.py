@@ -21,23 +21,18 @@ import time
 import webbrowser
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 from urllib.parse import urlparse
 
-import numpy as np
-from numpy.typing import NDArray
-
 from twolink_mj.errors import ConfigError
-from twolink_mj.runs.folder import check_writable
-from twolink_mj.sim.trajectory import Trajectory
-from twolink_mj.viz.blueprint import recording_blueprint
-from twolink_mj.viz.recording import (
-    LiveRecording,
-    RecordingServer,
-    RunContent,
-    live_stream,
-    start_server,
-)
-from twolink_mj.viz.scene_log import ArmScene
+
+if TYPE_CHECKING:  # rerun (through viz) is imported only when a run is streamed
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from twolink_mj.sim.trajectory import Trajectory
+    from twolink_mj.viz.recording import LiveRecording, RecordingServer, RunContent
+    from twolink_mj.viz.scene_log import ArmScene
 
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
 DEFAULT_GRPC_PORT = 9876
@@ -140,6 +135,8 @@ def recording_targets(args: argparse.Namespace, default: Path) -> RecordingTarge
         ConfigError: a --save folder that cannot be written, a --url that is not a rerun URL or
             has no viewer listening, or a --serve port that is taken.
     """
+    from twolink_mj.runs.folder import check_writable
+
     path = default
     if args.save is not None:
         if args.save.suffix != ".rrd":
@@ -206,6 +203,9 @@ class LiveRun:
     def __init__(
         self, targets: RecordingTargets, scene: ArmScene, *, ideal: NDArray[np.float64] | None
     ) -> None:
+        from twolink_mj.viz.blueprint import recording_blueprint
+        from twolink_mj.viz.recording import LiveRecording, live_stream, start_server
+
         self.targets = targets
         self.server: RecordingServer | None = None
         self.streams: list[LiveRecording] = []

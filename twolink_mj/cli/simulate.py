@@ -8,10 +8,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
-
-import mujoco
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from twolink_mj.cli.config_file import add_config_arguments, replay_options
 from twolink_mj.cli.options import (
@@ -32,16 +29,12 @@ from twolink_mj.errors import (
     TwolinkError,
     WriteFailed,
 )
-from twolink_mj.plant.params import unmodeled
-from twolink_mj.runs.config import RunConfig, ideal_loop, result_of
-from twolink_mj.runs.folder import output_lock, prepare_output_dir, staged_run, write_run
-from twolink_mj.sim.closed_loop import reference_tip
-from twolink_mj.sim.metrics import RunMetrics
-from twolink_mj.sim.trajectory import check_rows
-from twolink_mj.validate import positive
-from twolink_mj.viz.recording import RunContent, write_recording
-from twolink_mj.viz.scene_log import ArmScene
-from twolink_mj.viz.video import check_before_run
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from twolink_mj.runs.config import RunConfig
+    from twolink_mj.sim.metrics import RunMetrics
 
 COMMAND = "simulate"
 ORDER = 10
@@ -140,6 +133,10 @@ def _live_view(args: argparse.Namespace, config: RunConfig, model: mujoco.MjMode
     """The --viewer window (a ``LiveView``), or None; refuses a bad --realtime."""
     if not args.viewer:
         return None
+    import numpy as np
+
+    from twolink_mj.sim.closed_loop import reference_tip
+    from twolink_mj.validate import positive
     from twolink_mj.viz.viewer import LiveView
 
     realtime = positive("--realtime", 1.0 if args.realtime is None else args.realtime)
@@ -163,6 +160,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
+    # Imported here, not at the top: `twolink simulate --help` needs none of them, and rerun
+    # (through viz.recording) is only needed once the run is written.
+    from twolink_mj.plant.params import unmodeled
+    from twolink_mj.runs.config import ideal_loop, result_of
+    from twolink_mj.runs.folder import output_lock, prepare_output_dir, staged_run, write_run
+    from twolink_mj.sim.trajectory import check_rows
+    from twolink_mj.viz.recording import RunContent, write_recording
+    from twolink_mj.viz.scene_log import ArmScene
+    from twolink_mj.viz.video import check_before_run
+
     config = run_config_with_reference(args)
     if args.realtime is not None and not args.viewer:
         raise ConfigError(f"--realtime {args.realtime:g} paces the --viewer; give --viewer too")

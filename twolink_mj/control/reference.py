@@ -33,7 +33,6 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import CubicSpline
 
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant import kinematics
@@ -257,6 +256,8 @@ class WaypointReference:
                 )
         object.__setattr__(self, "times", times)
         object.__setattr__(self, "angles", angles)
+        from scipy.interpolate import CubicSpline  # 0.2-0.8 s to import; only waypoints need it
+
         spline = CubicSpline(np.asarray(times), np.asarray(angles), bc_type="clamped")
         object.__setattr__(self, "_spline", spline)
 

@@ -15,6 +15,7 @@ import functools
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -23,7 +24,6 @@ from numpy.typing import NDArray
 from twolink_mj.control.design import ZETA_PAPER, JointDesign, design_from_spec
 from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.control.reference import Reference, start_state
-from twolink_mj.control.tracking import TrackingLaw, one_step_tracking
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.builder import build_plant, nominal_params
 from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS, CoriolisVariant
@@ -36,6 +36,9 @@ from twolink_mj.sim.linear_reference import linear_loop_of
 from twolink_mj.sim.metrics import BAND_REFERENCES, BandReference, RunMetrics, run_metrics
 from twolink_mj.sim.trajectory import InitialState, Trajectory
 from twolink_mj.validate import non_negative, pair, positive
+
+if TYPE_CHECKING:
+    from twolink_mj.control.tracking import TrackingLaw
 
 Array = NDArray[np.float64]
 
@@ -181,6 +184,10 @@ class RunConfig:
         """
         del model
         if self.reference is not None:
+            # Imported here: control.tracking brings in OSQP and scipy.sparse (its PreviewMPC),
+            # which a step run does not need.
+            from twolink_mj.control.tracking import one_step_tracking
+
             return one_step_tracking(self.nominal(), self.joints, self.reference)
         return FeedbackLinearizedMPC(self.nominal(), self.joints, self.q_target, self.coriolis)
 

@@ -1,6 +1,7 @@
 """Shared fixtures: the paper's arm as MuJoCo loads it, its nominal parameters, and
 ``require_system``, which skips a test that needs a missing system package (naming the Debian
-packages) or, with ``TWOLINK_REQUIRE_SYSTEM=1`` (set by ``.ci/run``), fails it."""
+packages) or, with ``TWOLINK_REQUIRE_SYSTEM=1`` (set by ``.ci/run``), fails it. Also how
+pytest-xdist shares the tests among its workers (:func:`pytest_collection_modifyitems`)."""
 
 from __future__ import annotations
 
@@ -22,6 +23,40 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 
 from twolink_mj.plant.mjcf import load_model  # noqa: E402
 from twolink_mj.plant.params import ArmParams
+
+# Files whose tests are slow one by one (each runs `twolink` end to end, mostly in a fresh
+# process) and whose module fixtures are cheap: their tests go to whichever worker is free
+# (--dist loadgroup without a group). Every other file is one xdist group, so that its module
+# fixtures (a comparison, Table I's runs, a sweep) are computed once, as --dist loadfile did:
+# with tests/test_faults.py on one worker alone the suite waited on it for minutes.
+SPREAD = frozenset(
+    {
+        "tests/test_faults.py",
+        "tests/viz/test_recording.py",
+        "tests/viz/test_viewer.py",
+        "tests/cli/test_progress.py",
+        "tests/cli/test_cli_simulate.py",
+        "tests/cli/test_startup.py",
+        "tests/cli/test_config_file.py",
+        "tests/control/test_offset_free.py",
+        "tests/sim/test_simulation.py",
+    }
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """One xdist group per file, except the SPREAD files, whose tests come last.
+
+    Last, so that the workers start on the large groups and the single tests fill the gaps at
+    the end. The order within a file is kept, so its module fixtures are made once per worker.
+    """
+    del config
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    for item in items:
+        path = os.path.relpath(str(item.path), root).replace(os.sep, "/")
+        if path not in SPREAD:
+            item.add_marker(pytest.mark.xdist_group(path))
+    items.sort(key=lambda item: item.get_closest_marker("xdist_group") is None)
 
 
 @pytest.fixture(scope="session")

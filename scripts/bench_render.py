@@ -4,9 +4,11 @@ For each preset: the bare scene (``mjv_updateScene`` + ``mjr_render`` + ``mjr_re
 the arm alone), the decorated frames of ``twolink render`` (backdrop, ghost, trail, text), and
 the whole command's work (load the run, render, encode the mp4). The best of several repeats is
 kept, so the ratios hold on a noisy shared machine. The default preset must make the paper's
-3 s run at 30 fps and 640x480 in at most 1.5 s.
+3 s run at 30 fps and 640x480 (90 frames) in at most 2.5x the bare scene's time for those
+frames (issue 21), measured in the same run.
 
     python scripts/bench_render.py [--resolution 640x480] [--fps 30] [--repeats 3]
+        [--quality fast]
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from twolink_mj.cli.render import resolution
 from twolink_mj.viz.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, OffscreenRenderer
 from twolink_mj.viz.video import VideoOptions, frame_rows, iter_frames, load_run, render_run
 
-GOAL_S = 1.5
+GOAL_RATIO = 2.5  # the whole default video over the bare scene's frames
 
 
 def bare_scene(model, traj, options: VideoOptions) -> float:
@@ -70,7 +72,15 @@ def main() -> None:
     parser.add_argument("--resolution", type=resolution, default=(640, 480), metavar="WxH")
     parser.add_argument("--fps", type=float, default=30.0)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--quality",
+        choices=tuple(QUALITY_PRESETS),
+        action="append",
+        default=None,
+        help="only this preset (repeatable) [default: all]",
+    )
     args = parser.parse_args()
+    presets = args.quality or list(QUALITY_PRESETS)
     width, height = args.resolution
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp) / "run"
@@ -82,7 +92,7 @@ def main() -> None:
         print(f"  {'preset':9}{'bare scene':>11}{'frames':>8}{'ratio':>7}", end="")
         print(f"{'video':>8}{'video wall [s]':>16}{'video CPU [s]':>15}")
         videos = {}
-        for name in QUALITY_PRESETS:
+        for name in presets:
             options = VideoOptions(fps=args.fps, width=width, height=height, quality=name)
             n = len(frame_rows(traj, options)[0])
             bare = frames = wall = cpu = float("inf")
@@ -91,15 +101,17 @@ def main() -> None:
                 frames = min(frames, decorated(model, traj, metrics, options))
                 w, c = whole_video(run_dir, options)
                 wall, cpu = min(wall, w), min(cpu, c)
-            videos[name] = (n, wall)
+            videos[name] = (n, wall, bare)
             print(f"  {name:9}{n / bare:11.1f}{n / frames:8.1f}{frames / bare:7.2f}", end="")
             print(f"{n / wall:8.1f}{wall:16.3f}{cpu:15.3f}")
-    n, wall = videos[DEFAULT_QUALITY]
     print("ratio = decorated frames / bare scene; video = read run + render + encode mp4")
-    print(
-        f"default preset ({DEFAULT_QUALITY}): {n} frames rendered and encoded in {wall:.3f} s "
-        f"(goal <= {GOAL_S:g} s for 3 s at 30 fps, 640x480)"
-    )
+    if DEFAULT_QUALITY in videos:
+        n, wall, bare = videos[DEFAULT_QUALITY]
+        print(
+            f"default preset ({DEFAULT_QUALITY}): {n} frames rendered and encoded in {wall:.3f} s"
+            f" = {wall / bare:.2f}x the bare scene's {bare:.3f} s for them "
+            f"(goal <= {GOAL_RATIO:g}x)"
+        )
 
 
 if __name__ == "__main__":

@@ -13,9 +13,6 @@ from twolink_mj.cli.progress import Progress
 from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.compare.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
-from twolink_mj.experiments.compare.overlays import write_overlays
-from twolink_mj.experiments.compare.plots import write_figures
-from twolink_mj.experiments.compare.recording import write_compare_recording
 from twolink_mj.experiments.compare.registry import (
     CONTROLLERS,
     DEFAULT_DURATION,
@@ -259,6 +256,11 @@ def run(args: argparse.Namespace) -> int:
         finally:
             shown.close()
         elapsed = time.perf_counter() - start
+        # The writers bring in matplotlib and rerun: only now, not for --help.
+        from twolink_mj.experiments.compare.overlays import write_overlays
+        from twolink_mj.experiments.compare.plots import write_figures
+        from twolink_mj.experiments.compare.recording import write_compare_recording
+
         if not runs:
             raise ConfigError("no run finished; nothing written") if failure is None else failure
         summaries = [r.summary() for r in runs]

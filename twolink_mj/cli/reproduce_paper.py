@@ -9,7 +9,6 @@ from pathlib import Path
 
 from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
-from twolink_mj.experiments.paper.reproduce import CHOSEN_DIR, STAGES, reproduce
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.config import PAPER_DURATION
 from twolink_mj.runs.folder import list_in_manifest, output_lock, prepare_output_dir, staged_run
@@ -40,6 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _stages(quiet: bool) -> Callable[[str], None]:
     """``reproduce``'s log as progress: a line starts a stage, so the ones before it are done."""
+    from twolink_mj.experiments.paper.reproduce import STAGES
+
     shown = Progress("reproduce-paper", "stages", quiet=quiet)
     done = 0
 
@@ -57,6 +58,9 @@ def run(args: argparse.Namespace) -> int:
     Everything, the video included, is staged and swapped into ``--out`` at the end
     (``runs/folder.py``): an interrupt or a failed write leaves the previous folder as it was.
     """
+    # Imported here: matplotlib and rerun, which `reproduce-paper --help` does not need.
+    from twolink_mj.experiments.paper.reproduce import CHOSEN_DIR, reproduce
+
     args.video_output = Path(args.out) / VIDEO_NAME
     options = video_options_from_args(args)  # refuse bad video options or MUJOCO_GL first
     if options is not None:

@@ -24,7 +24,6 @@ from twolink_mj.experiments.compare.maneuvers import MANEUVERS
 from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
 from twolink_mj.experiments.compare.runner import parse_limits
 from twolink_mj.experiments.sweep.executors import EXECUTORS, check_executor
-from twolink_mj.experiments.sweep.plots import write_plots
 from twolink_mj.experiments.sweep.runner import (
     BATCH_SAMPLES,
     SCALAR_SAMPLES,
@@ -35,9 +34,7 @@ from twolink_mj.experiments.sweep.runner import (
 )
 from twolink_mj.experiments.sweep.space import keys_help, parse_axis
 from twolink_mj.experiments.sweep.store import PLAN, RESULTS, check_plan
-from twolink_mj.experiments.sweep.summary import summary_markdown
 from twolink_mj.experiments.sweep.task import SweepSettings
-from twolink_mj.experiments.sweep.worst import WORST, write_worst
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.folder import (
     MANIFEST,
@@ -283,6 +280,11 @@ def _write_outputs(
     args: argparse.Namespace,
     elapsed: float,
 ) -> None:
+    # The writers bring in matplotlib: only now, not for --help.
+    from twolink_mj.experiments.sweep.plots import write_plots
+    from twolink_mj.experiments.sweep.summary import summary_markdown
+    from twolink_mj.experiments.sweep.worst import WORST, write_worst  # rerun
+
     files: list[Path] = []
     status = "complete" if outcome is not None and outcome.complete else "interrupted"
     if outcome is not None and outcome.table.num_rows:

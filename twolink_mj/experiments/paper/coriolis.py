@@ -13,8 +13,8 @@ import dataclasses
 
 import numpy as np
 
-from twolink_mj.experiments.paper.runs import paper_config
-from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, PAPER_W0, execute
+from twolink_mj.experiments.paper.runs import Runner, paper_config
+from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, PAPER_W0, RunConfig, execute
 
 # A maneuver with no θ̇2 = -θ̇1 symmetry: different steps on the two joints.
 ASYMMETRIC_Q0 = (0.3, 0.2)
@@ -49,22 +49,30 @@ def _pair(a: np.ndarray) -> tuple[float, float]:
     return float(a[0]), float(a[1])
 
 
+def ablation_configs(
+    q0: tuple[float, float], qd: tuple[float, float], w0: float, gravity: float
+) -> dict[str, RunConfig]:
+    """The two runs of :func:`coriolis_ablation`, by the controller's C."""
+    return {
+        c: paper_config(w0, gravity, q0=q0, q_target=qd, duration=3.0, coriolis=c)
+        for c in ("lagrangian", "printed")
+    }
+
+
 def coriolis_ablation(
     q0: tuple[float, float],
     qd: tuple[float, float],
     *,
     w0: float = PAPER_W0,
     gravity: float = 10.0,
+    run: Runner = execute,
 ) -> CoriolisAblation:
     """Run ``q0 -> qd`` with the derived and the printed C; measure how far they part.
 
     Both runs use the reproduction's continuous linearization, so that any departure comes
     from C alone (a τ held over 1 ms would itself break the symmetry by about 1e-2 rad/s).
     """
-    results = {
-        c: execute(paper_config(w0, gravity, q0=q0, q_target=qd, duration=3.0, coriolis=c))
-        for c in ("lagrangian", "printed")
-    }
+    results = {c: run(config) for c, config in ablation_configs(q0, qd, w0, gravity).items()}
     derived, printed = results["lagrangian"].trajectory, results["printed"].trajectory
     derived_linear, printed_linear = results["lagrangian"].q_linear, results["printed"].q_linear
     return CoriolisAblation(
@@ -78,11 +86,18 @@ def coriolis_ablation(
     )
 
 
+MANEUVERS: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = (
+    (PAPER_Q0, PAPER_QD),
+    (ASYMMETRIC_Q0, ASYMMETRIC_QD),
+)
+"""The ablation's maneuvers (q0, qd) [rad]: the paper's, then the asymmetric one."""
+
+
 def paper_and_asymmetric(
-    *, w0: float = PAPER_W0, gravity: float = 10.0
+    *, w0: float = PAPER_W0, gravity: float = 10.0, run: Runner = execute
 ) -> tuple[CoriolisAblation, CoriolisAblation]:
     """The ablation on the paper's maneuver, then on the asymmetric one (``ASYMMETRIC_*``)."""
-    return (
-        coriolis_ablation(PAPER_Q0, PAPER_QD, w0=w0, gravity=gravity),
-        coriolis_ablation(ASYMMETRIC_Q0, ASYMMETRIC_QD, w0=w0, gravity=gravity),
+    paper, asymmetric = (
+        coriolis_ablation(q0, qd, w0=w0, gravity=gravity, run=run) for q0, qd in MANEUVERS
     )
+    return paper, asymmetric

@@ -13,7 +13,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from twolink_mj.experiments.paper import figures
-from twolink_mj.experiments.paper.coriolis import paper_and_asymmetric
+from twolink_mj.experiments.paper.ahead import RunsAhead
+from twolink_mj.experiments.paper.coriolis import MANEUVERS, ablation_configs, paper_and_asymmetric
 from twolink_mj.experiments.paper.errata import Findings, errata_markdown
 from twolink_mj.experiments.paper.gravity import (
     fitting_gravity,
@@ -28,12 +29,14 @@ from twolink_mj.experiments.paper.runs import (
     GRAVITIES,
     PAPER_W0S,
     DesignRun,
+    paper_config,
     run_designs,
 )
 from twolink_mj.experiments.paper.settling import (
     DIGITAL_1MS,
     HORIZON_SAMPLED,
     settling_candidates,
+    variant_configs,
     variant_runs,
 )
 from twolink_mj.experiments.paper.table1 import (
@@ -44,6 +47,7 @@ from twolink_mj.experiments.paper.table1 import (
     markdown,
     textbook_metrics,
 )
+from twolink_mj.runs.config import PAPER_W0, RunConfig
 from twolink_mj.runs.folder import (
     MANIFEST,
     atomic_write,
@@ -51,7 +55,6 @@ from twolink_mj.runs.folder import (
     write_json,
     write_run,
 )
-from twolink_mj.viz.recording import write_recording
 
 TABLE_MD = "table1.md"
 TABLE_CSV = "table1.csv"
@@ -95,22 +98,39 @@ def _write_text(path: Path, text: str) -> Path:
     return atomic_write(path, write)
 
 
+def planned_runs(gravity: float) -> list[RunConfig]:
+    """Every closed loop :func:`study` runs when ``gravity`` [m/s^2] fits the table."""
+    configs = [paper_config(w0, g) for g in GRAVITIES for w0 in PAPER_W0S]
+    configs += [c for kind in variant_configs(PAPER_W0S, gravity).values() for c in kind]
+    for q0, qd in MANEUVERS:
+        configs += ablation_configs(q0, qd, PAPER_W0, gravity).values()
+    return configs
+
+
 def study(
     log: Callable[[str], None] = lambda _: None,
+    *,
+    workers: int | None = None,
 ) -> tuple[PublishedTable, dict[float, tuple[DesignRun, ...]], Findings]:
-    """Run the designs under every g and every study of the errata; writes nothing."""
+    """Run the designs under every g and every study of the errata; writes nothing.
+
+    The runs go side by side in up to ``workers`` processes [default: one per core]
+    (:class:`~twolink_mj.experiments.paper.ahead.RunsAhead`); the results are the same.
+    """
     published = load_published()
-    runs = {}
-    for g in GRAVITIES:
-        log(f"running the {len(PAPER_W0S)} designs under g = {g:g} m/s²")
-        runs[g] = run_designs(PAPER_W0S, g)
-    fits = tuple(gravity_fit(published, runs[g]) for g in GRAVITIES)
     estimate = gravity_estimate(published, PAPER_W0S)
     g = fitting_gravity(estimate, GRAVITIES)
-    fit = next(x for x in fits if x.gravity == g)
-    log(f"settling-time candidates (g = {g:g}): sampled and digital variants")
-    variants = variant_runs(PAPER_W0S, g)
-    log("Coriolis ablation")
+    with RunsAhead(planned_runs(g), workers=workers) as run:
+        runs = {}
+        for gravity in GRAVITIES:
+            log(f"running the {len(PAPER_W0S)} designs under g = {gravity:g} m/s²")
+            runs[gravity] = run_designs(PAPER_W0S, gravity, run=run)
+        fits = tuple(gravity_fit(published, runs[x]) for x in GRAVITIES)
+        fit = next(x for x in fits if x.gravity == g)
+        log(f"settling-time candidates (g = {g:g}): sampled and digital variants")
+        variants = variant_runs(PAPER_W0S, g, run=run)
+        log("Coriolis ablation")
+        coriolis = paper_and_asymmetric(gravity=g, run=run)
     findings = Findings(
         published=published,
         horizon=horizon_study(published),
@@ -122,7 +142,7 @@ def study(
         overshoot=overshoot_readings(published, runs[g], variants[DIGITAL_1MS]),
         settling=settling_candidates(published, runs[g], variants),
         horizon_sampled=variants[HORIZON_SAMPLED],
-        coriolis=paper_and_asymmetric(gravity=g),
+        coriolis=coriolis,
         timestep=float(runs[g][0].result.trajectory.timestep),
     )
     return published, runs, findings
@@ -135,6 +155,8 @@ def reproduce(out: Path, *, log: Callable[[str], None] = lambda _: None) -> Repr
         out: the output folder.
         log: called with a line of progress at each stage.
     """
+    from twolink_mj.viz.recording import write_recording  # rerun: after study's workers
+
     start = time.perf_counter()
     published, runs, findings = study(log)
     g = findings.fitting_gravity

@@ -66,16 +66,22 @@ class DesignRun:
         return row_from_run(self.design, self.result.trajectory)
 
 
+Runner = Callable[[RunConfig], RunResult]
+"""What runs a config: :func:`~twolink_mj.runs.config.execute`, or one that ran it ahead
+(:class:`~twolink_mj.experiments.paper.ahead.RunsAhead`)."""
+
+
 def run_designs(
     w0s: Sequence[float] = PAPER_W0S,
     gravity: float = 10.0,
     *,
     configure: Callable[[float], RunConfig] | None = None,
+    run: Runner = execute,
 ) -> tuple[DesignRun, ...]:
     """Run each design; ``configure(w0)`` replaces :func:`paper_config` where given."""
     runs = []
     for w0 in w0s:
         config = paper_config(w0, gravity) if configure is None else configure(w0)
         g = gravity if config.gravity is None else config.gravity
-        runs.append(DesignRun(w0, float(g), execute(config)))
+        runs.append(DesignRun(w0, float(g), run(config)))
     return tuple(runs)

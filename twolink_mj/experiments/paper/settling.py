@@ -14,13 +14,13 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from twolink_mj.experiments.paper.runs import DesignRun, paper_config
+from twolink_mj.experiments.paper.runs import DesignRun, Runner, paper_config
 from twolink_mj.experiments.paper.table1 import (
     PAPER_SETTLING_HALFWIDTH,
     SETTLING_ATOL,
     PublishedTable,
 )
-from twolink_mj.runs.config import execute
+from twolink_mj.runs.config import RunConfig, execute
 from twolink_mj.sim.linear_reference import continuous_response
 from twolink_mj.sim.metrics import settling_time
 from twolink_mj.sim.trajectory import Trajectory
@@ -121,30 +121,38 @@ VARIANT_BANDS: dict[str, tuple[str, ...]] = {
 _DIGITAL_PERIODS = {DIGITAL_1MS: 1e-3, "digital: τ held 10 ms": 1e-2, "digital: τ held 50 ms": 5e-2}
 
 
-def _horizon_sampled(w0: float, gravity: float) -> DesignRun:
+def _horizon_config(w0: float, gravity: float) -> RunConfig:
     """The controller sampled with its own horizon h, v held over it (the MPC's premise)."""
     h = paper_config(w0, gravity).joints[0].h
     # A timestep that divides h exactly, near the MJCF's 1 ms, so that the period is h.
     steps = max(1, round(h / 1e-3))
-    config = paper_config(w0, gravity, timestep=h / steps, control_every=steps)
-    return DesignRun(w0, gravity, execute(config))
+    return paper_config(w0, gravity, timestep=h / steps, control_every=steps)
 
 
-def _digital(w0: float, gravity: float, period: float) -> DesignRun:
+def _digital_config(w0: float, gravity: float, period: float) -> RunConfig:
     """A digital controller holding τ for ``period`` [s] (a multiple of the 1 ms timestep)."""
     every = max(1, round(period / 1e-3))
-    config = paper_config(w0, gravity, hold="torque", control_every=every)
-    return DesignRun(w0, gravity, execute(config))
+    return paper_config(w0, gravity, hold="torque", control_every=every)
 
 
-def variant_runs(w0s: Sequence[float], gravity: float) -> dict[str, tuple[DesignRun, ...]]:
-    """The simulated variants of :data:`VARIANT_BANDS`, one run per design each."""
+def variant_configs(w0s: Sequence[float], gravity: float) -> dict[str, tuple[RunConfig, ...]]:
+    """The runs :func:`variant_runs` makes, by kind, one per design each."""
     out = {
-        kind: tuple(_digital(w, gravity, period) for w in w0s)
+        kind: tuple(_digital_config(w, gravity, period) for w in w0s)
         for kind, period in _DIGITAL_PERIODS.items()
     }
-    out[HORIZON_SAMPLED] = tuple(_horizon_sampled(w, gravity) for w in w0s)
+    out[HORIZON_SAMPLED] = tuple(_horizon_config(w, gravity) for w in w0s)
     return out
+
+
+def variant_runs(
+    w0s: Sequence[float], gravity: float, *, run: Runner = execute
+) -> dict[str, tuple[DesignRun, ...]]:
+    """The simulated variants of :data:`VARIANT_BANDS`, one run per design each."""
+    return {
+        kind: tuple(DesignRun(w, gravity, run(c)) for w, c in zip(w0s, configs, strict=True))
+        for kind, configs in variant_configs(w0s, gravity).items()
+    }
 
 
 def settling_candidates(

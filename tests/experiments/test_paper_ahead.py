@@ -1,0 +1,75 @@
+"""The reproduction's runs computed ahead in worker processes: the same results to the bit, and a
+plan that covers every run the study makes."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from twolink_mj.experiments.paper import reproduce
+from twolink_mj.experiments.paper.ahead import RunsAhead
+from twolink_mj.experiments.paper.runs import paper_config
+from twolink_mj.runs.config import RunConfig, RunResult, execute
+
+
+def _same(a: RunResult, b: RunResult) -> None:
+    assert a.config == b.config
+    for field in dataclasses.fields(a.trajectory):
+        x, y = getattr(a.trajectory, field.name), getattr(b.trajectory, field.name)
+        if isinstance(x, np.ndarray):
+            np.testing.assert_array_equal(x, y, err_msg=field.name)
+        else:
+            assert x == y, field.name
+    # assert_equal: a joint that never settles has a NaN settling time on both sides.
+    np.testing.assert_equal(dataclasses.asdict(a.metrics), dataclasses.asdict(b.metrics))
+    np.testing.assert_array_equal(a.q_linear, b.q_linear)
+    np.testing.assert_array_equal(a.qdot_linear, b.qdot_linear)
+
+
+def test_a_run_ahead_equals_the_run_here_bit_for_bit():
+    configs = [
+        paper_config(4.0, 10.0, duration=0.4),
+        paper_config(1.0, 9.81, duration=0.3, hold="torque", control_every=10),
+    ]
+    with RunsAhead(configs, workers=2) as run:
+        ahead = [run(c) for c in configs]
+        unplanned = paper_config(8.0, 10.0, duration=0.2)
+        here = run(unplanned)
+        assert run.misses == 1  # run in this process, as execute would
+    for config, result in zip(configs, ahead, strict=True):
+        _same(result, execute(config))
+    _same(here, execute(unplanned))
+
+
+def test_one_worker_runs_everything_here():
+    config = paper_config(4.0, 10.0, duration=0.2)
+    with RunsAhead([config], workers=1) as run:
+        _same(run(config), execute(config))
+        assert run.misses == 1
+
+
+def test_the_plan_is_every_run_the_study_makes(monkeypatch):
+    # The study with a runner that records what it is asked for, and runs a short stand-in of
+    # each (the study only needs results of the right shape here).
+    asked: list[RunConfig] = []
+    planned: list[RunConfig] = []
+
+    class Recording:
+        def __init__(self, configs, *, workers=None):
+            planned.extend(configs)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return None
+
+        def __call__(self, config: RunConfig) -> RunResult:
+            asked.append(config)
+            return execute(dataclasses.replace(config, duration=0.05))
+
+    monkeypatch.setattr(reproduce, "RunsAhead", Recording)
+    reproduce.study()
+    assert len(asked) == 28
+    assert asked == planned  # the same runs, in the order the study makes them

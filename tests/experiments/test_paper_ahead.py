@@ -73,3 +73,10 @@ def test_the_plan_is_every_run_the_study_makes(monkeypatch):
     reproduce.study()
     assert len(asked) == 28
     assert asked == planned  # the same runs, in the order the study makes them
+
+
+def test_a_config_asked_for_twice_is_run_once():
+    config = paper_config(4.0, 10.0, duration=0.2)
+    with RunsAhead([], workers=1) as run:
+        first = run(config)
+        assert run(config) is first and run.misses == 1

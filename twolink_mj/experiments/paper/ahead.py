@@ -53,7 +53,8 @@ class RunsAhead:
     workers, and an interrupt or an error ends those still running.
 
     Args:
-        configs: the runs to start now.
+        configs: the runs to start now, the longest first.
+        first: those of ``configs`` to start before all others (needed early).
         workers: the most processes [default: the cores this process may use].
 
     Attributes:
@@ -61,10 +62,17 @@ class RunsAhead:
             study runs correctly, only slower).
     """
 
-    def __init__(self, configs: Iterable[RunConfig], *, workers: int | None = None) -> None:
+    def __init__(
+        self,
+        configs: Iterable[RunConfig],
+        *,
+        first: Iterable[RunConfig] = (),
+        workers: int | None = None,
+    ) -> None:
         planned = list(dict.fromkeys(configs))
         n = min(available_cores() if workers is None else workers, len(planned))
         self._futures: dict[RunConfig, concurrent.futures.Future[Trajectory]] = {}
+        self._done: dict[RunConfig, RunResult] = {}
         self._pool: concurrent.futures.ProcessPoolExecutor | None = None
         self.misses = 0
         if n < 2:
@@ -72,27 +80,39 @@ class RunsAhead:
         self._pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=n, initializer=_leave_signals_to_parent
         )
-        for config in sorted(planned, key=_steps, reverse=True):
+        early = [c for c in dict.fromkeys(first) if c in planned]
+        rest = sorted((c for c in planned if c not in early), key=_steps, reverse=True)
+        for config in early + rest:
             self._futures[config] = self._pool.submit(_trajectory, config)
 
     def __call__(self, config: RunConfig) -> RunResult:
-        """The run of ``config``, as :func:`~twolink_mj.runs.config.execute` returns it."""
+        """The run of ``config``, as :func:`~twolink_mj.runs.config.execute` returns it.
+
+        A config asked for again gets the same result, not a second run (a run is
+        deterministic).
+        """
+        if config in self._done:
+            return self._done[config]
         future = self._futures.pop(config, None)
         if future is None:
             self.misses += 1
-            return execute(config)
-        try:
-            traj = future.result()
-        except Exception:  # BrokenProcessPool included
-            # The worker's error (a divergence, say) is raised again here, as a run in this
-            # process raises it, with its traceback and partial trajectory intact.
-            return execute(config)
-        return result_of(config, config.load(), traj)
+            result = execute(config)
+        else:
+            try:
+                traj = future.result()
+            except Exception:  # BrokenProcessPool included
+                # The worker's error (a divergence, say) is raised again here, as a run in
+                # this process raises it, with its traceback and partial trajectory intact.
+                traj = execute(config).trajectory
+            result = result_of(config, config.load(), traj)
+        self._done[config] = result
+        return result
 
     def close(self, *, finished: bool = True) -> None:
         """Stop the workers; unless ``finished``, end those still running at once."""
         pool, self._pool = self._pool, None
         self._futures.clear()
+        self._done.clear()
         if pool is None:
             return
         processes = list((getattr(pool, "_processes", None) or {}).values())

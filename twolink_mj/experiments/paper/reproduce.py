@@ -7,12 +7,13 @@ a video can be rendered) and a ``manifest.json`` listing them with the time it t
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from twolink_mj.experiments.paper import figures
 from twolink_mj.experiments.paper.ahead import RunsAhead
 from twolink_mj.experiments.paper.coriolis import MANEUVERS, ablation_configs, paper_and_asymmetric
 from twolink_mj.experiments.paper.errata import Findings, errata_markdown
@@ -29,6 +30,7 @@ from twolink_mj.experiments.paper.runs import (
     GRAVITIES,
     PAPER_W0S,
     DesignRun,
+    Runner,
     paper_config,
     run_designs,
 )
@@ -55,6 +57,9 @@ from twolink_mj.runs.folder import (
     write_json,
     write_run,
 )
+
+if TYPE_CHECKING:
+    from twolink_mj.experiments.paper.figures import FigureData
 
 TABLE_MD = "table1.md"
 TABLE_CSV = "table1.csv"
@@ -86,7 +91,7 @@ class Reproduction:
     rows: dict[float, tuple[Table1Row, ...]]
     findings: Findings
     chosen: DesignRun
-    figures: tuple[figures.FigureData, ...]
+    figures: tuple[FigureData, ...]
     files: tuple[Path, ...]
     elapsed: float
 
@@ -107,20 +112,31 @@ def planned_runs(gravity: float) -> list[RunConfig]:
     return configs
 
 
+def fitting_g() -> float:
+    """The g [m/s^2] of :data:`GRAVITIES` that the printed torques fit (from the table alone)."""
+    return fitting_gravity(gravity_estimate(load_published(), PAPER_W0S), GRAVITIES)
+
+
 def study(
     log: Callable[[str], None] = lambda _: None,
     *,
+    run: Runner | None = None,
     workers: int | None = None,
 ) -> tuple[PublishedTable, dict[float, tuple[DesignRun, ...]], Findings]:
     """Run the designs under every g and every study of the errata; writes nothing.
 
-    The runs go side by side in up to ``workers`` processes [default: one per core]
-    (:class:`~twolink_mj.experiments.paper.ahead.RunsAhead`); the results are the same.
+    Args:
+        log: called with a line of progress at each stage.
+        run: what runs a config; None runs them side by side in up to ``workers``
+            processes [default: one per core] (:class:`RunsAhead`), with the same results.
+        workers: see ``run``.
     """
     published = load_published()
     estimate = gravity_estimate(published, PAPER_W0S)
     g = fitting_gravity(estimate, GRAVITIES)
-    with RunsAhead(planned_runs(g), workers=workers) as run:
+    with contextlib.ExitStack() as stack:
+        if run is None:
+            run = stack.enter_context(RunsAhead(planned_runs(g), workers=workers))
         runs = {}
         for gravity in GRAVITIES:
             log(f"running the {len(PAPER_W0S)} designs under g = {gravity:g} m/s²")
@@ -155,25 +171,20 @@ def reproduce(out: Path, *, log: Callable[[str], None] = lambda _: None) -> Repr
         out: the output folder.
         log: called with a line of progress at each stage.
     """
-    from twolink_mj.viz.recording import write_recording  # rerun: after study's workers
-
     start = time.perf_counter()
-    published, runs, findings = study(log)
-    g = findings.fitting_gravity
-    rows = {g: tuple(r.row for r in rs) for g, rs in runs.items()}
-    textbook = [textbook_metrics(r.result.trajectory) for r in runs[g]]
-    chosen = next(r for r in runs[g] if r.w0 == CHOSEN_W0)
-    log(f"writing tables, errata, Figs. 4-9 and the recording to {out}")
-    files = [
-        _write_text(out / TABLE_MD, markdown(published, rows, textbook, chosen_gravity=g)),
-        _write_text(out / TABLE_CSV, csv_text(published, rows)),
-        _write_text(out / ERRATA, errata_markdown(findings)),
-    ]
-    fig_data = figures.figure_data(chosen.result.trajectory)
-    files += [figures.save(d, out) for d in fig_data]
-    res = chosen.result
-    files.append(
-        write_recording(
+    g = fitting_g()
+    chosen_config = paper_config(CHOSEN_W0, g)
+    with RunsAhead(planned_runs(g), first=[chosen_config]) as run:
+        # While the workers run the study, this process imports matplotlib and rerun (after
+        # the workers have started: none of them needs either) and writes what the chosen
+        # design's run alone makes: Figs. 4-9, its recording and its run folder.
+        from twolink_mj.experiments.paper import figures
+        from twolink_mj.viz.recording import write_recording
+
+        res = run(chosen_config)
+        fig_data = figures.figure_data(res.trajectory)
+        fig_files = [figures.save(d, out) for d in fig_data]
+        rrd = write_recording(
             out / RECORDING,
             res.trajectory,
             model=res.model,
@@ -181,8 +192,22 @@ def reproduce(out: Path, *, log: Callable[[str], None] = lambda _: None) -> Repr
             metrics=res.metrics,
             ideal=res.q_linear,
         )
-    )
-    files += _write_chosen_run(out / CHOSEN_DIR, chosen)
+        run_files = _write_chosen_run(out / CHOSEN_DIR, DesignRun(CHOSEN_W0, g, res))
+        published, runs, findings = study(log, run=run)
+    assert findings.fitting_gravity == g
+    rows = {g: tuple(r.row for r in rs) for g, rs in runs.items()}
+    textbook = [textbook_metrics(r.result.trajectory) for r in runs[g]]
+    chosen = next(r for r in runs[g] if r.w0 == CHOSEN_W0)
+    assert chosen.result is res
+    log(f"writing tables, errata, Figs. 4-9 and the recording to {out}")
+    files = [
+        _write_text(out / TABLE_MD, markdown(published, rows, textbook, chosen_gravity=g)),
+        _write_text(out / TABLE_CSV, csv_text(published, rows)),
+        _write_text(out / ERRATA, errata_markdown(findings)),
+        *fig_files,
+        rrd,
+        *run_files,
+    ]
     elapsed = time.perf_counter() - start
     info = manifest(
         {

@@ -88,6 +88,8 @@ def test_sweep_prints_plain_lines_with_count_rate_and_time_left_and_none_with_qu
 
 
 def test_reproduce_paper_counts_its_stages(tmp_path, capsys):
+    # Slow by nature: the stage lines are those of a real reproduction (28 closed loops and
+    # the figures); tests/experiments/test_paper_reproduce.py's run is --quiet.
     # Its --quiet is checked on the end-to-end run of tests/experiments/test_paper_reproduce.py.
     from twolink_mj.experiments.paper.reproduce import STAGES
 

@@ -94,6 +94,8 @@ def test_bad_limits_are_refused():
 
 
 def test_cli_quick_writes_table_plots_and_recording(tmp_path, capsys):
+    # Slow by nature: the one end-to-end `twolink compare --quick` (NMPC included) that
+    # checks the whole output folder: table, figures, overlays, recording.
     out = tmp_path / "cmp"
     code = main(["compare", "--quick", "--out", str(out), "--controllers", "one_step,mpc_n1,nmpc"])
     assert code == 0

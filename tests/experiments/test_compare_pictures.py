@@ -83,6 +83,7 @@ def test_the_figure_draws_those_arrays_in_each_controllers_colour_and_the_limit(
 
 
 def test_violation_png_says_none_when_nothing_was_violated(runs, tmp_path):
+    # Slow by nature: write_figures draws every figure of the comparison (matplotlib).
     summaries = [r.summary() for r in runs]
     assert not violated(summaries)  # the box clips what the controllers command here
     paths = write_figures(tmp_path, summaries)
@@ -100,6 +101,7 @@ def test_violation_png_says_none_when_nothing_was_violated(runs, tmp_path):
 
 
 def test_overlays_are_written_per_maneuver(runs, tmp_path):
+    # Slow by nature: two overlay figures of 2 x 4 panels, drawn and saved (matplotlib).
     paths = write_overlays(tmp_path, runs)
     assert [p.name for p in paths] == ["overlay_paper.png", "overlay_small.png"]
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
@@ -138,6 +140,8 @@ def test_recording_has_a_tab_per_maneuver_and_limit_with_coloured_runs(runs, tmp
 
 
 def test_tracking_tasks_get_their_own_figure_and_stay_out_of_settling(model, runs, tmp_path):
+    # Slow by nature: the figures are drawn for two sets of runs, with and without the
+    # tracking task, since what is checked is the difference.
     track = run_comparison(
         model,
         maneuvers=["track_circle"],

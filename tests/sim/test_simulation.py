@@ -66,6 +66,8 @@ def test_synthetic_hold_matches_exact_sampled_data_solution(model, params):
 
 
 def test_torque_hold_matches_a_tight_ode_solve_of_the_held_loop(model, params):
+    # Slow by nature: 3000 DOP853 solves at rtol 1e-12, one per held-torque interval of the
+    # paper's 3 s run; the independent reference needs every interval.
     ctrl = _paper_controller(params)
     traj = simulate(model, ctrl, InitialState(PAPER_Q0), duration=3.0)
     dt = model.opt.timestep

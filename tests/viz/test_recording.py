@@ -438,6 +438,8 @@ def _twolink(*args: str, **kw) -> subprocess.Popen:
 
 
 def test_sigint_leaves_a_valid_partial_recording_and_a_second_run_is_refused(tmp_path):
+    # Slow by nature: two real `twolink` processes and a real SIGINT; the first must still be
+    # running when the second starts.
     out = tmp_path / "long"
     # Long enough (about 5 s of wall time) that the second run below, which pays about 1 s of
     # imports, always meets the first one still running.

@@ -240,6 +240,7 @@ def test_headless_default_is_egl_and_renders(default_run, tmp_path):
 
 
 def test_simulate_video_with_invalid_backend_refuses_before_simulating(tmp_path):
+    # Two fresh processes: MuJoCo reads MUJOCO_GL once, at import.
     proc = _cli(
         ["simulate", "--out", str(tmp_path / "run"), "--video"], {"MUJOCO_GL": "nonsense"}, tmp_path
     )

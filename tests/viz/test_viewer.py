@@ -114,6 +114,7 @@ def _cli(args, env, cwd, timeout=120):
 
 
 def test_no_display_is_refused_with_the_fix_before_anything_runs(saved_run, tmp_path):
+    # Two fresh processes without DISPLAY: mujoco.viewer would end this one.
     for args in (["view", str(saved_run)], ["simulate", "--viewer", "--out", str(tmp_path / "r")]):
         proc = _cli(args, _env(), tmp_path)
         assert proc.returncode == 2, proc.stderr

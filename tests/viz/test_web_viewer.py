@@ -156,6 +156,8 @@ def upper_arm(arm: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
 
 
 def test_the_served_web_viewer_shows_the_arm_in_a_browser(tmp_path):
+    # Slow by nature: a `twolink simulate --serve` process, rerun's web viewer fetched by
+    # headless Chromium and drawn in software (SwiftShader) before the screenshot is read.
     model = load_model()
     out = tmp_path / "run"
     grpc_port, web_port = free_port(), free_port()

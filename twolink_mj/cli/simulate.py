@@ -35,6 +35,7 @@ if TYPE_CHECKING:
 
     from twolink_mj.runs.config import RunConfig
     from twolink_mj.sim.metrics import RunMetrics
+    from twolink_mj.viz.scene_log import ArmScene
 
 COMMAND = "simulate"
 ORDER = 10
@@ -160,14 +161,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
-    # Imported here, not at the top: `twolink simulate --help` needs none of them, and rerun
-    # (through viz.recording) is only needed once the run is written.
+    # Imported here, not at the top: `twolink simulate --help` needs none of them. rerun
+    # (viz.recording, viz.scene_log) comes in only where the recording is made, so that a
+    # refused run never pays for it.
     from twolink_mj.plant.params import unmodeled
     from twolink_mj.runs.config import ideal_loop, result_of
     from twolink_mj.runs.folder import output_lock, prepare_output_dir, staged_run, write_run
     from twolink_mj.sim.trajectory import check_rows
-    from twolink_mj.viz.recording import RunContent, write_recording
-    from twolink_mj.viz.scene_log import ArmScene
     from twolink_mj.viz.video import check_before_run
 
     config = run_config_with_reference(args)
@@ -194,10 +194,16 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     targets = recording_targets(args, Path(args.out) / RECORDING)  # before the folder is made
     live = _live_view(args, config, model)
     n_steps = round(config.duration / model.opt.timestep)
+
     # --connect and --serve stream the run as it runs; the .rrd is written as without them.
+    def scene() -> ArmScene:
+        from twolink_mj.viz.scene_log import ArmScene
+
+        return ArmScene.from_model(model)
+
     streaming = live_run(
         targets,
-        lambda: ArmScene.from_model(model),
+        scene,
         lambda: ideal_loop(config, dt=model.opt.timestep, n=n_steps + 1)[0],
     )
     if streaming is not None:
@@ -233,6 +239,8 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
             rrd = stage.dir / RECORDING if args.save is None else targets.path
 
             def recording(_out: Path) -> Path:
+                from twolink_mj.viz.recording import write_recording
+
                 if args.save is not None:  # checked writable; made only now, with the run
                     try:
                         rrd.parent.mkdir(parents=True, exist_ok=True)
@@ -272,6 +280,8 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
         print_summary(metrics)
         print("wrote " + ", ".join(str(p) for p in paths))
     if streaming is not None and not isinstance(failure, Interrupted):
+        from twolink_mj.viz.recording import RunContent
+
         # Last, since --serve keeps serving until Ctrl-C.
         streaming.finish(
             RunContent.of(

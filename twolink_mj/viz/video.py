@@ -21,7 +21,6 @@ from fractions import Fraction
 from pathlib import Path
 from typing import IO, Any
 
-import imageio_ffmpeg
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
@@ -377,6 +376,8 @@ class _FfmpegPipe:
         self.path = path
         self.name = name or path.name
         self._log: IO[bytes] = tempfile.TemporaryFile()
+        import imageio_ffmpeg  # where the video is made: `simulate` without --video needs none
+
         rate = Fraction(fps).limit_denominator(1001)
         cmd = [
             imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error",

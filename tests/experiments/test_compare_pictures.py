@@ -30,6 +30,13 @@ def runs(model):
     )
 
 
+@pytest.fixture(scope="module")
+def move_figures(runs, tmp_path_factory):
+    """The comparison's figures for the move runs alone, drawn once for the tests below."""
+    out = tmp_path_factory.mktemp("figures")
+    return out, write_figures(out, [r.summary() for r in runs])
+
+
 def test_each_controller_has_its_own_colour_whatever_the_subset():
     colors = controller_colors(CONTROLLERS)
     assert len(set(colors.values())) == len(CONTROLLERS)
@@ -82,12 +89,11 @@ def test_the_figure_draws_those_arrays_in_each_controllers_colour_and_the_limit(
         plt.close(fig)
 
 
-def test_violation_png_says_none_when_nothing_was_violated(runs, tmp_path):
-    # Slow by nature: write_figures draws every figure of the comparison (matplotlib).
+def test_violation_png_says_none_when_nothing_was_violated(runs, move_figures):
     summaries = [r.summary() for r in runs]
     assert not violated(summaries)  # the box clips what the controllers command here
-    paths = write_figures(tmp_path, summaries)
-    assert (tmp_path / "violation.png") in paths
+    out, paths = move_figures
+    assert (out / "violation.png") in paths
     fig = no_violation_figure(summaries)
     try:
         texts = [t.get_text() for t in fig.texts]
@@ -139,9 +145,11 @@ def test_recording_has_a_tab_per_maneuver_and_limit_with_coloured_runs(runs, tmp
         assert f"/runs/{m}/tau_none/limit/joint1" not in entities
 
 
-def test_tracking_tasks_get_their_own_figure_and_stay_out_of_settling(model, runs, tmp_path):
-    # Slow by nature: the figures are drawn for two sets of runs, with and without the
-    # tracking task, since what is checked is the difference.
+def test_tracking_tasks_get_their_own_figure_and_stay_out_of_settling(
+    model, runs, move_figures, tmp_path
+):
+    # Slow by nature: every figure is drawn for the moves and the tracking task together (the
+    # moves alone are move_figures, shared with the test above).
     track = run_comparison(
         model,
         maneuvers=["track_circle"],
@@ -154,7 +162,5 @@ def test_tracking_tasks_get_their_own_figure_and_stay_out_of_settling(model, run
     assert all(np.isfinite(max(s.track_rms)) and max(s.track_rms) < 0.01 for s in summaries)
     files = {p.name for p in write_figures(tmp_path, summaries + [r.summary() for r in runs])}
     assert "tracking.png" in files
-    only_moves = tmp_path / "moves"
-    only_moves.mkdir()
-    names = {p.name for p in write_figures(only_moves, [r.summary() for r in runs])}
+    names = {p.name for p in move_figures[1]}
     assert "tracking.png" not in names and "settling_overshoot.png" in names

@@ -8,10 +8,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
-
-import mujoco
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from twolink_mj.cli.config_file import add_config_arguments, replay_options
 from twolink_mj.cli.options import (
@@ -33,16 +30,13 @@ from twolink_mj.errors import (
     TwolinkError,
     WriteFailed,
 )
-from twolink_mj.plant.params import unmodeled
-from twolink_mj.runs.config import RunConfig, ideal_loop, result_of
-from twolink_mj.runs.folder import run_folder, write_run
-from twolink_mj.sim.closed_loop import reference_tip
-from twolink_mj.sim.metrics import RunMetrics
-from twolink_mj.sim.trajectory import check_rows
-from twolink_mj.validate import positive
-from twolink_mj.viz.recording import RunContent, write_recording
-from twolink_mj.viz.scene_log import ArmScene
-from twolink_mj.viz.video import check_before_run
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from twolink_mj.runs.config import RunConfig
+    from twolink_mj.sim.metrics import RunMetrics
+    from twolink_mj.viz.scene_log import ArmScene
 
 COMMAND = "simulate"
 ORDER = 10
@@ -145,6 +139,10 @@ def _live_view(args: argparse.Namespace, config: RunConfig, model: mujoco.MjMode
     """The --viewer window (a ``LiveView``), or None; refuses a bad --realtime."""
     if not args.viewer:
         return None
+    import numpy as np
+
+    from twolink_mj.sim.closed_loop import reference_tip
+    from twolink_mj.validate import positive
     from twolink_mj.viz.viewer import LiveView
 
     realtime = positive("--realtime", 1.0 if args.realtime is None else args.realtime)
@@ -168,6 +166,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
+    # Imported here, not at the top: `twolink simulate --help` needs none of them. rerun
+    # (viz.recording, viz.scene_log) comes in only where the recording is made, so that a
+    # refused run never pays for it.
+    from twolink_mj.plant.params import unmodeled
+    from twolink_mj.runs.config import ideal_loop, result_of
+    from twolink_mj.runs.folder import run_folder, write_run
+    from twolink_mj.sim.trajectory import check_rows
+    from twolink_mj.viz.video import check_before_run
+
     config = run_config_with_reference(args)
     if args.realtime is not None and not args.viewer:
         raise ConfigError(f"--realtime {args.realtime:g} paces the --viewer; give --viewer too")
@@ -195,10 +202,16 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     targets = recording_targets(args, out / RECORDING)  # before the folder is made
     live = _live_view(args, config, model)
     n_steps = round(config.duration / model.opt.timestep)
+
     # --connect and --serve stream the run as it runs; the .rrd is written as without them.
+    def scene() -> ArmScene:
+        from twolink_mj.viz.scene_log import ArmScene
+
+        return ArmScene.from_model(model)
+
     streaming = live_run(
         targets,
-        lambda: ArmScene.from_model(model),
+        scene,
         lambda: ideal_loop(config, dt=model.opt.timestep, n=n_steps + 1)[0],
     )
     if streaming is not None:
@@ -233,6 +246,8 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
             rrd = stage.dir / RECORDING if args.save is None else targets.path
 
             def recording(_out: Path) -> Path:
+                from twolink_mj.viz.recording import write_recording
+
                 if args.save is not None:  # checked writable; made only now, with the run
                     try:
                         rrd.parent.mkdir(parents=True, exist_ok=True)
@@ -272,6 +287,8 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
         print_summary(metrics)
         print("wrote " + ", ".join(str(p) for p in paths))
     if streaming is not None and not isinstance(failure, Interrupted):
+        from twolink_mj.viz.recording import RunContent
+
         # Last, since --serve keeps serving until Ctrl-C.
         streaming.finish(
             RunContent.of(

@@ -7,13 +7,15 @@ a video can be rendered) and a ``manifest.json`` listing them with the time it t
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from twolink_mj.experiments.paper import figures
-from twolink_mj.experiments.paper.coriolis import paper_and_asymmetric
+from twolink_mj.experiments.paper.ahead import RunsAhead
+from twolink_mj.experiments.paper.coriolis import MANEUVERS, ablation_configs, paper_and_asymmetric
 from twolink_mj.experiments.paper.errata import Findings, errata_markdown
 from twolink_mj.experiments.paper.gravity import (
     fitting_gravity,
@@ -28,12 +30,15 @@ from twolink_mj.experiments.paper.runs import (
     GRAVITIES,
     PAPER_W0S,
     DesignRun,
+    Runner,
+    paper_config,
     run_designs,
 )
 from twolink_mj.experiments.paper.settling import (
     DIGITAL_1MS,
     HORIZON_SAMPLED,
     settling_candidates,
+    variant_configs,
     variant_runs,
 )
 from twolink_mj.experiments.paper.table1 import (
@@ -44,6 +49,7 @@ from twolink_mj.experiments.paper.table1 import (
     markdown,
     textbook_metrics,
 )
+from twolink_mj.runs.config import PAPER_W0, RunConfig
 from twolink_mj.runs.folder import (
     MANIFEST,
     atomic_write,
@@ -51,7 +57,9 @@ from twolink_mj.runs.folder import (
     write_json,
     write_run,
 )
-from twolink_mj.viz.recording import write_recording
+
+if TYPE_CHECKING:
+    from twolink_mj.experiments.paper.figures import FigureData
 
 TABLE_MD = "table1.md"
 TABLE_CSV = "table1.csv"
@@ -83,7 +91,7 @@ class Reproduction:
     rows: dict[float, tuple[Table1Row, ...]]
     findings: Findings
     chosen: DesignRun
-    figures: tuple[figures.FigureData, ...]
+    figures: tuple[FigureData, ...]
     files: tuple[Path, ...]
     elapsed: float
 
@@ -95,22 +103,50 @@ def _write_text(path: Path, text: str) -> Path:
     return atomic_write(path, write)
 
 
+def planned_runs(gravity: float) -> list[RunConfig]:
+    """Every closed loop :func:`study` runs when ``gravity`` [m/s^2] fits the table."""
+    configs = [paper_config(w0, g) for g in GRAVITIES for w0 in PAPER_W0S]
+    configs += [c for kind in variant_configs(PAPER_W0S, gravity).values() for c in kind]
+    for q0, qd in MANEUVERS:
+        configs += ablation_configs(q0, qd, PAPER_W0, gravity).values()
+    return configs
+
+
+def fitting_g() -> float:
+    """The g [m/s^2] of :data:`GRAVITIES` that the printed torques fit (from the table alone)."""
+    return fitting_gravity(gravity_estimate(load_published(), PAPER_W0S), GRAVITIES)
+
+
 def study(
     log: Callable[[str], None] = lambda _: None,
+    *,
+    run: Runner | None = None,
+    workers: int | None = None,
 ) -> tuple[PublishedTable, dict[float, tuple[DesignRun, ...]], Findings]:
-    """Run the designs under every g and every study of the errata; writes nothing."""
+    """Run the designs under every g and every study of the errata; writes nothing.
+
+    Args:
+        log: called with a line of progress at each stage.
+        run: what runs a config; None runs them side by side in up to ``workers``
+            processes [default: one per core] (:class:`RunsAhead`), with the same results.
+        workers: see ``run``.
+    """
     published = load_published()
-    runs = {}
-    for g in GRAVITIES:
-        log(f"running the {len(PAPER_W0S)} designs under g = {g:g} m/s²")
-        runs[g] = run_designs(PAPER_W0S, g)
-    fits = tuple(gravity_fit(published, runs[g]) for g in GRAVITIES)
     estimate = gravity_estimate(published, PAPER_W0S)
     g = fitting_gravity(estimate, GRAVITIES)
-    fit = next(x for x in fits if x.gravity == g)
-    log(f"settling-time candidates (g = {g:g}): sampled and digital variants")
-    variants = variant_runs(PAPER_W0S, g)
-    log("Coriolis ablation")
+    with contextlib.ExitStack() as stack:
+        if run is None:
+            run = stack.enter_context(RunsAhead(planned_runs(g), workers=workers))
+        runs = {}
+        for gravity in GRAVITIES:
+            log(f"running the {len(PAPER_W0S)} designs under g = {gravity:g} m/s²")
+            runs[gravity] = run_designs(PAPER_W0S, gravity, run=run)
+        fits = tuple(gravity_fit(published, runs[x]) for x in GRAVITIES)
+        fit = next(x for x in fits if x.gravity == g)
+        log(f"settling-time candidates (g = {g:g}): sampled and digital variants")
+        variants = variant_runs(PAPER_W0S, g, run=run)
+        log("Coriolis ablation")
+        coriolis = paper_and_asymmetric(gravity=g, run=run)
     findings = Findings(
         published=published,
         horizon=horizon_study(published),
@@ -122,7 +158,7 @@ def study(
         overshoot=overshoot_readings(published, runs[g], variants[DIGITAL_1MS]),
         settling=settling_candidates(published, runs[g], variants),
         horizon_sampled=variants[HORIZON_SAMPLED],
-        coriolis=paper_and_asymmetric(gravity=g),
+        coriolis=coriolis,
         timestep=float(runs[g][0].result.trajectory.timestep),
     )
     return published, runs, findings
@@ -137,22 +173,19 @@ def reproduce(out: str | Path, *, log: Callable[[str], None] = lambda _: None) -
     """
     out = Path(out)
     start = time.perf_counter()
-    published, runs, findings = study(log)
-    g = findings.fitting_gravity
-    rows = {g: tuple(r.row for r in rs) for g, rs in runs.items()}
-    textbook = [textbook_metrics(r.result.trajectory) for r in runs[g]]
-    chosen = next(r for r in runs[g] if r.w0 == CHOSEN_W0)
-    log(f"writing tables, errata, Figs. 4-9 and the recording to {out}")
-    files = [
-        _write_text(out / TABLE_MD, markdown(published, rows, textbook, chosen_gravity=g)),
-        _write_text(out / TABLE_CSV, csv_text(published, rows)),
-        _write_text(out / ERRATA, errata_markdown(findings)),
-    ]
-    fig_data = figures.figure_data(chosen.result.trajectory)
-    files += [figures.save(d, out) for d in fig_data]
-    res = chosen.result
-    files.append(
-        write_recording(
+    g = fitting_g()
+    chosen_config = paper_config(CHOSEN_W0, g)
+    with RunsAhead(planned_runs(g), first=[chosen_config]) as run:
+        # While the workers run the study, this process imports matplotlib and rerun (after
+        # the workers have started: none of them needs either) and writes what the chosen
+        # design's run alone makes: Figs. 4-9, its recording and its run folder.
+        from twolink_mj.experiments.paper import figures
+        from twolink_mj.viz.recording import write_recording
+
+        res = run(chosen_config)
+        fig_data = figures.figure_data(res.trajectory)
+        fig_files = [figures.save(d, out) for d in fig_data]
+        rrd = write_recording(
             out / RECORDING,
             res.trajectory,
             model=res.model,
@@ -160,8 +193,22 @@ def reproduce(out: str | Path, *, log: Callable[[str], None] = lambda _: None) -
             metrics=res.metrics,
             ideal=res.q_linear,
         )
-    )
-    files += _write_chosen_run(out / CHOSEN_DIR, chosen)
+        run_files = _write_chosen_run(out / CHOSEN_DIR, DesignRun(CHOSEN_W0, g, res))
+        published, runs, findings = study(log, run=run)
+    assert findings.fitting_gravity == g
+    rows = {g: tuple(r.row for r in rs) for g, rs in runs.items()}
+    textbook = [textbook_metrics(r.result.trajectory) for r in runs[g]]
+    chosen = next(r for r in runs[g] if r.w0 == CHOSEN_W0)
+    assert chosen.result is res
+    log(f"writing tables, errata, Figs. 4-9 and the recording to {out}")
+    files = [
+        _write_text(out / TABLE_MD, markdown(published, rows, textbook, chosen_gravity=g)),
+        _write_text(out / TABLE_CSV, csv_text(published, rows)),
+        _write_text(out / ERRATA, errata_markdown(findings)),
+        *fig_files,
+        rrd,
+        *run_files,
+    ]
     elapsed = time.perf_counter() - start
     info = manifest(
         {

@@ -503,7 +503,7 @@ def encode(
     return count
 
 
-def load_run(run_dir: Path) -> tuple[mujoco.MjModel, Trajectory, dict[str, Any] | None]:
+def load_run(run_dir: str | Path) -> tuple[mujoco.MjModel, Trajectory, dict[str, Any] | None]:
     """The plant model, trajectory and metrics (None if absent) of a run folder.
 
     Raises:

@@ -132,8 +132,9 @@ def overlay_figure(panels: Sequence[OverlayPanel]) -> Figure:
     return fig
 
 
-def write_overlays(out: Path, runs: Sequence[CompareRun]) -> list[Path]:
+def write_overlays(out: str | Path, runs: Sequence[CompareRun]) -> list[Path]:
     """Write ``overlay_<maneuver>.png`` for each maneuver into ``out``; returns their paths."""
+    out = Path(out)
     paths = []
     for maneuver, panels in overlay_panels(runs).items():
         fig = overlay_figure(panels)

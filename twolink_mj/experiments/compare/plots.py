@@ -144,11 +144,12 @@ def _no_violation(path: Path, summaries: Sequence[RunSummary]) -> Path:
         plt.close(fig)
 
 
-def write_figures(out: Path, summaries: Sequence[RunSummary]) -> list[Path]:
+def write_figures(out: str | Path, summaries: Sequence[RunSummary]) -> list[Path]:
     """Write the comparison's figures into ``out``; returns their paths.
 
     A run that did not settle has no bar in the settling panel.
     """
+    out = Path(out)
     by_period: dict[float, list[str]] = {}
     for c, p in dict((s.controller, s.period_ms) for s in summaries).items():
         by_period.setdefault(p, []).append(c)

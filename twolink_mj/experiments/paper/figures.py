@@ -184,7 +184,8 @@ def draw(data: FigureData) -> Figure:
     return fig
 
 
-def save(data: FigureData, folder: Path) -> Path:
+def save(data: FigureData, folder: str | Path) -> Path:
     """Draw ``data`` and write ``folder / <name>.png`` atomically."""
+    folder = Path(folder)
     fig = draw(data)
     return atomic_write(folder / f"{data.name}.png", lambda tmp: fig.savefig(tmp, format="png"))

@@ -121,8 +121,9 @@ def success_map(rows: Sequence[dict[str, Any]], keys: tuple[str, str], path: Pat
     return _save(fig, path)
 
 
-def write_plots(out: Path, table: pa.Table, keys: Sequence[str]) -> list[Path]:
+def write_plots(out: str | Path, table: pa.Table, keys: Sequence[str]) -> list[Path]:
     """Every figure of the module docstring into ``out/plots/``."""
+    out = Path(out)
     rows = table.to_pylist()
     if not rows or not keys:
         return []

@@ -37,7 +37,7 @@ def worst_rows(table: pa.Table, k: int) -> list[dict[str, Any]]:
 
 
 def write_worst(
-    path: Path,
+    path: str | Path,
     table: pa.Table,
     keys: Sequence[str],
     settings: SweepSettings,
@@ -46,6 +46,7 @@ def write_worst(
     k: int = 5,
 ) -> Path | None:
     """Re-run and record the k worst runs; None if there is nothing to record."""
+    path = Path(path)
     chosen = worst_rows(table, k)
     if not chosen:
         return None

@@ -7,7 +7,11 @@ run untouched, a new complete run, or a new partial run whose manifest says ``in
 file). Signals are sent when a marker shows up (a progress line, a file), never after a sleep.
 
 A full disk is a real tmpfs where root can mount one, and an ENOSPC injected at the write
-call (a wrapper of ``atomic_write``) everywhere.
+call (a wrapper of ``atomic_write``) everywhere. Also here: the one rule for every folder (a
+command never mixes or deletes another command's run; ``--overwrite``; a replay's new folder),
+a refused ``MUJOCO_GL`` (osmesa's absence simulated where libosmesa6 is installed), a signal
+while a command still loads, locks that a killed run cannot strand, a closed stdout, and the
+Python API's paths and controller errors. The viewer's cases are in tests/viz/test_viewer.py.
 """
 
 from __future__ import annotations

@@ -204,12 +204,13 @@ def success_map(rows: Sequence[dict[str, Any]], keys: tuple[str, str], path: Pat
 
 
 def write_plots(
-    out: Path, table: pa.Table, keys: Sequence[str], *, settings: SweepSettings | None = None
+    out: str | Path, table: pa.Table, keys: Sequence[str], *, settings: SweepSettings | None = None
 ) -> list[Path]:
     """Every figure of the module docstring into ``out/plots/``.
 
     ``settings``: the sweep's, for d* on the delay plots (none drawn without them).
     """
+    out = Path(out)
     rows = table.to_pylist()
     if not rows or not keys:
         return []

@@ -19,8 +19,8 @@ import mujoco
 import numpy as np
 
 from twolink_mj.control.log import OK_STATUSES
-from twolink_mj.experiments.compare.maneuvers import MANEUVERS
-from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
 from twolink_mj.experiments.compare.runner import run_one
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label

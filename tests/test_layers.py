@@ -1,7 +1,10 @@
-"""The package's layers import only downward: import-linter's contract in pyproject.toml.
+"""Layers import only downward, the studies stand apart, and no import goes in a circle.
 
 plant -> control -> sim -> runs -> viz -> experiments -> cli, with ``validate`` and ``errors``
-at the bottom. The check is import-linter's own; this test also proves the contract can fail.
+at the bottom; compare, paper and sweep import the catalogue and never each other. The checks
+are import-linter's own (pyproject.toml); these tests also prove the contracts can fail. The
+cycle check reads every import statement (function-level ones too) through grimp, the graph
+import-linter builds on.
 """
 
 from __future__ import annotations
@@ -10,6 +13,8 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+import grimp
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,7 +29,7 @@ def _lint(cwd: Path, env: dict[str, str] | None = None) -> subprocess.CompletedP
 def test_every_layer_imports_only_downward():
     result = _lint(ROOT)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "1 kept, 0 broken" in result.stdout
+    assert "2 kept, 0 broken" in result.stdout
 
 
 def test_an_upward_import_breaks_the_contract(tmp_path):
@@ -36,3 +41,76 @@ def test_an_upward_import_breaks_the_contract(tmp_path):
     result = _lint(copy, env={"PYTHONPATH": str(copy), "PATH": "/usr/bin:/bin"})
     assert result.returncode != 0
     assert "twolink_mj.plant.dynamics -> twolink_mj.sim.metrics" in result.stdout
+
+
+def _copy(tmp_path: Path) -> Path:
+    copy = tmp_path / "repo"
+    shutil.copytree(ROOT / "twolink_mj", copy / "twolink_mj")
+    shutil.copy(ROOT / "pyproject.toml", copy / "pyproject.toml")
+    return copy
+
+
+def test_one_study_importing_another_breaks_the_independence_contract(tmp_path):
+    copy = _copy(tmp_path)
+    task = copy / "twolink_mj" / "experiments" / "sweep" / "task.py"
+    task.write_text(
+        task.read_text() + "\nfrom twolink_mj.experiments.compare import runner  # noqa\n"
+    )
+    result = _lint(copy, env={"PYTHONPATH": str(copy), "PATH": "/usr/bin:/bin"})
+    assert result.returncode != 0
+    assert "studies are independent BROKEN" in result.stdout
+
+
+def import_cycles(package: str) -> list[list[str]]:
+    """The strongly connected sets of more than one module in the package's import graph."""
+    graph = grimp.build_graph(package, cache_dir=None)
+    edges = {m: sorted(graph.find_modules_directly_imported_by(m)) for m in graph.modules}
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:  # Tarjan's algorithm
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in edges[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                cycles.append(sorted(group))
+
+    for module in sorted(edges):
+        if module not in index:
+            visit(module)
+    return cycles
+
+
+def test_no_module_of_the_package_imports_itself_in_a_circle():
+    assert import_cycles("twolink_mj") == []
+
+
+def test_a_lazy_import_in_a_circle_is_a_cycle(tmp_path, monkeypatch):
+    copy = _copy(tmp_path)
+    batched = copy / "twolink_mj" / "experiments" / "sweep" / "batched.py"
+    batched.write_text(
+        batched.read_text()
+        + "\n\ndef _late():\n    from twolink_mj.experiments.sweep import task\n"
+    )
+    monkeypatch.syspath_prepend(str(copy))
+    for name in [m for m in sys.modules if m == "twolink_mj" or m.startswith("twolink_mj.")]:
+        monkeypatch.delitem(sys.modules, name)
+    cycles = import_cycles("twolink_mj")
+    assert ["twolink_mj.experiments.sweep.batched", "twolink_mj.experiments.sweep.task"] in cycles

@@ -11,7 +11,7 @@ from twolink_mj.control.baselines import one_step_clipped
 from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.control.mpc_qp import ConstrainedMPC
 from twolink_mj.errors import ConfigError
-from twolink_mj.experiments.compare.registry import DEFAULT_MPC
+from twolink_mj.experiments.catalog.controllers import DEFAULT_MPC
 from twolink_mj.plant.torque_box import TorqueLimits, limited_model
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
 from twolink_mj.sim.closed_loop import simulate

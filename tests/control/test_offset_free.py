@@ -19,7 +19,7 @@ from twolink_mj.control.offset_free import (
     one_step_offset_free,
 )
 from twolink_mj.errors import ConfigError
-from twolink_mj.experiments.compare.registry import CONTROLLERS, DEFAULT_MPC
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS, DEFAULT_MPC
 from twolink_mj.plant import dynamics
 from twolink_mj.plant.builder import build_plant, nominal_params
 from twolink_mj.plant.params import ArmParams

@@ -19,7 +19,7 @@ from twolink_mj.control.tracking import (
     one_step_tracking,
 )
 from twolink_mj.control.tracking_nmpc import TrackingNMPC
-from twolink_mj.experiments.compare.registry import DEFAULT_MPC
+from twolink_mj.experiments.catalog.controllers import DEFAULT_MPC
 from twolink_mj.plant import dynamics
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.torque_box import TorqueLimits, limited_model

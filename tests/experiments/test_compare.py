@@ -11,8 +11,8 @@ from rerun.chunk import RrdReader
 
 from twolink_mj.cli.main import main
 from twolink_mj.errors import ConfigError
+from twolink_mj.experiments.catalog.controllers import CompareSettings
 from twolink_mj.experiments.compare.recording import write_compare_recording
-from twolink_mj.experiments.compare.registry import CompareSettings
 from twolink_mj.experiments.compare.runner import parse_limits, run_comparison
 from twolink_mj.experiments.compare.table import table_csv, table_markdown
 from twolink_mj.plant.torque_box import TorqueLimits

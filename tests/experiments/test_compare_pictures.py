@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.maneuvers import TRACKING_TASKS
 from twolink_mj.experiments.compare.colors import controller_color, controller_colors, mpl
-from twolink_mj.experiments.compare.maneuvers import TRACKING_TASKS
 from twolink_mj.experiments.compare.overlays import overlay_figure, overlay_panels, write_overlays
 from twolink_mj.experiments.compare.plots import no_violation_figure, violated, write_figures
 from twolink_mj.experiments.compare.recording import compare_blueprint, write_compare_recording
-from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
 from twolink_mj.experiments.compare.runner import parse_limits, run_comparison
 
 

@@ -16,8 +16,8 @@ import pytest
 
 from twolink_mj.cli.main import main
 from twolink_mj.errors import ConfigError
-from twolink_mj.experiments.compare.maneuvers import MANEUVERS
-from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
 from twolink_mj.experiments.sweep.runner import SweepSpec, plan_tasks, run_sweep
 from twolink_mj.experiments.sweep.space import parse_axis, sample_table
 from twolink_mj.experiments.sweep.task import SweepSettings, sample_seed
@@ -107,7 +107,9 @@ def test_each_row_is_the_single_run_of_its_sample(tmp_path):
         for sample, (m2, qdn) in enumerate([(1.5, 0.0), (1.5, 0.05), (0.7, 0.0), (0.7, 0.05)]):
             lim = TorqueLimits((80.0, 80.0))
             plant = build_plant(perturbation=PlantPerturbation.of({"mass2": m2}), limits=lim)
-            ctrl = CONTROLLERS[name].build(nominal, MANEUVERS["paper"], lim, SHORT)
+            ctrl = CONTROLLERS[name].build(
+                nominal, MANEUVERS["paper"].q_target, lim, SHORT, timestep=0.001, control_every=1
+            )
             traj = simulate(
                 plant,
                 ctrl,

@@ -12,18 +12,19 @@ from twolink_mj.cli.options import add_metrics, add_plant, number
 from twolink_mj.cli.progress import Progress
 from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
-from twolink_mj.experiments.compare.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
-from twolink_mj.experiments.compare.overlays import write_overlays
-from twolink_mj.experiments.compare.plots import write_figures
-from twolink_mj.experiments.compare.recording import write_compare_recording
-from twolink_mj.experiments.compare.registry import (
+from twolink_mj.experiments.catalog.choices import parse_limits, select
+from twolink_mj.experiments.catalog.controllers import (
     CONTROLLERS,
     DEFAULT_DURATION,
     DEFAULT_LIMITS,
     DEFAULT_MPC,
     CompareSettings,
 )
-from twolink_mj.experiments.compare.runner import CompareRun, parse_limits, run_comparison, select
+from twolink_mj.experiments.catalog.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
+from twolink_mj.experiments.compare.overlays import write_overlays
+from twolink_mj.experiments.compare.plots import write_figures
+from twolink_mj.experiments.compare.recording import write_compare_recording
+from twolink_mj.experiments.compare.runner import CompareRun, run_comparison
 from twolink_mj.experiments.compare.table import table_csv, table_markdown
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.torque_box import limit_label
@@ -45,7 +46,7 @@ ORDER = 40
 HELP = (
     "compare MPC, LQ, computed-torque PD and nonlinear MPC under torque limits (table, plots, .rrd)"
 )
-_N_TRACKING = sum(1 for e in CONTROLLERS.values() if e.track is not None)
+_N_TRACKING = sum(1 for e in CONTROLLERS.values() if e.tracks)
 DESCRIPTION = (
     "Run every controller on each maneuver under each torque limit (plant limits through the "
     "MJCF actuators), then write table.md, table.csv, four PNG figures and compare.rrd. "

@@ -20,9 +20,9 @@ from twolink_mj.cli.options import (
 )
 from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.errors import ConfigError, Interrupted
-from twolink_mj.experiments.compare.maneuvers import MANEUVERS
-from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
-from twolink_mj.experiments.compare.runner import parse_limits
+from twolink_mj.experiments.catalog.choices import parse_limits
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
 from twolink_mj.experiments.sweep.executors import EXECUTORS, check_executor
 from twolink_mj.experiments.sweep.plots import write_plots
 from twolink_mj.experiments.sweep.runner import (

@@ -20,7 +20,9 @@ Statuses (one per control instant):
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections import Counter
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -107,3 +109,39 @@ class ControlLog:
             iterations=np.asarray(self.iterations, dtype=np.int64),
             excess=np.asarray(self.excess, dtype=float),
         )
+
+
+class Timed:
+    """A controller without a log of its own, timed per call so that a comparison can read it.
+
+    Every call is logged with the status ``"law"`` and at-limit flags from ``tau_max``; the
+    torques pass through untouched.
+
+    Args:
+        inner: the controller (the :class:`~twolink_mj.control.protocol.Controller` protocol).
+        tau_max: the torque box [N m] of the run, (2,), or None.
+    """
+
+    def __init__(self, inner: Any, tau_max: tuple[float, float] | None) -> None:
+        self.inner = inner
+        self.tau_max = tau_max
+        self.log = ControlLog()
+
+    def reset(self, t0: float, q: tuple[float, float], qdot: tuple[float, float]) -> None:
+        """Forget the log, reset the controller."""
+        self.log.clear()
+        self.inner.reset(t0, q, qdot)
+
+    def control(self, t: float, q1: float, q2: float, w1: float, w2: float) -> Any:
+        """The controller's output, its compute time logged."""
+        start = time.perf_counter()
+        out = self.inner.control(t, q1, q2, w1, w2)
+        elapsed = time.perf_counter() - start
+        lim = self.tau_max
+        at = (False, False) if lim is None else (abs(out[0]) >= lim[0], abs(out[1]) >= lim[1])
+        self.log.append(elapsed, "law", at)
+        return out
+
+    def control_record(self) -> ControlRecord:
+        """The log of the calls since the last ``reset``."""
+        return self.log.freeze()

@@ -157,3 +157,18 @@ class InitialState:
     def __post_init__(self) -> None:
         object.__setattr__(self, "q", pair("q0", self.q))
         object.__setattr__(self, "qdot", pair("qdot0", self.qdot))
+
+
+def decimated(traj: Trajectory, stride: int) -> Trajectory:
+    """Every ``stride``-th row of a trajectory, and its last row, for lighter recordings."""
+    if stride <= 1:
+        return traj
+    take = np.arange(0, traj.n, stride)
+    if take[-1] != traj.n - 1:
+        take = np.append(take, traj.n - 1)
+    return Trajectory.from_arrays(
+        {k: v[take] for k, v in traj.arrays().items()},
+        timestep=traj.timestep * stride,
+        control_every=max(1, traj.control_every // stride),
+        complete=traj.complete,
+    )

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from twolink_mj.experiments.compare.registry import CONTROLLERS
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS
 from twolink_mj.viz.recording import RUN_COLORS
 
 Color = tuple[int, int, int]

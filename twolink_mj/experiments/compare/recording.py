@@ -32,7 +32,7 @@ from twolink_mj.experiments.compare.table import table_markdown
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.torque_box import limit_label
 from twolink_mj.runs.folder import atomic_write
-from twolink_mj.sim.trajectory import Trajectory
+from twolink_mj.sim.trajectory import decimated
 from twolink_mj.viz.blueprint import eye_controls, trail_ranges
 from twolink_mj.viz.recording import APPLICATION_ID, TIMELINE
 from twolink_mj.viz.scene_log import (
@@ -60,21 +60,6 @@ PLOTS: dict[str, str] = {
     "plots/tau_applied/joint2": "τ2 applied [N·m]",
     "plots/compute_us": "compute per control call [µs]",
 }
-
-
-def decimated(traj: Trajectory, stride: int) -> Trajectory:
-    """Every ``stride``-th row of a trajectory, and its last row, for lighter recordings."""
-    if stride <= 1:
-        return traj
-    take = np.arange(0, traj.n, stride)
-    if take[-1] != traj.n - 1:
-        take = np.append(take, traj.n - 1)
-    return Trajectory.from_arrays(
-        {k: v[take] for k, v in traj.arrays().items()},
-        timestep=traj.timestep * stride,
-        control_every=max(1, traj.control_every // stride),
-        complete=traj.complete,
-    )
 
 
 def group_of(run: CompareRun) -> str:

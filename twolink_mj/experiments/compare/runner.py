@@ -18,13 +18,17 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from twolink_mj.control.log import ControlRecord
-from twolink_mj.control.nmpc import NMPCSpec
+from twolink_mj.control.log import ControlRecord, Timed
 from twolink_mj.control.reference import start_state
 from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
-from twolink_mj.experiments.compare.maneuvers import MANEUVERS, Maneuver
-from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.choices import parse_limits as parse_limits  # re-exported
+from twolink_mj.experiments.catalog.choices import select
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings, ControllerEntry
+from twolink_mj.experiments.catalog.maneuvers import MANEUVERS, Maneuver
+from twolink_mj.plant.builder import build_plant
+from twolink_mj.plant.mjcf import INTEGRATORS, plant_spec
 from twolink_mj.plant.params import ArmParams
+from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label, limited_model
 from twolink_mj.sim.closed_loop import simulate
 from twolink_mj.sim.metrics import RunMetrics, run_metrics
@@ -38,7 +42,7 @@ class CompareRun:
     Attributes:
         maneuver: the move.
         limits: the torque box of plant and controller, or None.
-        controller: the controller's name in ``CONTROLLERS``.
+        controller: the controller's name (its label).
         trajectory: the recorded run.
         record: the controller's own per-call log.
         metrics: step-response metrics.
@@ -160,11 +164,12 @@ def run_one(
     base: mujoco.MjModel,
     maneuver: Maneuver,
     limits: TorqueLimits | None,
-    controller: str,
+    controller: str | ControllerEntry,
     settings: CompareSettings,
     *,
     model_path: str | Path | None = None,
     plant: mujoco.MjModel | None = None,
+    nominal: ArmParams | None = None,
 ) -> CompareRun:
     """Run one controller on one maneuver under one limit (its tracking version on a task).
 
@@ -172,29 +177,28 @@ def run_one(
         base: the unlimited plant (options such as gravity already applied).
         maneuver: the move.
         limits: the torque box, or None.
-        controller: a name in ``CONTROLLERS``.
+        controller: a name in ``CONTROLLERS``, or an entry (a user's controller).
         settings: shared tuning.
         model_path: the MJCF ``base`` came from (for the limited copy).
         plant: the limited plant, if already built.
+        nominal: the controller's model; None: the plant's own (``ArmParams.from_model``).
     """
-    if controller not in CONTROLLERS:
-        raise ConfigError(f"controller {controller!r}; valid: {sorted(CONTROLLERS)}")
-    entry = CONTROLLERS[controller]
+    entry = _entry(controller)
     model = plant if plant is not None else limited_model(limits, base=base, path=model_path)
-    params = ArmParams.from_model(model)
+    params = ArmParams.from_model(model) if nominal is None else nominal
     target: Any = maneuver.q_target
     initial = InitialState(maneuver.q0)
     if maneuver.tracking:
-        if entry.track is None:
-            raise ConfigError(f"controller {controller!r} has no tracking version")
+        if not entry.tracks:
+            raise ConfigError(f"controller {entry.name!r} has no tracking version")
         target = maneuver.reference_for(params)
         initial = InitialState(*start_state(target))
-        ctrl = entry.track(params, target, limits, settings)
-    else:
-        ctrl = entry.build(params, maneuver, limits, settings)
-    every = 1
-    if entry.period is not None:
-        every = NMPCSpec(period=entry.period(settings)).control_every(model.opt.timestep)
+    every = entry.control_every(settings, model.opt.timestep)
+    ctrl = entry.build(
+        params, target, limits, settings, timestep=model.opt.timestep, control_every=every
+    )
+    if not hasattr(ctrl, "control_record"):  # a user's controller: timed from outside
+        ctrl = Timed(ctrl, None if limits is None else limits.tau_max)
     start = time.perf_counter()
     status = "complete"
     try:
@@ -217,42 +221,15 @@ def run_one(
         limits=limits,
         diverged=status == "diverged",
     )
-    return CompareRun(maneuver, limits, controller, traj, record, metrics, status, wall)
+    return CompareRun(maneuver, limits, entry.name, traj, record, metrics, status, wall)
 
 
-def parse_limits(values: Sequence[str | float | None]) -> tuple[TorqueLimits | None, ...]:
-    """Limits from numbers [N m] or ``"none"``; both joints get the same limit.
-
-    Raises:
-        ConfigError: on a value that is neither ``"none"`` nor a positive number.
-    """
-    out: list[TorqueLimits | None] = []
-    for v in values:
-        if v is None or (isinstance(v, str) and v.strip().lower() == "none"):
-            out.append(None)
-            continue
-        try:
-            x = float(v)
-        except ValueError:
-            raise ConfigError(f"torque limit {v!r}: give a number of N m > 0, or 'none'") from None
-        out.append(TorqueLimits((x, x)))
-    if not out:
-        raise ConfigError("give at least one torque limit")
-    return tuple(out)
-
-
-def select(names: Sequence[str], registry: Mapping[str, object], what: str) -> tuple[str, ...]:
-    """Names checked against a registry, order kept, duplicates dropped.
-
-    Raises:
-        ConfigError: naming an unknown entry and the valid ones.
-    """
-    unknown = [n for n in names if n not in registry]
-    if unknown:
-        raise ConfigError(f"unknown {what} {unknown}; valid: {list(registry)}")
-    if not names:
-        raise ConfigError(f"give at least one {what}; valid: {list(registry)}")
-    return tuple(dict.fromkeys(names))
+def _entry(controller: str | ControllerEntry) -> ControllerEntry:
+    if isinstance(controller, ControllerEntry):
+        return controller
+    if controller not in CONTROLLERS:
+        raise ConfigError(f"controller {controller!r}; valid: {sorted(CONTROLLERS)}")
+    return CONTROLLERS[controller]
 
 
 def run_comparison(
@@ -260,43 +237,61 @@ def run_comparison(
     *,
     maneuvers: Sequence[str],
     limits: Sequence[TorqueLimits | None],
-    controllers: Sequence[str],
+    controllers: Sequence[str | ControllerEntry],
     settings: CompareSettings,
     model_path: str | Path | None = None,
     progress: Callable[[int, int, CompareRun], None] | None = None,
     catalog: Mapping[str, Maneuver] = MANEUVERS,
+    plant: PlantPerturbation | None = None,
 ) -> list[CompareRun]:
     """Every controller on every maneuver under every limit, in that nesting.
 
-    ``maneuvers`` are names in ``catalog`` (the built-in ``maneuvers.toml`` by default).
+    ``maneuvers`` are names in ``catalog`` (the built-in ``maneuvers.toml`` by default);
+    ``controllers`` are names in ``CONTROLLERS`` or entries (a user's controller). With
+    ``plant``, every controller runs on the same changed plant and keeps the nominal model of
+    the unchanged one.
 
     Raises:
         Interrupted: on Ctrl-C; ``trajectory`` holds the runs finished so far.
     """
     chosen_m = select(maneuvers, catalog, "maneuver")
-    chosen_c = select(controllers, CONTROLLERS, "controller")
+    names = [c for c in controllers if isinstance(c, str)]
+    select(names or ["one_step"], CONTROLLERS, "controller")
+    if not controllers:
+        raise ConfigError(f"give at least one controller; valid: {list(CONTROLLERS)}")
+    chosen_c = list({e.name: e for e in map(_entry, controllers)}.values())
     total = len(limits) * sum(
-        1
-        for m in chosen_m
-        for c in chosen_c
-        if not (catalog[m].tracking and CONTROLLERS[c].track is None)
+        1 for m in chosen_m for c in chosen_c if not (catalog[m].tracking and not c.tracks)
     )
+    changed = plant is not None and bool(plant.values)
+    nominal = ArmParams.from_model(base) if changed else None
     runs: list[CompareRun] = []
     try:
         for m_name in chosen_m:
             for lim in limits:
-                plant = limited_model(lim, base=base, path=model_path)
-                for c_name in chosen_c:
-                    if catalog[m_name].tracking and CONTROLLERS[c_name].track is None:
+                model = limited_model(lim, base=base, path=model_path)
+                if changed:
+                    assert plant is not None
+                    model = build_plant(
+                        spec=plant_spec(model_path),
+                        perturbation=plant,
+                        limits=lim,
+                        gravity=float(-base.opt.gravity[2]),
+                        timestep=float(base.opt.timestep),
+                        integrator=_integrator(base),
+                    )
+                for entry in chosen_c:
+                    if catalog[m_name].tracking and not entry.tracks:
                         continue  # no tracking version (the offset-free controllers)
                     run = run_one(
                         base,
                         catalog[m_name],
                         lim,
-                        c_name,
+                        entry,
                         settings,
                         model_path=model_path,
-                        plant=plant,
+                        plant=model,
+                        nominal=nominal,
                     )
                     runs.append(run)
                     if progress is not None:
@@ -304,3 +299,8 @@ def run_comparison(
     except (KeyboardInterrupt, Interrupted):
         raise Interrupted(f"interrupted after {len(runs)} of {total} runs", runs) from None
     return runs
+
+
+def _integrator(model: mujoco.MjModel) -> str:
+    """The name of ``model``'s integrator, as ``build_plant`` takes it."""
+    return next(k for k, v in INTEGRATORS.items() if int(v) == int(model.opt.integrator))

@@ -19,7 +19,7 @@ import numpy as np
 import pyarrow as pa
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.experiments.compare.registry import CONTROLLERS
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS
 from twolink_mj.experiments.sweep.executors import run_tasks
 from twolink_mj.experiments.sweep.space import Axis, sample_table
 from twolink_mj.experiments.sweep.store import (

@@ -3,7 +3,7 @@
 A :class:`SweepTask` is small and picklable, so that any executor (this process, a process
 pool, a Dask cluster) can run it with :func:`run_task`. Each sample becomes a plant (the MJCF
 through :func:`~twolink_mj.plant.builder.build_plant`, perturbed), a controller built on the
-NOMINAL model (the unedited MJCF) by the comparison's registry, and a closed-loop run; its row
+NOMINAL model (the unedited MJCF) by the catalogue's factory, and a closed-loop run; its row
 holds every varied value, the status and every metric. The closed-form controllers
 (``one_step``, ``lq``, ``ct_pd``) run their whole batch at once in the batch engine; the others
 run one sample after another in the scalar loop.
@@ -13,19 +13,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping
 from functools import lru_cache
 from typing import Any
 
 import mujoco
-import numpy as np
 
-from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.errors import ConfigError, SimulationDiverged, TwolinkError
-from twolink_mj.experiments.compare.maneuvers import Maneuver
-from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.maneuvers import Maneuver
+from twolink_mj.experiments.sweep.batched import run_batched
+from twolink_mj.experiments.sweep.sample import SampleSetup, base_spec, sample_seed
 from twolink_mj.plant.builder import build_plant
-from twolink_mj.plant.mjcf import plant_spec
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PLANT_KEYS, PlantPerturbation
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label
@@ -106,31 +105,6 @@ class SweepTask:
     samples: tuple[int, ...]
     values: tuple[tuple[float, ...], ...]
     settings: SweepSettings
-
-
-@dataclasses.dataclass(frozen=True)
-class SampleSetup:
-    """Everything one sample's run needs, resolved from the settings and its values."""
-
-    plant: mujoco.MjModel
-    controller: Any
-    initial: InitialState
-    target: tuple[float, float]
-    limits: TorqueLimits | None
-    disturbances: Disturbances
-    control_every: int
-    seed: int
-
-
-def sample_seed(seed: int, sample: int) -> int:
-    """The noise seed of one sample: independent of the executor and of the batch."""
-    return int(np.random.SeedSequence([int(seed), int(sample)]).generate_state(1)[0])
-
-
-@lru_cache(maxsize=4)
-def base_spec(path: str | None) -> mujoco.MjSpec:
-    """The MJCF's spec, parsed once per process (every plant is an edited copy of it)."""
-    return plant_spec(path)
 
 
 @lru_cache(maxsize=16)
@@ -233,10 +207,11 @@ def setup(
     )
     nominal = _nominal(settings.model_path, settings.gravity)
     entry = CONTROLLERS[controller]
-    ctrl = entry.build(nominal, maneuver, limits, compare)
-    every = settings.control_every
-    if entry.period is not None:
-        every = NMPCSpec(period=entry.period(compare)).control_every(plant.opt.timestep)
+    timestep = float(plant.opt.timestep)
+    every = entry.control_every(compare, timestep, settings.control_every)
+    ctrl = entry.build(
+        nominal, maneuver.q_target, limits, compare, timestep=timestep, control_every=every
+    )
     return SampleSetup(
         plant=plant,
         controller=ctrl,
@@ -303,16 +278,6 @@ def failed_row(message: str) -> dict[str, Any]:
     return row
 
 
-BatchRunner = Callable[[SweepSettings, Sequence[SampleSetup]], list[tuple[Trajectory, str]]]
-
-
-def _batch_runner() -> BatchRunner:
-    """The batch engine's entry (imported here: the batch engine imports this module's types)."""
-    from twolink_mj.experiments.sweep.batched import run_batched
-
-    return run_batched
-
-
 BATCHED_CONTROLLERS = frozenset({"one_step", "lq", "ct_pd"})
 
 
@@ -328,9 +293,12 @@ def run_task(task: SweepTask) -> list[dict[str, Any]]:
             setups.append((i, setup(settings, task.controller, task.limits, values, sample)))
         except TwolinkError as exc:
             rows[i] = failed_row(str(exc))
-    runner = _batch_runner() if task.controller in BATCHED_CONTROLLERS else None
-    if runner is not None and setups:
-        results = runner(settings, [s for _, s in setups])
+    if task.controller in BATCHED_CONTROLLERS and setups:
+        results = run_batched(
+            [s for _, s in setups],
+            duration=settings.compare.duration,
+            spec=base_spec(settings.model_path),
+        )
     else:
         results = [run_sample(settings, s) for _, s in setups]
     for (i, s), (traj, status) in zip(setups, results, strict=True):

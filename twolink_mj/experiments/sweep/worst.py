@@ -17,11 +17,11 @@ import pyarrow as pa
 import rerun as rr
 
 from twolink_mj.errors import TwolinkError
-from twolink_mj.experiments.compare.recording import decimated
 from twolink_mj.experiments.sweep.summary import badness
 from twolink_mj.experiments.sweep.task import SweepSettings, run_sample, setup
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label
 from twolink_mj.runs.folder import atomic_write
+from twolink_mj.sim.trajectory import decimated
 from twolink_mj.viz.recording import APPLICATION_ID, log_trajectory
 
 WORST = "worst.rrd"

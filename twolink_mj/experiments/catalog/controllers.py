@@ -1,0 +1,357 @@
+"""The built-in controllers by name, and the tuning shared by the runs of a comparison or sweep.
+
+Each entry is a factory of the one signature (:mod:`twolink_mj.control.factory`) with a name;
+a user's controller, named by a spec, becomes an entry the same way.
+
+Controllers (``CONTROLLERS``):
+
+* ``one_step``: the paper's one-step MPC (w0 = 4 rad/s, ζ = √2/2), torque clipped;
+* ``mpc_n1``: the same one-step problem as a QP with the torque box as constraints;
+* ``mpc``: the N-step MPC with control horizon Nu, box frozen at the current state;
+* ``mpc_pred``: the same, box predicted along the previous plan;
+* ``lq``: LQ on the linearized arm, clipped;
+* ``ct_pd``: computed-torque PD (critically damped), clipped;
+* ``nmpc``: nonlinear MPC on the full dynamics (CasADi + IPOPT), at its own period;
+* ``nmpc_sqp``: the same problem solved by CasADi's SQP method with qrqp;
+* ``one_step_of``: the paper's one-step law minus a disturbance observer's d̂ (offset-free);
+* ``one_step_of_ao``: the same, angles only: θ and θ̇ from the observer;
+* ``mpc_of``: the N-step MPC on θ̈ = v + d̂, its target shifted to v = -d̂ (offset-free);
+* ``lqi``: LQ with integral action, conditional integration.
+
+Given a moving reference (a tracking task), each of the first eight builds its tracking
+version (:mod:`twolink_mj.control.tracking`): the one-step law and the clipped baselines
+with the feed-forward θ̈d, the MPCs with the reference previewed over the horizon, the NMPC
+with the reference in its cost. The offset-free controllers have none (``tracks=False``) and
+skip such tasks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from twolink_mj.control.baselines import computed_torque_pd, lq_controller, one_step_clipped
+from twolink_mj.control.design import JointDesign
+from twolink_mj.control.factory import ControllerFactory, RunSettings, Target, set_point
+from twolink_mj.control.mpc_problem import MPCSpec
+from twolink_mj.control.mpc_qp import ConstrainedMPC
+from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC
+from twolink_mj.control.offset_free import LQIController, OffsetFreeMPC, one_step_offset_free
+from twolink_mj.control.reference import Reference
+from twolink_mj.control.tracking import (
+    PreviewMPC,
+    ct_pd_tracking,
+    lq_tracking,
+    one_step_tracking,
+)
+from twolink_mj.control.tracking_nmpc import TrackingNMPC
+from twolink_mj.errors import ConfigError
+from twolink_mj.plant.params import ArmParams
+from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.runs.config import paper_joints
+from twolink_mj.sim.metrics import BAND_REFERENCES, BandReference
+from twolink_mj.validate import positive
+
+# The multi-step MPC of the comparison: a 1 s horizon of 50 ms steps, three moves. Tuned so that
+# without limits it is about as fast and uses about as much torque as the paper's design
+# (settles in 0.77 s vs 0.73 s, peak 143 vs 120 N m on the paper's maneuver).
+DEFAULT_MPC = MPCSpec(
+    horizon=20, control_horizon=3, step=0.05, q_e=1.0, q_d=0.02, p_e=1.0, p_d=0.02, r=3e-3
+)
+DEFAULT_LIMITS: tuple[float | None, ...] = (50.0, 100.0, 200.0, None)
+DEFAULT_DURATION = 4.0
+
+
+@dataclasses.dataclass(frozen=True)
+class CompareSettings:
+    """Tuning shared by the runs of one comparison.
+
+    Attributes:
+        joints: the paper's one-step design of each joint (``one_step``, ``mpc_n1``).
+        mpc: the multi-step MPC (``mpc``, ``mpc_pred``).
+        nmpc: the nonlinear MPC (``nmpc``).
+        duration: simulated time of each run [s].
+        band: settling band, relative.
+        band_reference: what the band is relative to.
+    """
+
+    joints: tuple[JointDesign, JointDesign] = dataclasses.field(default_factory=paper_joints)
+    mpc: MPCSpec = DEFAULT_MPC
+    nmpc: NMPCSpec = dataclasses.field(default_factory=NMPCSpec)
+    duration: float = DEFAULT_DURATION
+    band: float = 0.05
+    band_reference: BandReference = "step"
+
+    def __post_init__(self) -> None:
+        positive("duration", self.duration)
+        positive("band", self.band)
+        if self.band_reference not in BAND_REFERENCES:
+            raise ConfigError(f"band_reference = {self.band_reference!r}; valid: {BAND_REFERENCES}")
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready form."""
+        return {
+            "joints": [j.as_dict() for j in self.joints],
+            "mpc": self.mpc.as_dict(),
+            "nmpc": self.nmpc.as_dict(),
+            "duration_s": self.duration,
+            "band": self.band,
+            "band_reference": self.band_reference,
+        }
+
+
+def _none(settings: CompareSettings) -> Mapping[str, Any]:
+    del settings
+    return {}
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerEntry:
+    """A controller of the catalogue: a factory with a name.
+
+    Attributes:
+        name: short name (the label in tables, plots and result rows).
+        description: one line.
+        factory: ``factory(model, target, limits, run, **params)``
+            (:mod:`twolink_mj.control.factory`).
+        tuning: the keyword parameters it takes from the shared :class:`CompareSettings`.
+        period: its own control period [s] given the settings; None: the run's.
+        tracks: it follows a moving reference (a tracking task); False: set points only.
+        params: keyword parameters of its own (a config file's ``[controllers.NAME]`` table).
+    """
+
+    name: str
+    description: str
+    factory: ControllerFactory
+    tuning: Callable[[CompareSettings], Mapping[str, Any]] = _none
+    period: Callable[[CompareSettings], float] | None = None
+    tracks: bool = True
+    params: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    def control_every(self, settings: CompareSettings, timestep: float, default: int = 1) -> int:
+        """Its control period in physics steps of ``timestep`` [s] (``default`` if its own)."""
+        if self.period is None:
+            return default
+        return NMPCSpec(period=self.period(settings)).control_every(timestep)
+
+    def build(
+        self,
+        model: ArmParams,
+        target: Target,
+        limits: TorqueLimits | None,
+        settings: CompareSettings,
+        *,
+        timestep: float,
+        control_every: int,
+    ) -> Any:
+        """The controller for one run: the factory on (model, target, limits, run settings)."""
+        run = RunSettings(period=control_every * timestep, timestep=timestep)
+        return self.factory(model, target, limits, run, **self.tuning(settings), **self.params)
+
+
+def _joints(s: CompareSettings) -> Mapping[str, Any]:
+    return {"joints": s.joints}
+
+
+def _mpc(s: CompareSettings) -> Mapping[str, Any]:
+    return {"spec": s.mpc}
+
+
+def _nmpc(s: CompareSettings) -> Mapping[str, Any]:
+    return {"spec": s.nmpc}
+
+
+def _nmpc_sqp(s: CompareSettings) -> Mapping[str, Any]:
+    return {"spec": dataclasses.replace(s.nmpc, solver="sqp")}
+
+
+def _nmpc_period(settings: CompareSettings) -> float:
+    return settings.nmpc.period
+
+
+Limits = TorqueLimits | None
+
+
+def one_step(
+    model: ArmParams,
+    target: Target,
+    limits: Limits,
+    run: RunSettings,
+    *,
+    joints: tuple[JointDesign, JointDesign] | None = None,
+) -> Any:
+    """The paper's one-step MPC (``joints``: the paper's design), torque clipped."""
+    del run
+    joints = paper_joints() if joints is None else joints
+    if isinstance(target, Reference):
+        return one_step_tracking(model, joints, target, tau_max=limits)
+    return one_step_clipped(model, joints, target, tau_max=limits)
+
+
+def mpc_n1(
+    model: ArmParams,
+    target: Target,
+    limits: Limits,
+    run: RunSettings,
+    *,
+    joints: tuple[JointDesign, JointDesign] | None = None,
+) -> Any:
+    """The paper's one-step problem as a QP with the torque box."""
+    del run
+    spec = MPCSpec.paper((paper_joints() if joints is None else joints)[0])
+    if isinstance(target, Reference):
+        return PreviewMPC(model, spec, target, tau_max=limits)
+    return ConstrainedMPC(model, spec, target, tau_max=limits)
+
+
+def mpc(
+    model: ArmParams,
+    target: Target,
+    limits: Limits,
+    run: RunSettings,
+    *,
+    spec: MPCSpec = DEFAULT_MPC,
+) -> Any:
+    """The N-step MPC, its torque box frozen at the current state."""
+    del run
+    if isinstance(target, Reference):
+        return PreviewMPC(model, spec, target, tau_max=limits)
+    return ConstrainedMPC(model, spec, target, tau_max=limits)
+
+
+def mpc_pred(
+    model: ArmParams,
+    target: Target,
+    limits: Limits,
+    run: RunSettings,
+    *,
+    spec: MPCSpec = DEFAULT_MPC,
+) -> Any:
+    """The N-step MPC, its torque box along the predicted trajectory."""
+    del run
+    if isinstance(target, Reference):
+        return PreviewMPC(model, spec, target, tau_max=limits, constraints="predicted")
+    return ConstrainedMPC(model, spec, target, tau_max=limits, constraints="predicted")
+
+
+def lq(model: ArmParams, target: Target, limits: Limits, run: RunSettings) -> Any:
+    """LQ on the linearized arm, clipped."""
+    del run
+    if isinstance(target, Reference):
+        return lq_tracking(model, target, tau_max=limits)
+    return lq_controller(model, target, tau_max=limits)
+
+
+def ct_pd(model: ArmParams, target: Target, limits: Limits, run: RunSettings) -> Any:
+    """Computed-torque PD (critically damped), clipped."""
+    del run
+    if isinstance(target, Reference):
+        return ct_pd_tracking(model, target, tau_max=limits)
+    return computed_torque_pd(model, target, tau_max=limits)
+
+
+def nmpc(
+    model: ArmParams,
+    target: Target,
+    limits: Limits,
+    run: RunSettings,
+    *,
+    spec: NMPCSpec | None = None,
+) -> Any:
+    """Nonlinear MPC on the full dynamics (CasADi + IPOPT, or ``spec.solver``)."""
+    del run
+    spec = NMPCSpec() if spec is None else spec
+    if isinstance(target, Reference):
+        return TrackingNMPC(model, target, spec=spec, tau_max=limits)
+    return NonlinearMPC(model, target, spec=spec, tau_max=limits)
+
+
+def one_step_of(
+    model: ArmParams,
+    target: Target,
+    limits: Limits,
+    run: RunSettings,
+    *,
+    joints: tuple[JointDesign, JointDesign] | None = None,
+    feedback: str = "measured",
+) -> Any:
+    """The paper's one-step law minus a disturbance observer's d̂ (offset-free), clipped."""
+    del run
+    joints = paper_joints() if joints is None else joints
+    qd = set_point(target, "one_step_of")
+    return one_step_offset_free(model, joints, qd, tau_max=limits, feedback=feedback)  # type: ignore[arg-type]
+
+
+def mpc_of(
+    model: ArmParams,
+    target: Target,
+    limits: Limits,
+    run: RunSettings,
+    *,
+    spec: MPCSpec = DEFAULT_MPC,
+) -> Any:
+    """The offset-free N-step MPC, its target shifted by the observer's disturbance."""
+    del run
+    return OffsetFreeMPC(model, spec, set_point(target, "mpc_of"), tau_max=limits)
+
+
+def lqi(model: ArmParams, target: Target, limits: Limits, run: RunSettings) -> Any:
+    """LQ with integral action and conditional integration, clipped."""
+    del run
+    return LQIController(model, set_point(target, "lqi"), tau_max=limits)
+
+
+def _one_step_of_ao(
+    model: ArmParams,
+    target: Target,
+    limits: Limits,
+    run: RunSettings,
+    *,
+    joints: tuple[JointDesign, JointDesign] | None = None,
+) -> Any:
+    return one_step_of(model, target, limits, run, joints=joints, feedback="observer")
+
+
+E = ControllerEntry
+CONTROLLERS: dict[str, ControllerEntry] = {
+    e.name: e
+    for e in (
+        E("one_step", "paper's one-step MPC, torque clipped", one_step, _joints),
+        E("mpc_n1", "paper's one-step MPC as a QP with the torque box", mpc_n1, _joints),
+        E("mpc", "N-step MPC, box frozen at the current state", mpc, _mpc),
+        E("mpc_pred", "N-step MPC, box along the predicted trajectory", mpc_pred, _mpc),
+        E("lq", "LQ on the linearized arm, clipped", lq),
+        E("ct_pd", "computed-torque PD (critically damped), clipped", ct_pd),
+        E("nmpc", "nonlinear MPC, CasADi + IPOPT multiple shooting", nmpc, _nmpc, _nmpc_period),
+        E(
+            "nmpc_sqp",
+            "nonlinear MPC, CasADi SQP (qrqp) multiple shooting",
+            nmpc,
+            _nmpc_sqp,
+            _nmpc_period,
+        ),
+        E(
+            "one_step_of",
+            "paper's one-step MPC minus the observer's disturbance, clipped",
+            one_step_of,
+            _joints,
+            tracks=False,
+        ),
+        E(
+            "one_step_of_ao",
+            "offset-free one-step MPC, angles only (θ, θ̇ from the observer)",
+            _one_step_of_ao,
+            _joints,
+            tracks=False,
+        ),
+        E(
+            "mpc_of",
+            "offset-free N-step MPC, target shifted by the observer's disturbance",
+            mpc_of,
+            _mpc,
+            tracks=False,
+        ),
+        E("lqi", "LQ with integral action, conditional integration, clipped", lqi, tracks=False),
+    )
+}

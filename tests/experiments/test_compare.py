@@ -120,7 +120,7 @@ def test_cli_quick_writes_table_plots_and_recording(tmp_path, capsys):
     "args, message",
     [
         (["--limits", "0"], "tau_max"),
-        (["--controllers", "mpc,pid"], "unknown controller ['pid']"),
+        (["--controllers", "mpc,pid"], "unknown controller 'pid'"),
         (["--maneuvers", "loop"], "unknown maneuver ['loop']"),
         (["--mpc-control-horizon", "30"], "Nu = 30"),
         (["--nmpc-period", "0.0105"], "whole multiple"),

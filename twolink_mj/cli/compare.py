@@ -8,7 +8,8 @@ import time
 from pathlib import Path
 
 from twolink_mj.cli.config_file import add_config_arguments, load_toml
-from twolink_mj.cli.options import add_metrics, add_plant, number
+from twolink_mj.cli.controller_options import SPEC_HELP, entries, spec_list
+from twolink_mj.cli.options import add_metrics, add_plant, number, plant_edits
 from twolink_mj.cli.progress import Progress
 from twolink_mj.control.nmpc import NMPCSpec
 from twolink_mj.errors import ConfigError, Interrupted
@@ -19,6 +20,7 @@ from twolink_mj.experiments.catalog.controllers import (
     DEFAULT_LIMITS,
     DEFAULT_MPC,
     CompareSettings,
+    ControllerEntry,
 )
 from twolink_mj.experiments.catalog.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
 from twolink_mj.experiments.compare.overlays import write_overlays
@@ -27,6 +29,8 @@ from twolink_mj.experiments.compare.recording import write_compare_recording
 from twolink_mj.experiments.compare.runner import CompareRun, run_comparison
 from twolink_mj.experiments.compare.table import table_csv, table_markdown
 from twolink_mj.plant.mjcf import load_model
+from twolink_mj.plant.params import ArmParams
+from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.plant.torque_box import limit_label
 from twolink_mj.runs.folder import (
     MANIFEST,
@@ -41,7 +45,8 @@ from twolink_mj.sim.trajectory import check_rows
 
 COMMAND = "compare"
 # Tables of a --config file that are not options: [maneuvers.NAME] q0 = [..], q_target = [..].
-CONFIG_TABLES = ("maneuvers",)
+# [controllers.LABEL] spec = "..", and the factory's keyword parameters.
+CONFIG_TABLES = ("maneuvers", "controllers")
 ORDER = 40
 HELP = (
     "compare MPC, LQ, computed-torque PD and nonlinear MPC under torque limits (table, plots, .rrd)"
@@ -87,9 +92,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--controllers",
-        type=_names,
-        default=list(CONTROLLERS),
-        help=f"comma-separated, from {','.join(CONTROLLERS)} [default: all]",
+        type=spec_list,
+        default=None,
+        help=f"comma-separated: built-ins from {','.join(CONTROLLERS)}, or specs ({SPEC_HELP}), "
+        "or labels of a --config file's [controllers.LABEL] tables [default: the config "
+        "file's, else all built-ins]",
+    )
+    parser.add_argument(
+        "--plant",
+        type=plant_edits,
+        default="",
+        metavar="KEY=VALUE,...",
+        help="change the plant of every run, not the controllers' model, e.g. "
+        "mass2=1.5,payload=0.5 (keys: twolink simulate --help) [default: none]",
     )
     parser.add_argument(
         "--maneuvers",
@@ -196,6 +211,17 @@ def settings_from_args(args: argparse.Namespace) -> CompareSettings:
     )
 
 
+def _specs(chosen: list[ControllerEntry], plant: PlantPerturbation) -> dict[str, object]:
+    """The manifest's record of the users' controllers and of the changed plant, if any."""
+    out: dict[str, object] = {}
+    users = [e.as_dict() for e in chosen if e.spec is not None]
+    if users:
+        out["controller_specs"] = users
+    if plant.values:
+        out["plant"] = plant.as_dict()
+    return out
+
+
 def _note(run: CompareRun) -> str:
     """One finished run in a line: settling, offset, peak torque, compute time."""
     s = run.summary()
@@ -231,12 +257,21 @@ def run(args: argparse.Namespace) -> int:
     )
     limits = parse_limits(limit_args)
     maneuvers = list(select(maneuvers, catalog, "maneuver"))
-    controllers = list(select(args.controllers, CONTROLLERS, "controller"))
+    chosen = entries(args.controllers, args.config, list(CONTROLLERS))
+    controllers = [e.name for e in chosen]
+    plant = PlantPerturbation.parse(args.plant)
     base = load_model(
         args.model, gravity=args.gravity, timestep=args.timestep, integrator=args.integrator
     )
-    if "nmpc" in controllers:
-        settings.nmpc.control_every(base.opt.timestep)  # refuse a bad period before any run
+    dt = float(base.opt.timestep)
+    for entry in chosen:
+        entry.control_every(settings, dt)  # refuse a bad period before any run
+        first = catalog[maneuvers[0]]
+        if not first.tracking:  # a user's controller makes its first call now, on the set point
+            entry.probe(
+                ArmParams.from_model(base), first.q_target, limits[0], settings,
+                timestep=dt, control_every=1, q0=first.q0,
+            )  # fmt: skip
     check_rows(settings.duration / base.opt.timestep + 1, what="each run")
     out = prepare_output_dir(args.out)
     with output_lock(out):
@@ -249,11 +284,12 @@ def run(args: argparse.Namespace) -> int:
                 base,
                 maneuvers=maneuvers,
                 limits=limits,
-                controllers=controllers,
+                controllers=chosen,
                 settings=settings,
                 model_path=args.model,
                 progress=lambda k, total, run: shown(k, total, _note(run)),
                 catalog=catalog,
+                plant=plant,
             )
         except Interrupted as exc:
             runs, failure, status = list(exc.trajectory), exc, "interrupted"
@@ -283,6 +319,7 @@ def run(args: argparse.Namespace) -> int:
                 },
                 limits=[limit_label(lim) for lim in limits],
                 controllers=controllers,
+                **_specs(chosen, plant),
                 files=[p.name for p in staged],
             )
             write_json(stage.dir / MANIFEST, info)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
+import json
 import sys
 import time
 from collections.abc import Callable
@@ -14,6 +16,7 @@ import mujoco
 import numpy as np
 
 from twolink_mj.cli.config_file import add_config_arguments, replay_options
+from twolink_mj.cli.controller_options import add_controller, simulate_spec
 from twolink_mj.cli.options import (
     add_design,
     add_disturbances,
@@ -21,10 +24,12 @@ from twolink_mj.cli.options import (
     add_plant,
     add_run_extras,
     number,
+    numbers,
 )
 from twolink_mj.cli.reference_options import add_reference, run_config_with_reference
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.cli.rerun_options import add_rerun_args, live_run, recording_targets
+from twolink_mj.control.spec import ControllerSpec, from_dict, probe, split_label
 from twolink_mj.errors import (
     ConfigError,
     Interrupted,
@@ -33,6 +38,7 @@ from twolink_mj.errors import (
     WriteFailed,
 )
 from twolink_mj.plant.params import unmodeled
+from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.runs.config import RunConfig, ideal_loop, result_of
 from twolink_mj.runs.folder import output_lock, prepare_output_dir, staged_run, write_run
 from twolink_mj.sim.closed_loop import reference_tip
@@ -45,6 +51,8 @@ from twolink_mj.viz.video import check_before_run
 
 COMMAND = "simulate"
 ORDER = 10
+# Tables of a --config file that are not options: [controllers.LABEL] spec = "..", params.
+CONFIG_TABLES = ("controllers",)
 HELP = "run the closed loop and write trajectory.npz, metrics.json, manifest.json and run.rrd"
 DESCRIPTION = (
     "Simulate the feedback-linearized one-step MPC of Guechi et al. on the MuJoCo arm. "
@@ -65,6 +73,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_plant(parser)
     add_maneuver(parser)
+    g = parser.add_argument_group("controller (default: the paper's, of the design options below)")
+    add_controller(g)
+    g.add_argument(
+        "--limits",
+        type=torque_box,
+        default=None,
+        metavar="TAU[,TAU2]",
+        help="torque box of the plant's motors [N m], one value or two (per joint), or none; "
+        "also given to --controller's factory [default: none]",
+    )
     add_design(parser)
     add_run_extras(parser)
     add_disturbances(parser)
@@ -86,6 +104,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_rerun_args(parser)
     add_config_arguments(parser, replay=True)
+
+
+def load_json(path: Path) -> dict[str, Any]:
+    """A manifest as a dict (``--replay`` has read it already: errors are its)."""
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"--replay: {str(path)!r} is not readable JSON ({exc})") from None
+    return info if isinstance(info, dict) else {}
 
 
 def _progress(fraction: float) -> None:
@@ -162,8 +189,44 @@ def run(args: argparse.Namespace) -> int:
         return _simulate(args, cleanup)
 
 
+def torque_box(text: str) -> str:
+    """``--limits``: ``none``, one limit for both joints, or two [N m]; checked, kept as text."""
+    try:
+        limits_of(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text.strip()
+
+
+def limits_of(text: str | None) -> TorqueLimits | None:
+    """The torque box of ``--limits`` text (None or ``none``: no box)."""
+    if text is None or text.strip().lower() == "none":
+        return None
+    values = numbers(text)
+    return TorqueLimits((values[0], values[-1]))
+
+
+def _controller_spec(args: argparse.Namespace) -> ControllerSpec | None:
+    """The run's controller spec: --controller's, or on --replay the one the run recorded.
+
+    A replay finds the recorded factory again and refuses a source file that changed.
+    """
+    replay = getattr(args, "replay", None)
+    if replay is not None:
+        path = replay / "manifest.json" if replay.is_dir() else replay
+        record = (load_json(path).get("parameters") or {}).get("controller")
+        named = None if args.controller is None else split_label(args.controller)[0]
+        if record is not None and named == record.get("label"):
+            from twolink_mj.experiments.catalog.controllers import BUILTIN_FACTORIES
+
+            return from_dict(record, builtins=BUILTIN_FACTORIES)
+    return simulate_spec(args.controller, args.config)
+
+
 def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     config = run_config_with_reference(args)
+    spec = _controller_spec(args)
+    config = dataclasses.replace(config, limits=limits_of(args.limits), controller_spec=spec)
     if args.realtime is not None and not args.viewer:
         raise ConfigError(f"--realtime {args.realtime:g} paces the --viewer; give --viewer too")
     if args.viewer:
@@ -173,7 +236,14 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     video_options = video_options_from_args(args)  # refuse bad options or MUJOCO_GL first
     model = config.load()
     check_rows(config.duration / model.opt.timestep + 1)
-    config.controller(model)  # refuse a bad design before anything is written
+    ctrl = config.controller(model)  # refuse a bad design or spec before anything is written
+    if spec is not None:
+        probe(spec.named, ctrl, 0.0, config.q0, config.qdot0)
+        if config.hold == "synthetic" and not hasattr(ctrl, "linearizing_torque"):
+            raise ConfigError(
+                f"--hold synthetic needs the controller's linearizing_torque; "
+                f"{spec.named!r} has none"
+            )
     if video_options is not None:
         check_before_run(video_options, model, duration=config.duration)
     left_out = unmodeled(model)

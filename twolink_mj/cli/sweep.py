@@ -10,6 +10,7 @@ from typing import Any
 
 from twolink_mj.cli.compare import _names, write_text
 from twolink_mj.cli.config_file import add_config_arguments
+from twolink_mj.cli.controller_options import SPEC_HELP, entries, spec_list
 from twolink_mj.cli.options import (
     KeepLinesFormatter,
     add_disturbances,
@@ -38,6 +39,7 @@ from twolink_mj.experiments.sweep.store import PLAN, RESULTS, check_plan
 from twolink_mj.experiments.sweep.summary import summary_markdown
 from twolink_mj.experiments.sweep.task import SweepSettings
 from twolink_mj.experiments.sweep.worst import WORST, write_worst
+from twolink_mj.plant.builder import nominal_params
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.folder import (
     MANIFEST,
@@ -60,6 +62,8 @@ DESCRIPTION = (
     "lq, ct_pd) run in the batch engine; the others one sample at a time. An interrupted "
     "sweep keeps its finished samples; the same command resumes it."
 )
+# [controllers.LABEL] spec = "..", and the factory's keyword parameters.
+CONFIG_TABLES = ("controllers",)
 SUMMARY = "summary.md"
 DEFAULT_CONTROLLERS = ("one_step", "lq", "ct_pd")
 EPILOG = (
@@ -113,10 +117,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--controllers",
-        type=_names,
-        default=list(DEFAULT_CONTROLLERS),
-        help=f"comma-separated, from {','.join(CONTROLLERS)} "
-        f"[default: {','.join(DEFAULT_CONTROLLERS)}]",
+        type=spec_list,
+        default=None,
+        help=f"comma-separated: built-ins from {','.join(CONTROLLERS)}, or specs ({SPEC_HELP}), "
+        "or labels of a --config file's [controllers.LABEL] tables "
+        f"[default: the config file's, else {','.join(DEFAULT_CONTROLLERS)}]",
     )
     parser.add_argument(
         "--limits",
@@ -212,10 +217,22 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
         disturbances=dist,
         seed=args.seed,
     )
+    chosen = entries(args.controllers, args.config, DEFAULT_CONTROLLERS)
+    nominal = nominal_params(
+        None if args.model is None else str(args.model.resolve()), gravity=args.gravity
+    )
+    dt = args.timestep if args.timestep is not None else load_model(args.model).opt.timestep
+    limits = parse_limits(args.limits)
+    for entry in chosen:  # a user's controller makes its first call now, on the nominal arm
+        m = settings.maneuver
+        entry.probe(
+            nominal, m.q_target, limits[0], settings.compare,
+            timestep=dt, control_every=settings.control_every, q0=m.q0,
+        )  # fmt: skip
     return SweepSpec(
         axes=axes,
-        controllers=tuple(args.controllers),
-        limits=parse_limits(args.limits),
+        controllers=tuple(chosen),
+        limits=limits,
         samples=args.samples,
         settings=settings,
         batch_samples=args.batch_samples,
@@ -296,7 +313,13 @@ def _write_outputs(
             files += write_plots(out, outcome.table, outcome.keys)
         if args.worst and status == "complete":
             worst = write_worst(
-                out / WORST, outcome.table, outcome.keys, spec.settings, spec.limits, k=args.worst
+                out / WORST,
+                outcome.table,
+                outcome.keys,
+                spec.settings,
+                spec.limits,
+                {c.name: c for c in spec.controllers},
+                k=args.worst,
             )
             if worst is not None:
                 files.append(worst)

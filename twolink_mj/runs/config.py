@@ -15,21 +15,25 @@ import functools
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from twolink_mj.control.design import ZETA_PAPER, JointDesign, design_from_spec
+from twolink_mj.control.factory import RunSettings
 from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.control.reference import Reference, start_state
-from twolink_mj.control.tracking import TrackingLaw, one_step_tracking
+from twolink_mj.control.spec import ControllerSpec, build
+from twolink_mj.control.tracking import one_step_tracking
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.builder import build_plant, nominal_params
 from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS, CoriolisVariant
 from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PlantPerturbation
+from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.sim.closed_loop import HOLDS, Hold, simulate
 from twolink_mj.sim.disturbance import Disturbances
 from twolink_mj.sim.linear_reference import linear_loop_of
@@ -80,6 +84,10 @@ class RunConfig:
             paper's law re-derived for it (:func:`~twolink_mj.control.tracking.one_step_tracking`);
             None: the set point ``q_target``.
         transient: tracking errors count from this time [s] (with ``reference``).
+        limits: the torque box of the plant's motors, also given to ``controller_spec``'s
+            factory; None: no box. (The paper's controller does not clip.)
+        controller_spec: a controller named by a spec (:mod:`twolink_mj.control.spec`), built
+            by its factory on the nominal model; None: the paper's controller of ``joints``.
     """
 
     joints: tuple[JointDesign, JointDesign] = dataclasses.field(default_factory=paper_joints)
@@ -102,10 +110,20 @@ class RunConfig:
     disturbances: Disturbances = dataclasses.field(default_factory=Disturbances)
     reference: Reference | None = None
     transient: float = 0.0
+    limits: TorqueLimits | None = None
+    controller_spec: ControllerSpec | None = None
 
     def __post_init__(self) -> None:
         if self.reference is not None and not isinstance(self.reference, Reference):
             raise ConfigError(f"reference = {self.reference!r} must be a Reference or None")
+        if self.limits is not None and not isinstance(self.limits, TorqueLimits):
+            raise ConfigError(f"limits = {self.limits!r} must be a TorqueLimits or None")
+        if self.controller_spec is not None and not isinstance(
+            self.controller_spec, ControllerSpec
+        ):
+            raise ConfigError(
+                f"controller_spec = {self.controller_spec!r} must be a ControllerSpec"
+            )
         if self.reference is not None and self.coriolis != "lagrangian":
             raise ConfigError(
                 f"coriolis = {self.coriolis!r} with a reference: the tracking law uses the "
@@ -153,6 +171,7 @@ class RunConfig:
         return build_plant(
             self.model_path,
             perturbation=self.plant,
+            limits=self.limits,
             gravity=self.gravity,
             timestep=self.timestep,
             integrator=self.integrator,
@@ -168,18 +187,24 @@ class RunConfig:
             stamp = (0, -1)  # let the parser report it
         return _nominal(str(path), self.gravity, stamp)
 
-    def controller(
-        self, model: mujoco.MjModel | None = None
-    ) -> FeedbackLinearizedMPC | TrackingLaw:
-        """The paper's controller on the nominal model (:meth:`nominal`), or its tracking law.
+    def controller(self, model: mujoco.MjModel | None = None) -> Any:
+        """The run's controller on the nominal model (:meth:`nominal`).
 
-        With a ``reference``: :func:`~twolink_mj.control.tracking.one_step_tracking`.
+        The ``controller_spec``'s factory's, or else the paper's controller (with a
+        ``reference``, its tracking law :func:`~twolink_mj.control.tracking.one_step_tracking`).
 
         Args:
-            model: the plant; not read (the controller does not know a perturbed plant), and
-                accepted so that callers that pass it keep working.
+            model: the plant, for its timestep (the controller does not know a perturbed
+                plant); None: the timestep of :meth:`load`'s.
+
+        Raises:
+            ConfigError: a bad design, or a spec whose factory fails.
         """
-        del model
+        if self.controller_spec is not None:
+            dt = float((model if model is not None else self.load()).opt.timestep)
+            run = RunSettings(period=self.control_every * dt, timestep=dt)
+            target = self.q_target if self.reference is None else self.reference
+            return build(self.controller_spec, self.nominal(), target, self.limits, run)
         if self.reference is not None:
             return one_step_tracking(self.nominal(), self.joints, self.reference)
         return FeedbackLinearizedMPC(self.nominal(), self.joints, self.q_target, self.coriolis)
@@ -194,7 +219,7 @@ class RunConfig:
         chunk: Callable[[Trajectory], None] | None = None,
     ) -> Trajectory:
         """Run this config's closed loop on ``model`` (see :func:`simulate`)."""
-        controller = self.controller()
+        controller = self.controller(model)
         return simulate(
             model,
             controller,
@@ -203,7 +228,7 @@ class RunConfig:
             target=self.q_target if self.reference is None else self.reference,
             control_every=self.control_every,
             hold=self.hold,
-            linearizing_torque=controller.linearizing_torque,
+            linearizing_torque=getattr(controller, "linearizing_torque", None),
             seed=self.seed,
             disturbances=self.measurement,
             progress=progress,
@@ -223,6 +248,11 @@ class RunConfig:
             del d["reference"], d["transient"]
         else:
             d["reference"] = self.reference.as_dict()
+        del d["limits"], d["controller_spec"]
+        if self.limits is not None:  # as are the paper controller's runs without a box
+            d["limits"] = {"tau_max": list(self.limits.tau_max)}
+        if self.controller_spec is not None:
+            d["controller"] = self.controller_spec.as_dict()
         return d
 
 

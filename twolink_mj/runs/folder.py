@@ -48,6 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twolink_mj import signals
+from twolink_mj.control.spec import ControllerSpec
 from twolink_mj.errors import ConfigError, WriteFailed
 from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH
 from twolink_mj.plant.params import unmodeled
@@ -293,6 +294,7 @@ def write_run(
     elapsed: float | None = None,
     extras: Sequence[Callable[[Path], Path | Sequence[Path]]] = (),
     options: Mapping[str, Any] | None = None,
+    controller: ControllerSpec | None = None,
 ) -> list[Path]:
     """Write a run folder: trajectory, metrics, each extra, and the manifest last.
 
@@ -304,10 +306,17 @@ def write_run(
         extras: writers called with ``out`` after the data files (the recording, a video);
             each returns the path or paths it wrote, which the manifest lists.
         options: the command's options, stored so that ``--replay`` can run it again.
+        controller: the spec of the controller that made ``result.trajectory``
+            (:func:`twolink_mj.control.spec.resolve`), when the config does not hold it: the
+            manifest then records it (spec, parameters, source sha256) for ``--replay``.
 
     Returns:
         The paths written, the manifest last.
     """
+    if controller is not None:
+        result = dataclasses.replace(
+            result, config=dataclasses.replace(result.config, controller_spec=controller)
+        )
     files: list[Path] = [
         save_run_trajectory(out / TRAJECTORY, result),
         write_json(out / METRICS, result.metrics.as_dict()),

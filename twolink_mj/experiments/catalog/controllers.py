@@ -39,6 +39,7 @@ from twolink_mj.control.mpc_qp import ConstrainedMPC
 from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC
 from twolink_mj.control.offset_free import LQIController, OffsetFreeMPC, one_step_offset_free
 from twolink_mj.control.reference import Reference
+from twolink_mj.control.spec import ControllerSpec, build, from_dict, probe, resolve
 from twolink_mj.control.tracking import (
     PreviewMPC,
     ct_pd_tracking,
@@ -119,6 +120,8 @@ class ControllerEntry:
         period: its own control period [s] given the settings; None: the run's.
         tracks: it follows a moving reference (a tracking task); False: set points only.
         params: keyword parameters of its own (a config file's ``[controllers.NAME]`` table).
+        spec: how it was named (:mod:`twolink_mj.control.spec`); None for a built-in entry of
+            ``CONTROLLERS`` itself.
     """
 
     name: str
@@ -128,6 +131,13 @@ class ControllerEntry:
     period: Callable[[CompareSettings], float] | None = None
     tracks: bool = True
     params: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    spec: ControllerSpec | None = None
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """A user's entry pickles as its spec (a sweep's worker imports the factory again)."""
+        if self.spec is not None and self.spec.kind != "builtin":
+            return (_entry_of, (self.spec,))
+        return super().__reduce__()
 
     def control_every(self, settings: CompareSettings, timestep: float, default: int = 1) -> int:
         """Its control period in physics steps of ``timestep`` [s] (``default`` if its own)."""
@@ -147,7 +157,39 @@ class ControllerEntry:
     ) -> Any:
         """The controller for one run: the factory on (model, target, limits, run settings)."""
         run = RunSettings(period=control_every * timestep, timestep=timestep)
-        return self.factory(model, target, limits, run, **self.tuning(settings), **self.params)
+        if self.spec is None:
+            return self.factory(model, target, limits, run, **self.tuning(settings), **self.params)
+        return build(self.spec, model, target, limits, run, **self.tuning(settings))
+
+    def probe(
+        self,
+        model: ArmParams,
+        target: Target,
+        limits: TorqueLimits | None,
+        settings: CompareSettings,
+        *,
+        timestep: float,
+        control_every: int,
+        q0: tuple[float, float],
+        qdot0: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
+        """Build a controller and make a run's first calls, before any run (a user's entry).
+
+        Raises:
+            ConfigError: naming the spec (see :func:`twolink_mj.control.spec.probe`).
+        """
+        if self.spec is None or self.spec.kind == "builtin":
+            return
+        ctrl = self.build(
+            model, target, limits, settings, timestep=timestep, control_every=control_every
+        )
+        probe(self.spec.named, ctrl, 0.0, q0, qdot0)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form, for a manifest: the spec, or the built-in's name."""
+        if self.spec is None:
+            return {"label": self.name, "spec": self.name, "kind": "builtin", "params": {}}
+        return self.spec.as_dict()
 
 
 def _joints(s: CompareSettings) -> Mapping[str, Any]:
@@ -355,3 +397,40 @@ CONTROLLERS: dict[str, ControllerEntry] = {
         E("lqi", "LQ with integral action, conditional integration, clipped", lqi, tracks=False),
     )
 }
+
+
+BUILTIN_FACTORIES: dict[str, ControllerFactory] = {n: e.factory for n, e in CONTROLLERS.items()}
+
+
+def controller_entry(text: str, params: Mapping[str, Any] | None = None) -> ControllerEntry:
+    """The entry of a controller spec: a built-in name or a user's factory (``control/spec.py``).
+
+    Args:
+        text: ``[LABEL=]NAME``, ``[LABEL=]path/file.py:FACTORY`` or ``[LABEL=]module:FACTORY``.
+        params: keyword parameters for the factory (a config file's ``[controllers.LABEL]``).
+
+    Raises:
+        ConfigError: naming the spec and what is valid.
+    """
+    return _entry_of(resolve(text, builtins=BUILTIN_FACTORIES, params=params))
+
+
+def recorded_entry(record: Mapping[str, Any]) -> ControllerEntry:
+    """The entry a manifest recorded (:meth:`ControllerEntry.as_dict`), its source checked.
+
+    Raises:
+        ConfigError: the factory cannot be imported, or its source file changed or is gone.
+    """
+    return _entry_of(from_dict(record, builtins=BUILTIN_FACTORIES))
+
+
+def _entry_of(spec: ControllerSpec) -> ControllerEntry:
+    if spec.kind == "builtin":
+        base = CONTROLLERS[spec.text]
+        if spec.label == base.name and not spec.params:
+            return base
+        return dataclasses.replace(base, name=spec.label, params=spec.params, spec=spec)
+    factory: Any = spec.factory
+    return ControllerEntry(
+        spec.label, f"{spec.text} ({spec.kind})", factory, params=spec.params, spec=spec
+    )

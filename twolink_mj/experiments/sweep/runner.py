@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +19,11 @@ import numpy as np
 import pyarrow as pa
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.experiments.catalog.controllers import CONTROLLERS
+from twolink_mj.experiments.catalog.controllers import (
+    CONTROLLERS,
+    ControllerEntry,
+    controller_entry,
+)
 from twolink_mj.experiments.sweep.executors import run_tasks
 from twolink_mj.experiments.sweep.space import Axis, sample_table
 from twolink_mj.experiments.sweep.store import (
@@ -44,7 +48,7 @@ class SweepSpec:
 
     Attributes:
         axes: the varied keys.
-        controllers: names in ``CONTROLLERS``.
+        controllers: the catalogue's entries (built-ins, or users' controllers by spec).
         limits: torque limits, each a separate set of runs (None: unlimited).
         samples: Monte Carlo draws per grid point.
         settings: what every sample shares (maneuver, tuning, plant, seed).
@@ -52,18 +56,20 @@ class SweepSpec:
     """
 
     axes: tuple[Axis, ...]
-    controllers: tuple[str, ...]
+    controllers: tuple[ControllerEntry, ...]
     limits: tuple[TorqueLimits | None, ...]
     samples: int
     settings: SweepSettings
     batch_samples: int = BATCH_SAMPLES
 
     def __post_init__(self) -> None:
-        unknown = [c for c in self.controllers if c not in CONTROLLERS]
-        if unknown or not self.controllers:
-            raise ConfigError(
-                f"--controllers: unknown {unknown or 'none given'}; valid: {', '.join(CONTROLLERS)}"
-            )
+        if not self.controllers:
+            raise ConfigError(f"--controllers: none given; valid: {', '.join(CONTROLLERS)}")
+        object.__setattr__(
+            self,
+            "controllers",
+            tuple(controller_entry(c) if isinstance(c, str) else c for c in self.controllers),
+        )
         if not self.limits:
             raise ConfigError("--limits: give at least one limit (a number in N m or none)")
         if int(self.batch_samples) != self.batch_samples or self.batch_samples < 1:
@@ -74,7 +80,8 @@ class SweepSpec:
         s = self.settings
         return {
             "vary": [a.text() for a in self.axes],
-            "controllers": list(self.controllers),
+            "controllers": [c.name for c in self.controllers],
+            **_specs(self.controllers),
             "limits": [limit_label(lim) for lim in self.limits],
             "samples": self.samples,
             "seed": s.seed,
@@ -129,12 +136,18 @@ def plan_tasks(spec: SweepSpec) -> tuple[tuple[str, ...], np.ndarray, list[Sweep
     tasks: list[SweepTask] = []
     for lim in spec.limits:
         for name in spec.controllers:
-            size = spec.batch_samples if name in BATCHED_CONTROLLERS else SCALAR_SAMPLES
+            size = spec.batch_samples if name.name in BATCHED_CONTROLLERS else SCALAR_SAMPLES
             for start in range(0, n, size):
                 ids = tuple(range(start, min(n, start + size)))
                 values = tuple(tuple(float(x) for x in table[i]) for i in ids)
                 tasks.append(SweepTask(len(tasks), name, lim, keys, ids, values, spec.settings))
     return keys, table, tasks
+
+
+def _specs(controllers: Sequence[ControllerEntry]) -> dict[str, Any]:
+    """The plan's record of the users' controllers (spec, parameters, source hash)."""
+    users = [c.as_dict() for c in controllers if c.spec is not None]
+    return {"controller_specs": users} if users else {}
 
 
 Progress = Callable[[int, int, float], None]
@@ -211,7 +224,7 @@ def _sorted(table: pa.Table, spec: SweepSpec) -> pa.Table:
     if table.num_rows == 0:
         return table
     limit_rank = {limit_label(lim): i for i, lim in enumerate(spec.limits)}
-    ctrl_rank = {c: i for i, c in enumerate(spec.controllers)}
+    ctrl_rank = {c.name: i for i, c in enumerate(spec.controllers)}
     limits = table.column("limit").to_pylist()
     ctrls = table.column("controller").to_pylist()
     samples = table.column("sample").to_pylist()

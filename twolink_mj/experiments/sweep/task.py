@@ -20,7 +20,7 @@ from typing import Any
 import mujoco
 
 from twolink_mj.errors import ConfigError, SimulationDiverged, TwolinkError
-from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.controllers import CompareSettings, ControllerEntry
 from twolink_mj.experiments.catalog.maneuvers import Maneuver
 from twolink_mj.experiments.sweep.batched import run_batched
 from twolink_mj.experiments.sweep.sample import SampleSetup, base_spec, sample_seed
@@ -90,7 +90,7 @@ class SweepTask:
 
     Attributes:
         index: the task's number in the sweep (its part file).
-        controller: a name in ``CONTROLLERS``.
+        controller: the catalogue's entry (a built-in, or a user's controller by its spec).
         limits: the torque box, or None (a sample's ``tau_max`` overrides it).
         keys: the varied keys.
         samples: the sample ids, (m,).
@@ -99,7 +99,7 @@ class SweepTask:
     """
 
     index: int
-    controller: str
+    controller: ControllerEntry
     limits: TorqueLimits | None
     keys: tuple[str, ...]
     samples: tuple[int, ...]
@@ -155,7 +155,7 @@ def _compiled(
 
 def setup(
     settings: SweepSettings,
-    controller: str,
+    controller: ControllerEntry,
     limits: TorqueLimits | None,
     values: Mapping[str, float],
     sample: int,
@@ -206,7 +206,7 @@ def setup(
         settings.integrator,
     )
     nominal = _nominal(settings.model_path, settings.gravity)
-    entry = CONTROLLERS[controller]
+    entry = controller
     timestep = float(plant.opt.timestep)
     every = entry.control_every(compare, timestep, settings.control_every)
     ctrl = entry.build(
@@ -284,7 +284,7 @@ BATCHED_CONTROLLERS = frozenset({"one_step", "lq", "ct_pd"})
 def run_task(task: SweepTask) -> list[dict[str, Any]]:
     """Run a task's samples; one row per sample, in the task's order."""
     settings = task.settings
-    head = {"controller": task.controller, "limit": limit_label(task.limits)}
+    head = {"controller": task.controller.name, "limit": limit_label(task.limits)}
     rows: list[dict[str, Any] | None] = [None] * len(task.samples)
     setups: list[tuple[int, SampleSetup]] = []
     for i, (sample, vals) in enumerate(zip(task.samples, task.values, strict=True)):
@@ -293,7 +293,7 @@ def run_task(task: SweepTask) -> list[dict[str, Any]]:
             setups.append((i, setup(settings, task.controller, task.limits, values, sample)))
         except TwolinkError as exc:
             rows[i] = failed_row(str(exc))
-    if task.controller in BATCHED_CONTROLLERS and setups:
+    if task.controller.name in BATCHED_CONTROLLERS and task.controller.spec is None and setups:
         results = run_batched(
             [s for _, s in setups],
             duration=settings.compare.duration,

@@ -9,7 +9,7 @@ on one timeline.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +17,7 @@ import pyarrow as pa
 import rerun as rr
 
 from twolink_mj.errors import TwolinkError
+from twolink_mj.experiments.catalog.controllers import ControllerEntry
 from twolink_mj.experiments.sweep.summary import badness
 from twolink_mj.experiments.sweep.task import SweepSettings, run_sample, setup
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label
@@ -42,10 +43,14 @@ def write_worst(
     keys: Sequence[str],
     settings: SweepSettings,
     limits: Sequence[TorqueLimits | None],
+    controllers: Mapping[str, ControllerEntry],
     *,
     k: int = 5,
 ) -> Path | None:
-    """Re-run and record the k worst runs; None if there is nothing to record."""
+    """Re-run and record the k worst runs; None if there is nothing to record.
+
+    ``controllers``: the sweep's, by the label its rows carry.
+    """
     chosen = worst_rows(table, k)
     if not chosen:
         return None
@@ -57,9 +62,8 @@ def write_worst(
         for rank, row in enumerate(chosen, start=1):
             values = {key: float(row[key]) for key in keys}
             try:
-                s = setup(
-                    settings, row["controller"], by_label[row["limit"]], values, row["sample"]
-                )
+                entry = controllers[row["controller"]]
+                s = setup(settings, entry, by_label[row["limit"]], values, row["sample"])
             except TwolinkError:  # pragma: no cover - the sweep ran it, so it resolves
                 continue
             traj, status = run_sample(settings, s)

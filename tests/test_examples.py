@@ -162,3 +162,33 @@ def test_plant_mismatch_tip_is_mujocos_tip_of_the_plant(mismatch_run: tuple) -> 
         data.qpos[:] = traj.q[k]
         mujoco.mj_kinematics(plant, data)
         np.testing.assert_allclose(traj.tip[k], data.xipos[b2, [0, 2]], rtol=0, atol=1e-12)
+
+
+def test_sliding_mode_example_runs_and_its_law_is_the_stated_one(params):
+    out = run_script("sliding_mode.py")
+    assert "batch run equals the scalar run bit for bit: True" in out
+    module = load_example("sliding_mode")
+    from twolink_mj.control.factory import RunSettings
+    from twolink_mj.plant.dynamics import inverse_dynamics
+
+    lam, k, phi = 4.0, 10.0, 1.0
+    ctrl = module.sliding_mode(params, PAPER_QD, None, RunSettings(0.001, 0.001))
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q = np.asarray(PAPER_QD) + rng.uniform(-0.05, 0.05, 2)
+        w = rng.uniform(-0.1, 0.1, 2)
+        # inside the boundary layer |s| < phi: a PD with kp = k lam / phi, kd = lam + k / phi
+        v = -(k * lam / phi) * (q - PAPER_QD) - (lam + k / phi) * w
+        tau = inverse_dynamics(params, q, w, v)
+        out = ctrl.control(0.0, *q, *w)
+        np.testing.assert_allclose(out[2:], v, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(out[:2], tau, rtol=1e-10, atol=1e-9)
+    # outside it, v = -lam w - k sign(s): the reaching rate is bounded by k
+    out = ctrl.control(0.0, 0.0, 0.0, 5.0, -5.0)
+    np.testing.assert_allclose(out[2:], (-lam * 5.0 - k, lam * 5.0 + k), rtol=1e-14)
+    batch = ctrl.control_batch(
+        0.0, np.array([[0.1, 0.2], [0.0, 0.0]]), np.array([[0, 0], [5.0, -5.0]])
+    )
+    assert batch[1].tolist() == list(out) and batch[0].tolist() == list(
+        ctrl.control(0.0, 0.1, 0.2, 0.0, 0.0)
+    )

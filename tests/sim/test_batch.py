@@ -195,7 +195,7 @@ def test_bad_input_is_refused(plants):
         q_target = PAPER_QD
 
     assert VectorLaw.of([ctrl, Other()]) is None
-    with pytest.raises(ConfigError, match="not closed-form"):
+    with pytest.raises(ConfigError, match="has no batch protocol"):
         simulate_batch(plants[:2], [ctrl, Other()], INITIAL, duration=0.1)
     with pytest.raises(ConfigError, match="1 controllers for 2 plants"):
         simulate_batch(plants[:2], [ctrl], INITIAL, duration=0.1)

@@ -58,8 +58,9 @@ HELP = "robustness sweep: grid or Monte Carlo over plant errors, disturbances, d
 DESCRIPTION = (
     "Run the chosen controllers on many perturbed plants (the controllers keep the nominal "
     "model of the MJCF) and write results.parquet (one row per sample and controller), "
-    "summary.md, plots/, worst.rrd and manifest.json. The closed-form controllers (one_step, "
-    "lq, ct_pd) run in the batch engine; the others one sample at a time. An interrupted "
+    "summary.md, plots/, worst.rrd and manifest.json. Controllers of the batch protocol "
+    "(control_batch: one_step, lq, ct_pd, and a user's that has it) run in the batch engine; "
+    "the others one sample at a time. An interrupted "
     "sweep keeps its finished samples; the same command resumes it."
 )
 # [controllers.LABEL] spec = "..", and the factory's keyword parameters.
@@ -171,7 +172,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--batch-samples",
         type=int,
         default=BATCH_SAMPLES,
-        help="samples per task of a closed-form controller (one batch-engine call; the "
+        help="samples per task of a controller with control_batch (one batch-engine call; the "
         f"others take {SCALAR_SAMPLES} per task) [default: {BATCH_SAMPLES}]",
     )
     g = parser.add_argument_group("outputs")

@@ -22,7 +22,9 @@ import time
 
 from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.design import JointDesign
+from twolink_mj.control.vector_law import LawRows, Row
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant.dynamics import float_constants
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.validate import finite, non_negative, positive
@@ -35,10 +37,11 @@ PD_W = 4.0
 PD_ZETA = 1.0
 
 
-class LinearLawController(BoxedController):
+class LinearLawController(LawRows, BoxedController):
     """v = k3 θd - k1 θ - k2 θ̇ per joint, τ = M v + C + G, clipped to the torque box.
 
-    Implements :class:`~twolink_mj.control.protocol.Controller` and ``Logged``.
+    Implements :class:`~twolink_mj.control.protocol.Controller`, ``Logged`` and the batch
+    protocol (:class:`~twolink_mj.control.vector_law.LawRows`).
 
     Attributes:
         params: the controller's nominal arm model.
@@ -74,6 +77,27 @@ class LinearLawController(BoxedController):
         v1 = a3 * d1 - a1 * q1 - a2 * w1
         v2 = c3 * d2 - c1 * q2 - c2 * w2
         return self.apply_law(start, q1, q2, w1, w2, v1, v2)
+
+    def law_row(self) -> Row | None:
+        """Its row of :class:`~twolink_mj.control.vector_law.VectorLaw` (the batch protocol).
+
+        None when a subclass changed ``control`` (the law would no longer be this one).
+        """
+        if type(self).control is not LinearLawController.control:
+            return None
+        (a1, a2, a3), (b1, b2, b3) = self.gains
+        d1, d2 = self.q_target
+        box = (math.inf, math.inf) if self.limits is None else self.limits.tau_max
+        return (
+            (a1, b1),
+            (a2, b2),
+            (a3 * d1, b3 * d2),
+            float_constants(self.params),
+            False,
+            box,
+            self.limits is not None,
+            (d1, d2),
+        )
 
 
 def one_step_clipped(

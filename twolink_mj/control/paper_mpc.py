@@ -13,13 +13,15 @@ batched functions of :mod:`twolink_mj.plant.dynamics`.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 
 from twolink_mj.control.design import JointDesign
 from twolink_mj.control.linearization import linearizing_torque_fn
 from twolink_mj.control.protocol import TorqueFn
+from twolink_mj.control.vector_law import LawRows, Row
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS, CoriolisVariant
+from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS, CoriolisVariant, float_constants
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.validate import pair
 
@@ -46,11 +48,12 @@ def _control_fn(
 
 
 @dataclasses.dataclass(frozen=True)
-class FeedbackLinearizedMPC:
+class FeedbackLinearizedMPC(LawRows):
     """One-step MPC per joint on the feedback-linearized arm (the paper's controller).
 
-    Implements :class:`~twolink_mj.control.protocol.Controller`; it keeps no state, so
-    ``reset`` does nothing.
+    Implements :class:`~twolink_mj.control.protocol.Controller` and the batch protocol
+    (:class:`~twolink_mj.control.vector_law.LawRows`); it keeps no state, so ``reset`` does
+    nothing.
 
     Attributes:
         params: the controller's nominal arm model (read from the MJCF, or believed).
@@ -80,3 +83,23 @@ class FeedbackLinearizedMPC:
 
     def reset(self, t0: float, q: tuple[float, float], qdot: tuple[float, float]) -> None:
         """Nothing to reset: the law is static."""
+
+    def law_row(self) -> Row | None:
+        """Its row of :class:`~twolink_mj.control.vector_law.VectorLaw` (the batch protocol).
+
+        None when a subclass builds its law otherwise (its own ``__post_init__``).
+        """
+        if type(self).__post_init__ is not FeedbackLinearizedMPC.__post_init__:
+            return None
+        j1, j2 = self.joints
+        d1, d2 = self.q_target
+        return (
+            (j1.k1, j2.k1),
+            (j1.k2, j2.k2),
+            (j1.k3 * d1, j2.k3 * d2),
+            float_constants(self.params),
+            self.coriolis == "printed",
+            (math.inf, math.inf),
+            False,
+            (d1, d2),
+        )

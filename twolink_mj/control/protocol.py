@@ -17,12 +17,27 @@ that the comparison reads after each run.
 
 The controller never sees the plant: it carries its own (nominal) model, built by whoever
 builds the controller.
+
+The batch protocol (:class:`BatchController`), for the batch engine
+(:func:`twolink_mj.sim.batch.simulate_batch`): the same controller on N arms at once, on
+(N, 2) arrays::
+
+    reset_batch(t0, q, qdot)           # once, before the first control call; q, qdot (N, 2)
+    control_batch(t, q, qdot) -> out   # (N, 2) torques [N m], or (N, 4) with v [rad/s^2]
+
+Row i of ``out`` must be, bit for bit, what ``control`` returns on arm i's floats (the engine's
+runs then equal the scalar loop's). Distinct controller objects, one per arm, may share one
+batch if their class has ``stack(controllers) -> BatchController | None`` (the closed-form
+laws: :mod:`~twolink_mj.control.vector_law`); without it each object runs its own arms.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
 
 from twolink_mj.control.log import ControlRecord
 
@@ -49,4 +64,19 @@ class Logged(Protocol):
 
     def control_record(self) -> ControlRecord:
         """The log of the calls since the last ``reset``."""
+        ...
+
+
+@runtime_checkable
+class BatchController(Protocol):
+    """What the batch engine (:func:`twolink_mj.sim.batch.simulate_batch`) calls, on N arms."""
+
+    def reset_batch(self, t0: float, q: NDArray[np.float64], qdot: NDArray[np.float64]) -> None:
+        """Start N runs at time t0 [s] from angles q [rad] and rates qdot [rad/s], (N, 2)."""
+        ...
+
+    def control_batch(
+        self, t: float, q: NDArray[np.float64], qdot: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Torques [N m], (N, 2), or torques and v [rad/s^2], (N, 4), at (N, 2) states."""
         ...

@@ -11,8 +11,12 @@ clipped to the box and v replaced by the v the clipped τ realizes, M̂⁻¹ (τ
 :class:`VectorLaw` holds each arm's gains, target, box and nominal constants as (N,) arrays and
 does the float code's operations in the float code's order
 (:func:`twolink_mj.plant.dynamics.float_inverse_dynamics`, :mod:`~twolink_mj.control.saturation`),
-so it agrees with the scalar controllers to round-off (numpy's sin and cos may differ from
-``math``'s in the last bit).
+so it agrees with the scalar controllers bit for bit where numpy's sin and cos are ``math``'s
+(they are on this project's machines; ``tests/sim/test_batch.py`` checks it).
+
+Each closed-form controller says what its row of the law is (``law_row()``) and implements the
+batch protocol (:class:`~twolink_mj.control.protocol.BatchController`) through :func:`stack`,
+which makes one :class:`LawBatch` of many of them: no list of classes here.
 """
 
 from __future__ import annotations
@@ -23,10 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from twolink_mj.control.baselines import LinearLawController
-from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.dynamics import float_constants
 
 Array = NDArray[np.float64]
 
@@ -81,8 +82,8 @@ class VectorLaw:
     def of(cls, controllers: Sequence[object]) -> VectorLaw | None:
         """The law of each controller, or None if one of them is not closed-form.
 
-        Closed-form: a :class:`LinearLawController` (``one_step``, ``lq``, ``ct_pd``) or a
-        :class:`FeedbackLinearizedMPC`, of exactly those classes (a subclass may change the law).
+        Closed-form: its ``law_row()`` gives its row (``LinearLawController``,
+        ``FeedbackLinearizedMPC``), and None where a subclass changed the law.
         """
         rows = [_row(c) for c in controllers]
         if not rows or any(r is None for r in rows):
@@ -275,34 +276,70 @@ Row = tuple[
 
 
 def _row(c: object) -> Row | None:
-    """One controller's gains, reference terms, constants, variant and box; None if not ours."""
-    if type(c) is LinearLawController:
-        (a1, a2, a3), (b1, b2, b3) = c.gains
-        d1, d2 = c.q_target
-        box = (np.inf, np.inf) if c.limits is None else c.limits.tau_max
-        return (
-            (a1, b1),
-            (a2, b2),
-            (a3 * d1, b3 * d2),
-            float_constants(c.params),
-            False,
-            box,
-            c.limits is not None,
-            (d1, d2),
-        )
-    if type(c) is FeedbackLinearizedMPC:
-        j1, j2 = c.joints
-        d1, d2 = c.q_target
-        printed = c.coriolis == "printed"
-        r = (j1.k3 * d1, j2.k3 * d2)
-        return (
-            (j1.k1, j2.k1),
-            (j1.k2, j2.k2),
-            r,
-            float_constants(c.params),
-            printed,
-            (np.inf, np.inf),
-            False,
-            (d1, d2),
-        )
-    return None
+    """One controller's gains, reference terms, constants, variant and box; None if it has none."""
+    law_row = getattr(c, "law_row", None)
+    return None if law_row is None else law_row()
+
+
+def stack(controllers: Sequence[object]) -> LawBatch | None:
+    """The closed-form controllers as one batch controller (arm i: controllers[i]); None if not."""
+    law = VectorLaw.of(controllers)
+    return None if law is None else LawBatch(law)
+
+
+class LawBatch:
+    """A :class:`VectorLaw` in the batch protocol (``control/protocol.py``'s ``BatchController``).
+
+    The law keeps no state, so ``reset_batch`` has nothing to do; ``control_into`` is the batch
+    engine's allocation-free path (:class:`LawEvaluator`).
+    """
+
+    def __init__(self, law: VectorLaw) -> None:
+        self.law = law
+        self._evaluate = law.evaluator()
+
+    @property
+    def q_target(self) -> Array:
+        """Each arm's θd [rad], (N, 2)."""
+        return self.law.q_target
+
+    def reset_batch(self, t0: float, q: Array, qdot: Array) -> None:
+        """Nothing to reset: the law has no state."""
+        del t0, q, qdot
+
+    def control_batch(self, t: float, q: Array, qdot: Array) -> Array:
+        """(τ1, τ2, v1, v2) of each arm [N m, rad/s^2], (N, 4), at angles and rates (N, 2)."""
+        del t
+        out = np.empty((4, self.law.n))
+        self._evaluate(q, qdot, out)
+        return out.T.copy()
+
+    def control_into(self, t: float, q: Array, qdot: Array, out: Array) -> None:
+        """:meth:`control_batch` written joint-major into ``out``, (4, N)."""
+        del t
+        self._evaluate(q, qdot, out)
+
+
+class LawRows:
+    """The batch protocol of a closed-form controller, from its ``law_row()``.
+
+    A controller of this kind on N arms is the law N times (``control_batch``); many of them,
+    each on its own arm, are :func:`stack` ed into one :class:`LawBatch`.
+    """
+
+    stack = staticmethod(stack)
+
+    def law_row(self) -> Row | None:  # pragma: no cover - each class has its own
+        """Its row of the law; None if it is not the law (a subclass changed it)."""
+        raise NotImplementedError
+
+    def reset_batch(self, t0: float, q: Array, qdot: Array) -> None:
+        """Nothing to reset: the law has no state."""
+        del t0, q, qdot
+
+    def control_batch(self, t: float, q: Array, qdot: Array) -> Array:
+        """(τ, v) of this controller's law on N arms [N m, rad/s^2], (N, 4), at (N, 2) states."""
+        batch = stack([self] * int(np.shape(q)[0]))
+        if batch is None:
+            raise ConfigError(f"{type(self).__name__} changed the law: it has no batch version")
+        return batch.control_batch(t, q, qdot)

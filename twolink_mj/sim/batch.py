@@ -1,9 +1,11 @@
-"""The batch engine: a closed-form controller on N perturbed plants at once, at MuJoCo's speed.
+"""The batch engine: controllers of the batch protocol on N perturbed plants at once.
 
 :func:`simulate_batch` runs what :func:`twolink_mj.sim.closed_loop.simulate` runs, sample by
 sample, but steps all the samples together: their plants sit side by side in one MuJoCo model
-(:mod:`~twolink_mj.sim.arm_bank`), and their controllers are one numpy law
-(:class:`~twolink_mj.control.vector_law.VectorLaw`). Each sample's :class:`Trajectory` equals
+(:mod:`~twolink_mj.sim.arm_bank`), and their controllers are one batch controller
+(:func:`~twolink_mj.control.batch.batch_of`: any controller with ``reset_batch`` and
+``control_batch``, :mod:`~twolink_mj.control.protocol`; the closed-form laws are one numpy
+:class:`~twolink_mj.control.vector_law.VectorLaw`). Each sample's :class:`Trajectory` equals
 the scalar loop's on the same compiled plant, controller, initial state and
 :class:`~twolink_mj.sim.disturbance.Disturbances` (row k = the plant's state at t_k = k dt, read
 from MuJoCo's readout sensors, and the control applied from there; tested to round-off).
@@ -28,7 +30,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from twolink_mj.control.vector_law import VectorLaw
+from twolink_mj.control.batch import batch_of
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.mjcf import READOUT_SIZE
 from twolink_mj.sim.arm_bank import ArmBank, bank_of, group_plants
@@ -82,12 +84,13 @@ def simulate_batch(
 
     Args:
         plants: compiled plants (:func:`~twolink_mj.plant.builder.build_plant`), N of them.
-        controllers: closed-form controllers (``LinearLawController``, ``FeedbackLinearizedMPC``),
-            one per plant.
+        controllers: controllers of the batch protocol (``reset_batch``, ``control_batch``;
+            :mod:`~twolink_mj.control.protocol`), one per plant (the same object may run
+            several arms).
         initial: one initial state for all, or one per sample.
         duration: simulated time [s], > 0; rounded to whole timesteps.
         target: the desired angles θd [rad] recorded with each run, (2,) or (N, 2); None: each
-            controller's own.
+            controller's own ``q_target``.
         control_every: control period in physics steps, >= 1.
         disturbances: one for all, or one per sample (None: none).
         seeds: seed of each sample's noise (the scalar loop's ``seed``), one for all or (N,);
@@ -98,19 +101,19 @@ def simulate_batch(
         The N trajectories and which diverged.
 
     Raises:
-        ConfigError: a controller is not closed-form, or an argument is out of range.
+        ConfigError: a controller has no batch protocol, returns the wrong shape, or an
+            argument is out of range.
     """
     n = len(plants)
     if n == 0:
         raise ConfigError("simulate_batch needs at least one plant")
     if len(controllers) != n:
         raise ConfigError(f"{len(controllers)} controllers for {n} plants: give one per plant")
-    law = VectorLaw.of(controllers)
-    if law is None:
-        bad = next(type(c).__name__ for c in controllers if VectorLaw.of([c]) is None)
+    if batch_of(controllers) is None:
+        bad = next(type(c).__name__ for c in controllers if batch_of([c]) is None)
         raise ConfigError(
-            f"controller {bad} is not closed-form: the batch engine runs LinearLawController "
-            "(one_step, lq, ct_pd) and FeedbackLinearizedMPC; run it with simulate()"
+            f"controller {bad} has no batch protocol (reset_batch, control_batch; see "
+            "twolink_mj/control/protocol.py): run it with simulate()"
         )
     if not duration > 0:
         raise ConfigError(f"duration = {duration!r} must be > 0 [s]")
@@ -119,7 +122,7 @@ def simulate_batch(
     inits = _per_sample("initial", initial, n, InitialState)
     dists = _per_sample("disturbances", disturbances, n, Disturbances)
     seed_list = _seeds(seeds, n)
-    targets = _targets(target, law, n)
+    targets = _targets(target, controllers, n)
     q0 = np.array([s.q for s in inits], dtype=float)
     w0 = np.array([s.qdot for s in inits], dtype=float)
     trajs: list[Trajectory | None] = [None] * n
@@ -132,7 +135,8 @@ def simulate_batch(
         check_rows(duration / dt + 1, runs=len(group), what="the batch", row_bytes=BATCH_ROW_BYTES)
         n_steps = max(1, round(duration / dt))
         inputs = _Inputs.of([dists[i] for i in group], [seed_list[i] for i in group], n_steps)
-        run = _run(bank, law.take(idx), q0[idx], w0[idx], inputs, n_steps, int(control_every))
+        batch = batch_of([controllers[i] for i in group])
+        run = _run(bank, batch, q0[idx], w0[idx], inputs, n_steps, int(control_every))
         for j, i in enumerate(group):
             rows = int(run.rows[j])
             trajs[i] = _trajectory(run, j, rows, targets[i], dt, int(control_every), n_steps)
@@ -255,11 +259,12 @@ class _Run:
     out: Array  # (n_steps + 1, 4, n): applied τ1, τ2 [N m] and v1, v2 [rad/s^2], joint-major
     rows: NDArray[np.intp]  # (n,): rows recorded
     messages: list[str]
+    width: int  # 2: the controller gave τ only (v not recorded), 4: τ and v
 
 
 def _run(
     bank: ArmBank,
-    law: VectorLaw,
+    batch: Any,
     q0: Array,
     w0: Array,
     inputs: _Inputs,
@@ -267,6 +272,10 @@ def _run(
     every: int,
 ) -> _Run:
     """The hot loop over one bank: the scalar loop's steps, on all its arms at once.
+
+    ``batch`` is a batch controller (:func:`~twolink_mj.control.batch.batch_of`); one with
+    ``control_into(t, q, qdot, out)`` (the closed-form laws) writes into the loop's (4, n)
+    array, the others return theirs from ``control_batch`` on copies of the measured state.
 
     Per step, when every arm is running and nothing is disturbed, the loop is one divergence
     check, one law evaluation into preallocated arrays, one copy into ``ctrl``, the state saved
@@ -300,7 +309,29 @@ def _run(
     arms = np.arange(n)
     computed = np.zeros((4, n))  # the law's (τ, v) at the last control instant
     applied = computed if depth == 1 else np.zeros((4, n))  # what the plant gets
-    evaluate = law.evaluator()
+    into = getattr(batch, "control_into", None)
+    width = 4 if into is not None else 0  # known at the first call otherwise
+
+    def evaluate(t: float, q: Array, w: Array, out: Array) -> None:
+        nonlocal width
+        if into is not None:
+            into(t, q, w, out)
+            return
+        got = np.asarray(batch.control_batch(t, q.copy(), w.copy()), dtype=float)
+        if got.ndim != 2 or got.shape[0] != n or got.shape[1] not in (2, 4):
+            raise ConfigError(
+                f"{type(batch).__name__}.control_batch returned shape {got.shape}; give "
+                f"({n}, 2) torques [N m] or ({n}, 4) torques and v"
+            )
+        if width and got.shape[1] != width:
+            raise ConfigError(
+                f"{type(batch).__name__}.control_batch returned {got.shape[1]} columns after "
+                f"{width}: the same width at every call"
+            )
+        width = got.shape[1]
+        np.copyto(out[0:width], got.T)
+
+    batch.reset_batch(0.0, q0.copy(), w0.copy())
     rates = np.empty((n, 2))
     pushed = np.isfinite(inputs.start).any()
     saved = (np.empty_like(data.qpos), np.empty_like(data.qvel), np.empty_like(data.qacc_warmstart))
@@ -335,7 +366,7 @@ def _run(
                 if not active.any():
                     break
             if k % every == 0:
-                evaluate(*inputs.measure(k, qpos, qvel), computed)
+                evaluate(t, *inputs.measure(k, qpos, qvel), computed)
                 if depth > 1:
                     instant = k // every
                     history[instant % depth] = computed
@@ -374,7 +405,7 @@ def _run(
                     break
             rec[k] = readout if readout is not None else whole[cols]
             out[k] = applied
-    return _Run(rec, out, rows, messages)
+    return _Run(rec, out, rows, messages, width or 4)
 
 
 def _flagged(data: mujoco.MjData, counts: NDArray[np.int_], n: int) -> list[int]:
@@ -400,7 +431,7 @@ def _trajectory(
         q_target=np.tile(np.asarray(target, dtype=float), (rows, 1)),
         elbow=rec[:, _ELBOW],
         tip=rec[:, _TIP],
-        v=out[:, 2:4],
+        v=out[:, 2:4] if run.width == 4 else None,
         timestep=dt,
         control_every=every,
         complete=rows == n_steps + 1 and not run.messages[j],
@@ -428,10 +459,17 @@ def _seeds(seeds: int | Sequence[int] | None, n: int) -> list[int]:
     return out
 
 
-def _targets(target: ArrayLike | None, law: VectorLaw, n: int) -> list[tuple[float, float]]:
-    """The recorded θd of each sample [rad]: ``target`` or each controller's own."""
+def _targets(
+    target: ArrayLike | None, controllers: Sequence[object], n: int
+) -> list[tuple[float, float]]:
+    """The recorded θd of each sample [rad]: ``target`` or each controller's own ``q_target``."""
     if target is None:
-        return [(a, b) for a, b in law.q_target.tolist()]
+        try:
+            return [(float(c.q_target[0]), float(c.q_target[1])) for c in controllers]  # type: ignore[attr-defined]
+        except (AttributeError, TypeError, IndexError):
+            raise ConfigError(
+                "target: give the recorded θd [rad], (2,) or (N, 2); a controller has no q_target"
+            ) from None
     arr = np.asarray(target, dtype=float)
     if arr.shape == (2,):
         return [(float(arr[0]), float(arr[1]))] * n

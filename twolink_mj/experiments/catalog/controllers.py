@@ -137,7 +137,8 @@ class ControllerEntry:
         """A user's entry pickles as its spec (a sweep's worker imports the factory again)."""
         if self.spec is not None and self.spec.kind != "builtin":
             return (_entry_of, (self.spec,))
-        return super().__reduce__()
+        reduced: tuple[Any, ...] = super().__reduce__()  # type: ignore[assignment]
+        return reduced
 
     def control_every(self, settings: CompareSettings, timestep: float, default: int = 1) -> int:
         """Its control period in physics steps of ``timestep`` [s] (``default`` if its own)."""

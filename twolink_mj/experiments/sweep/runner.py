@@ -33,11 +33,11 @@ from twolink_mj.experiments.sweep.store import (
     write_part,
     write_results,
 )
-from twolink_mj.experiments.sweep.task import BATCHED_CONTROLLERS, SweepSettings, SweepTask
+from twolink_mj.experiments.sweep.task import SweepSettings, SweepTask, batchable
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label
 
-# Samples per task: a closed-form batch fills the batch engine; a scalar task stays short so
-# that a pool keeps every worker busy and an interrupt loses little.
+# Samples per task: a batchable controller's task fills the batch engine; a scalar task stays
+# short so that a pool keeps every worker busy and an interrupt loses little.
 BATCH_SAMPLES = 250
 SCALAR_SAMPLES = 4
 
@@ -52,7 +52,7 @@ class SweepSpec:
         limits: torque limits, each a separate set of runs (None: unlimited).
         samples: Monte Carlo draws per grid point.
         settings: what every sample shares (maneuver, tuning, plant, seed).
-        batch_samples: samples per task of a closed-form controller.
+        batch_samples: samples per task of a controller of the batch protocol.
     """
 
     axes: tuple[Axis, ...]
@@ -133,10 +133,11 @@ def plan_tasks(spec: SweepSpec) -> tuple[tuple[str, ...], np.ndarray, list[Sweep
     """(keys, sample values, tasks) of a sweep, in a fixed order."""
     keys, table = sample_table(spec.axes, samples=spec.samples, seed=spec.settings.seed)
     n = table.shape[0]
+    batched = {c.name: batchable(c, spec.settings) for c in spec.controllers}
     tasks: list[SweepTask] = []
     for lim in spec.limits:
         for name in spec.controllers:
-            size = spec.batch_samples if name.name in BATCHED_CONTROLLERS else SCALAR_SAMPLES
+            size = spec.batch_samples if batched[name.name] else SCALAR_SAMPLES
             for start in range(0, n, size):
                 ids = tuple(range(start, min(n, start + size)))
                 values = tuple(tuple(float(x) for x in table[i]) for i in ids)

@@ -4,21 +4,23 @@ A :class:`SweepTask` is small and picklable, so that any executor (this process,
 pool, a Dask cluster) can run it with :func:`run_task`. Each sample becomes a plant (the MJCF
 through :func:`~twolink_mj.plant.builder.build_plant`, perturbed), a controller built on the
 NOMINAL model (the unedited MJCF) by the catalogue's factory, and a closed-loop run; its row
-holds every varied value, the status and every metric. The closed-form controllers
-(``one_step``, ``lq``, ``ct_pd``) run their whole batch at once in the batch engine; the others
-run one sample after another in the scalar loop.
+holds every varied value, the status and every metric. Controllers of the batch protocol
+(``reset_batch``/``control_batch``: the closed-form ``one_step``, ``lq``, ``ct_pd``, and a
+user's that has it) run their whole batch at once in the batch engine; the others run one
+sample after another in the scalar loop.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from typing import Any
 
 import mujoco
 
+from twolink_mj.control.batch import has_batch
 from twolink_mj.errors import ConfigError, SimulationDiverged, TwolinkError
 from twolink_mj.experiments.catalog.controllers import CompareSettings, ControllerEntry
 from twolink_mj.experiments.catalog.maneuvers import Maneuver
@@ -278,7 +280,50 @@ def failed_row(message: str) -> dict[str, Any]:
     return row
 
 
-BATCHED_CONTROLLERS = frozenset({"one_step", "lq", "ct_pd"})
+def batchable(entry: ControllerEntry, settings: SweepSettings) -> bool:
+    """Whether the entry's controller implements the batch protocol (one built to ask).
+
+    It is built on the nominal arm for the sweep's maneuver; a factory that fails here fails
+    again per sample, where its rows say why, so the answer is then False.
+    """
+    plant = _plant(
+        settings.model_path,
+        PlantPerturbation(),
+        None,
+        settings.gravity,
+        settings.timestep,
+        settings.integrator,
+    )
+    timestep = float(plant.opt.timestep)
+    try:
+        ctrl = entry.build(
+            _nominal(settings.model_path, settings.gravity),
+            settings.maneuver.q_target,
+            None,
+            settings.compare,
+            timestep=timestep,
+            control_every=entry.control_every(settings.compare, timestep, settings.control_every),
+        )
+    except TwolinkError:
+        return False
+    return has_batch(ctrl)
+
+
+def _shared(setups: Sequence[SampleSetup]) -> list[SampleSetup]:
+    """The setups with one controller object per (target, box, period) where it cannot stack.
+
+    A controller of the batch protocol built twice from the same arguments is the same law,
+    and one object runs all its arms in one ``control_batch`` call (the closed-form laws
+    instead stack their objects into one law, arm by arm).
+    """
+    if not setups or getattr(type(setups[0].controller), "stack", None) is not None:
+        return list(setups)
+    first: dict[tuple[Any, ...], Any] = {}
+    out = []
+    for s in setups:
+        key = (s.target, s.limits, s.control_every)
+        out.append(dataclasses.replace(s, controller=first.setdefault(key, s.controller)))
+    return out
 
 
 def run_task(task: SweepTask) -> list[dict[str, Any]]:
@@ -293,9 +338,9 @@ def run_task(task: SweepTask) -> list[dict[str, Any]]:
             setups.append((i, setup(settings, task.controller, task.limits, values, sample)))
         except TwolinkError as exc:
             rows[i] = failed_row(str(exc))
-    if task.controller.name in BATCHED_CONTROLLERS and task.controller.spec is None and setups:
+    if setups and all(has_batch(s.controller) for _, s in setups):
         results = run_batched(
-            [s for _, s in setups],
+            _shared([s for _, s in setups]),
             duration=settings.compare.duration,
             spec=base_spec(settings.model_path),
         )

@@ -79,7 +79,9 @@ class SlidingMode:
     def reset(self, t0: float, q: tuple[float, float], qdot: tuple[float, float]) -> None:
         """Nothing to reset: the law keeps no state."""
 
-    def control(self, t: float, q1: float, q2: float, w1: float, w2: float) -> tuple[float, ...]:
+    def control(
+        self, t: float, q1: float, q2: float, w1: float, w2: float
+    ) -> tuple[float, float, float, float]:
         """(τ1, τ2) [N m] and (v1, v2) [rad/s^2] at angles [rad] and rates [rad/s]."""
         lam, k, phi = self.lam, self.k, self.phi
         s1 = w1 + lam * (q1 - self.q_target[0])

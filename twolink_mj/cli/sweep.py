@@ -38,7 +38,7 @@ from twolink_mj.experiments.sweep.space import keys_help, parse_axis
 from twolink_mj.experiments.sweep.store import PLAN, RESULTS, check_plan
 from twolink_mj.experiments.sweep.summary import summary_markdown
 from twolink_mj.experiments.sweep.task import SweepSettings
-from twolink_mj.experiments.sweep.worst import WORST, write_worst
+from twolink_mj.experiments.sweep.worst import WORST, simulate_command, worst_rows, write_worst
 from twolink_mj.plant.builder import nominal_params
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.folder import (
@@ -294,6 +294,26 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _worst_commands(spec: SweepSpec, outcome: SweepOutcome, k: int) -> str:
+    """summary.md's last section: the worst runs, each as a ``twolink simulate`` command."""
+    entries = {c.name: c for c in spec.controllers}
+    lines = []
+    for rank, row in enumerate(worst_rows(outcome.table, k), start=1):
+        command = simulate_command(row, outcome.keys, spec.settings, entries[row["controller"]])
+        if command is None:
+            continue
+        lines.append(
+            f"{rank}. {row['controller']}, τmax {row['limit']}, sample {row['sample']} "
+            f"({row['status']}):\n\n    {command} --out runs/worst-{rank}\n"
+        )
+    if not lines:
+        return ""
+    return (
+        "\n## The worst runs, one by one\n\nEach command runs that sample again as one run "
+        "folder, bit for bit (add --video to render it, or twolink view it):\n\n" + "\n".join(lines)
+    )
+
+
 def _write_outputs(
     out: Path,
     spec: SweepSpec,
@@ -307,9 +327,9 @@ def _write_outputs(
         title = f"Sweep: {', '.join(a.text() for a in spec.axes)}"
         if status != "complete":
             title += f" (interrupted: {outcome.tasks_done}/{outcome.tasks_total} tasks)"
-        files.append(
-            write_text(out / SUMMARY, summary_markdown(outcome.table, outcome.keys, title=title))
-        )
+        text = summary_markdown(outcome.table, outcome.keys, title=title)
+        text += _worst_commands(spec, outcome, max(1, args.worst))
+        files.append(write_text(out / SUMMARY, text))
         if not args.no_plots:
             files += write_plots(out, outcome.table, outcome.keys)
         if args.worst and status == "complete":

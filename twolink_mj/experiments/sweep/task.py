@@ -280,13 +280,9 @@ def failed_row(message: str) -> dict[str, Any]:
     return row
 
 
-def batchable(entry: ControllerEntry, settings: SweepSettings) -> bool:
-    """Whether the entry's controller implements the batch protocol (one built to ask).
-
-    It is built on the nominal arm for the sweep's maneuver; a factory that fails here fails
-    again per sample, where its rows say why, so the answer is then False.
-    """
-    plant = _plant(
+def nominal_plant(settings: SweepSettings) -> mujoco.MjModel:
+    """The sweep's plant without a sample's edits (for its timestep and options)."""
+    return _plant(
         settings.model_path,
         PlantPerturbation(),
         None,
@@ -294,7 +290,15 @@ def batchable(entry: ControllerEntry, settings: SweepSettings) -> bool:
         settings.timestep,
         settings.integrator,
     )
-    timestep = float(plant.opt.timestep)
+
+
+def batchable(entry: ControllerEntry, settings: SweepSettings) -> bool:
+    """Whether the entry's controller implements the batch protocol (one built to ask).
+
+    It is built on the nominal arm for the sweep's maneuver; a factory that fails here fails
+    again per sample, where its rows say why, so the answer is then False.
+    """
+    timestep = float(nominal_plant(settings).opt.timestep)
     try:
         ctrl = entry.build(
             _nominal(settings.model_path, settings.gravity),

@@ -10,6 +10,8 @@ actuator gains; RK4, 1 ms), from the paper's initial state:
   (the same numpy law, sensordata recorded) and open loop;
 * ``mujoco.rollout`` open loop, one thread, and today's sequential scalar loop
   (a few ``simulate`` runs, scaled), both on a shorter stretch;
+* a user's vectorised controller, the sliding-mode example (``examples/sliding_mode.py``, its
+  ``control_batch``), against the built-in ``one_step`` law on the same plants (goal >= 0.8x);
 * one N-arm batch per worker process (goal >= 1e6 arm-steps/s on 2 cores);
 * a 10,000-sample Monte Carlo of the paper's 3 s maneuver with one closed-form controller,
   ``twolink sweep`` end to end in a fresh interpreter, parquet included (goal <= 45 s).
@@ -22,6 +24,7 @@ the record in (about 0.4 GB for 1000 arms x 3 s; slow under transparent huge pag
 (cold) closed-loop run is printed as well.
 
     python scripts/bench_sweep.py [--arms 1000] [--duration 3] [--workers 2] [--samples 10000]
+        [--controller examples/sliding_mode.py:sliding_mode]
 """
 
 from __future__ import annotations
@@ -40,7 +43,10 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from twolink_mj.control.baselines import one_step_clipped
+from twolink_mj.control.factory import RunSettings
 from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
+from twolink_mj.control.spec import resolve
 from twolink_mj.control.vector_law import VectorLaw
 from twolink_mj.plant.builder import build_plant, nominal_params
 from twolink_mj.plant.mjcf import READOUT_SIZE
@@ -82,6 +88,30 @@ def closed_loop(plants: list[mujoco.MjModel], duration: float) -> float:
     start = time.perf_counter()
     simulate_batch(plants, ctrls, INITIAL, duration=duration)
     return time.perf_counter() - start
+
+
+def batch_of_controller(plants: list[mujoco.MjModel], ctrl: object, duration: float) -> float:
+    """Seconds of :func:`simulate_batch` with one controller object on every plant."""
+    start = time.perf_counter()
+    simulate_batch(plants, [ctrl] * len(plants), INITIAL, duration=duration, target=PAPER_QD)
+    return time.perf_counter() - start
+
+
+def user_against_one_step(
+    plants: list[mujoco.MjModel], spec_text: str, duration: float, repeats: int
+) -> tuple[float, float]:
+    """Best seconds of (the user's controller, the built-in one_step), alternated."""
+    nominal = nominal_params()
+    dt = float(plants[0].opt.timestep)
+    spec = resolve(spec_text)
+    assert spec.factory is not None
+    user = spec.factory(nominal, PAPER_QD, None, RunSettings(period=dt, timestep=dt))
+    one_step = one_step_clipped(nominal, paper_joints(), PAPER_QD)
+    mine, theirs = [], []
+    for _ in range(repeats):
+        mine.append(batch_of_controller(plants, user, duration))
+        theirs.append(batch_of_controller(plants, one_step, duration))
+    return min(mine), min(theirs)
 
 
 def bank_open_loop(plants: list[mujoco.MjModel], n_steps: int) -> float:
@@ -203,6 +233,12 @@ def main() -> None:
     parser.add_argument(
         "--samples", type=int, default=10_000, help="samples of the timed sweep (0: skip it)"
     )
+    parser.add_argument(
+        "--controller",
+        default="examples/sliding_mode.py:sliding_mode",
+        help="a user's controller with control_batch, FILE.py:FACTORY or MODULE:FACTORY "
+        "[default: the sliding-mode example]",
+    )
     args = parser.parse_args()
     print(f"load average at start: {os.getloadavg()[0]:.2f} (1 min) on {os.cpu_count()} cores")
     plants = perturbed_plants(args.arms)
@@ -230,6 +266,11 @@ def main() -> None:
     print(
         f"closed / open loop on the same model = {head / rate['open loop, same N-arm model']:.3f}"
         " (goal >= 0.8)"
+    )
+    mine, builtin = user_against_one_step(plants, args.controller, args.duration, args.repeats)
+    print(
+        f"  {args.controller} (control_batch): {steps / mine:.4g} arm-steps/s, built-in "
+        f"one_step: {steps / builtin:.4g}; user / one_step = {builtin / mine:.3f} (goal >= 0.8)"
     )
     with multiprocessing.Manager() as manager, ProcessPoolExecutor(args.workers) as pool:
         barrier = manager.Barrier(args.workers)

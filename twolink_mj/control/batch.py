@@ -1,9 +1,10 @@
 """N controllers, one per arm, as one batch controller (the protocol of ``control/protocol.py``).
 
 :func:`batch_of` is how the batch engine and the sweep decide whether controllers can run
-batched: by the protocol they implement, never by their class or name. One object for every
-arm runs them all; objects whose class can ``stack`` them become one (the closed-form laws);
-other objects with ``control_batch`` each run their own arms (:class:`Grouped`).
+batched: by the protocol they implement, never by their class or name. Objects whose class
+can ``stack`` them become one (the closed-form laws, into one allocation-free law); one object
+for every arm runs them all; other objects with ``control_batch`` each run their own arms
+(:class:`Grouped`).
 """
 
 from __future__ import annotations
@@ -36,13 +37,13 @@ def batch_of(controllers: Sequence[object]) -> Any | None:
     if not controllers or not all(has_batch(c) for c in controllers):
         return None
     first = controllers[0]
-    if all(c is first for c in controllers):
-        return first
     stack = getattr(type(first), "stack", None)
     if stack is not None and all(getattr(type(c), "stack", None) is stack for c in controllers):
-        stacked = stack(controllers)
+        stacked = stack(controllers)  # one object on every arm too: its law, row by row
         if stacked is not None:
             return stacked
+    if all(c is first for c in controllers):
+        return first
     return Grouped(controllers)
 
 

@@ -257,15 +257,18 @@ def test_simulate_limits_box_the_plant_and_reach_the_factory(tmp_path, law, caps
     assert main(["simulate", "--limits", "50,30", "--duration", "1", "--out", str(paper)]) == 0
     got = _arrays(paper)
     assert np.abs(got["tau"][:, 0]).max() > 50.0  # the paper's law does not clip ...
-    assert np.abs(got["tau_applied"]).max(axis=0).tolist() <= [50.0, 30.0]  # ... the motors do
+    assert (np.abs(got["tau_applied"]).max(axis=0) <= [50.0, 30.0]).all()  # ... the motors do
     assert np.isclose(np.abs(got["tau_applied"][:, 0]).max(), 50.0)
     info = json.loads((paper / "manifest.json").read_text())
     assert info["parameters"]["limits"] == {"tau_max": [50.0, 30.0]}
     args = ["simulate", "--controller", f"{law}:make", "--limits", "50,30", "--duration", "1"]
     assert main([*args, "--out", str(mine)]) == 0
     tau = _arrays(mine)["tau"]
-    assert np.abs(tau).max(axis=0).tolist() <= [50.0, 30.0]  # its factory got the box
+    assert (np.abs(tau).max(axis=0) <= [50.0, 30.0]).all()  # its factory got the box
     with pytest.raises(SystemExit) as exit_:
         main(["simulate", "--limits=-3", "--out", str(tmp_path / "bad")])
     assert exit_.value.code == 2
-    assert "--limits: tau_max[0] = -3 must be > 0" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+    assert (
+        "--limits: tau_max[0] = -3 must be > 0" in capsys.readouterr().err
+        and not (tmp_path / "bad").exists()
+    )

@@ -272,3 +272,15 @@ def test_simulate_limits_box_the_plant_and_reach_the_factory(tmp_path, law, caps
         "--limits: tau_max[0] = -3 must be > 0" in capsys.readouterr().err
         and not (tmp_path / "bad").exists()
     )
+
+
+def test_compare_skips_the_tracking_tasks_of_a_set_point_factory(tmp_path, capsys):
+    example = Path(__file__).resolve().parents[2] / "examples" / "sliding_mode.py"
+    out = tmp_path / "cmp"
+    args = ["compare", "--controllers", f"lq,smc={example}:sliding_mode", "--maneuvers"]
+    args += ["paper,track_sine", "--limits", "none", "--duration", "0.3", "--no-recording"]
+    assert main([*args, "--quiet", "--out", str(out)]) == 0
+    assert "skipping the tracking tasks" in capsys.readouterr().err
+    rows = [line.split("|")[1:4] for line in (out / "table.md").read_text().splitlines()[2:]]
+    names = [(m.strip(), c.strip()) for m, _, c in rows]
+    assert names == [("paper", "lq"), ("paper", "smc"), ("track_sine", "lq")]

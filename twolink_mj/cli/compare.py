@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 from pathlib import Path
 
@@ -12,6 +13,7 @@ from twolink_mj.cli.controller_options import SPEC_HELP, entries, spec_list
 from twolink_mj.cli.options import add_metrics, add_plant, number, plant_edits
 from twolink_mj.cli.progress import Progress
 from twolink_mj.control.nmpc import NMPCSpec
+from twolink_mj.control.reference import start_state
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.catalog.choices import parse_limits, select
 from twolink_mj.experiments.catalog.controllers import (
@@ -264,13 +266,32 @@ def run(args: argparse.Namespace) -> int:
         args.model, gravity=args.gravity, timestep=args.timestep, integrator=args.integrator
     )
     dt = float(base.opt.timestep)
-    for entry in chosen:
+    nominal = ArmParams.from_model(base)
+    points = [catalog[m] for m in maneuvers if not catalog[m].tracking]
+    tasks = [catalog[m] for m in maneuvers if catalog[m].tracking]
+    for i, entry in enumerate(chosen):
         entry.control_every(settings, dt)  # refuse a bad period before any run
-        first = catalog[maneuvers[0]]
-        if not first.tracking:  # a user's controller makes its first call now, on the set point
+        if entry.spec is None or entry.spec.kind == "builtin":
+            continue
+        # A user's controller makes its first call now, on a set point and on a tracking task;
+        # one whose factory refuses a moving reference skips the tracking tasks.
+        if points:
             entry.probe(
-                ArmParams.from_model(base), first.q_target, limits[0], settings,
-                timestep=dt, control_every=1, q0=first.q0,
+                nominal, points[0].q_target, limits[0], settings,
+                timestep=dt, control_every=1, q0=points[0].q0,
+            )  # fmt: skip
+        if tasks:
+            reference = tasks[0].reference_for(nominal)
+            try:
+                entry.build(nominal, reference, limits[0], settings, timestep=dt, control_every=1)
+            except ConfigError as exc:
+                chosen[i] = dataclasses.replace(entry, tracks=False)
+                print(f"twolink compare: note: skipping the tracking tasks: {exc}", file=sys.stderr)
+                continue
+            q0, qdot0 = start_state(reference)
+            entry.probe(
+                nominal, reference, limits[0], settings,
+                timestep=dt, control_every=1, q0=q0, qdot0=qdot0,
             )  # fmt: skip
     check_rows(settings.duration / base.opt.timestep + 1, what="each run")
     out = prepare_output_dir(args.out)

@@ -772,8 +772,8 @@ def test_a_closed_stdout_ends_quietly_with_the_run_complete(tmp_path):
 
 
 def test_the_python_api_takes_str_paths(tmp_path, monkeypatch):
-    from twolink_mj.experiments.compare.maneuvers import MANEUVERS
-    from twolink_mj.experiments.compare.registry import CompareSettings
+    from twolink_mj.experiments.catalog.controllers import CompareSettings
+    from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
     from twolink_mj.experiments.sweep.runner import SweepSpec, run_sweep
     from twolink_mj.experiments.sweep.space import parse_axis
     from twolink_mj.experiments.sweep.task import SweepSettings

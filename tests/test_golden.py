@@ -47,9 +47,10 @@ import numpy as np
 import pytest
 
 from twolink_mj.cli.main import main
-from twolink_mj.experiments.compare.maneuvers import MANEUVERS
-from twolink_mj.experiments.compare.registry import CONTROLLERS, DEFAULT_MPC, CompareSettings
-from twolink_mj.experiments.compare.runner import parse_limits, run_one
+from twolink_mj.experiments.catalog.choices import parse_limits
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS, DEFAULT_MPC, CompareSettings
+from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
+from twolink_mj.experiments.compare.runner import run_one
 from twolink_mj.plant import dynamics
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.params import ArmParams

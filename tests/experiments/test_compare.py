@@ -11,8 +11,8 @@ from rerun.chunk import RrdReader
 
 from twolink_mj.cli.main import main
 from twolink_mj.errors import ConfigError
+from twolink_mj.experiments.catalog.controllers import CompareSettings
 from twolink_mj.experiments.compare.recording import write_compare_recording
-from twolink_mj.experiments.compare.registry import CompareSettings
 from twolink_mj.experiments.compare.runner import parse_limits, run_comparison
 from twolink_mj.experiments.compare.table import table_csv, table_markdown
 from twolink_mj.plant.torque_box import TorqueLimits
@@ -122,7 +122,7 @@ def test_cli_quick_writes_table_plots_and_recording(tmp_path, capsys):
     "args, message",
     [
         (["--limits", "0"], "tau_max"),
-        (["--controllers", "mpc,pid"], "unknown controller ['pid']"),
+        (["--controllers", "mpc,pid"], "unknown controller 'pid'"),
         (["--maneuvers", "loop"], "unknown maneuver ['loop']"),
         (["--mpc-control-horizon", "30"], "Nu = 30"),
         (["--nmpc-period", "0.0105"], "whole multiple"),
@@ -138,7 +138,7 @@ def test_cli_refuses_bad_input_before_writing(tmp_path, capsys, args, message):
 def test_fast_quintic_row_is_measured_against_theta_d_of_t(model):
     # The 0.8 s quintic ends on θd; its offset and final error are the tracking error at the
     # end (not π, the distance from θd(0)), and a step's settling / overshoot read "n/a".
-    from twolink_mj.experiments.compare.maneuvers import TRACKING_TASKS
+    from twolink_mj.experiments.catalog.maneuvers import TRACKING_TASKS
     from twolink_mj.experiments.compare.runner import run_comparison
     from twolink_mj.experiments.compare.table import table_csv, table_markdown
 

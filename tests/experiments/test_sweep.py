@@ -17,8 +17,8 @@ import pytest
 
 from twolink_mj.cli.main import main
 from twolink_mj.errors import ConfigError
-from twolink_mj.experiments.compare.maneuvers import MANEUVERS
-from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
 from twolink_mj.experiments.sweep.runner import SweepSpec, plan_tasks, run_sweep
 from twolink_mj.experiments.sweep.space import parse_axis, sample_table
 from twolink_mj.experiments.sweep.task import SweepSettings, sample_seed
@@ -122,7 +122,9 @@ def test_each_row_is_the_single_run_of_its_sample(tmp_path):
         for sample, (m2, qdn) in enumerate([(1.5, 0.0), (1.5, 0.05), (0.7, 0.0), (0.7, 0.05)]):
             lim = TorqueLimits((80.0, 80.0))
             plant = build_plant(perturbation=PlantPerturbation.of({"mass2": m2}), limits=lim)
-            ctrl = CONTROLLERS[name].build(nominal, MANEUVERS["paper"], lim, SHORT)
+            ctrl = CONTROLLERS[name].build(
+                nominal, MANEUVERS["paper"].q_target, lim, SHORT, timestep=0.001, control_every=1
+            )
             traj = simulate(
                 plant,
                 ctrl,
@@ -333,7 +335,7 @@ def test_a_delay_sweep_finds_the_stability_limit_of_the_sampled_loop(tmp_path, w
 def test_delay_plot_marks_the_largest_stable_delay_of_the_torque_hold():
     # The paper's law at 10 ms under the default torque hold: d* = 15 periods with gravity
     # (tests/sim/test_robustness_closed_form.py derives it from MuJoCo's own loop), 17 without.
-    from twolink_mj.experiments.compare.maneuvers import MANEUVERS
+    from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
     from twolink_mj.experiments.sweep.plots import delay_marks, metric_figure
     from twolink_mj.experiments.sweep.task import SweepSettings
 

@@ -4,27 +4,34 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 from pathlib import Path
 
 from twolink_mj.cli.config_file import add_config_arguments, load_toml
-from twolink_mj.cli.options import add_metrics, add_plant, number
+from twolink_mj.cli.controller_options import SPEC_HELP, entries, spec_list
+from twolink_mj.cli.options import add_metrics, add_plant, number, plant_edits
 from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress
 from twolink_mj.control.mpc_qp import QP_SOLVERS
 from twolink_mj.control.nmpc import NMPC_SOLVERS, NMPCSpec
+from twolink_mj.control.reference import start_state
 from twolink_mj.errors import ConfigError, Interrupted
-from twolink_mj.experiments.compare.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
-from twolink_mj.experiments.compare.registry import (
+from twolink_mj.experiments.catalog.choices import parse_limits, select
+from twolink_mj.experiments.catalog.controllers import (
     CONTROLLERS,
     DEFAULT_DURATION,
     DEFAULT_LIMITS,
     DEFAULT_MPC,
     CompareSettings,
+    ControllerEntry,
 )
-from twolink_mj.experiments.compare.runner import CompareRun, parse_limits, run_comparison, select
+from twolink_mj.experiments.catalog.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
+from twolink_mj.experiments.compare.runner import CompareRun, run_comparison
 from twolink_mj.experiments.compare.table import table_csv, table_markdown
 from twolink_mj.plant.mjcf import load_model
+from twolink_mj.plant.params import ArmParams
+from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.plant.torque_box import limit_label
 from twolink_mj.runs.folder import (
     MANIFEST,
@@ -37,12 +44,13 @@ from twolink_mj.sim.trajectory import check_rows
 
 COMMAND = "compare"
 # Tables of a --config file that are not options: [maneuvers.NAME] q0 = [..], q_target = [..].
-CONFIG_TABLES = ("maneuvers",)
+# [controllers.LABEL] spec = "..", and the factory's keyword parameters.
+CONFIG_TABLES = ("maneuvers", "controllers")
 ORDER = 40
 HELP = (
     "compare MPC, LQ, computed-torque PD and nonlinear MPC under torque limits (table, plots, .rrd)"
 )
-_N_TRACKING = sum(1 for e in CONTROLLERS.values() if e.track is not None)
+_N_TRACKING = sum(1 for e in CONTROLLERS.values() if e.tracks)
 DESCRIPTION = (
     "Run every controller on each maneuver under each torque limit (plant limits through the "
     "MJCF actuators), then write table.md, table.csv, four PNG figures and compare.rrd. "
@@ -78,9 +86,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_output(parser, Path("runs/compare"))
     parser.add_argument(
         "--controllers",
-        type=_names,
-        default=list(CONTROLLERS),
-        help=f"comma-separated, from {','.join(CONTROLLERS)} [default: all]",
+        type=spec_list,
+        default=None,
+        help=f"comma-separated: built-ins from {','.join(CONTROLLERS)}, or specs ({SPEC_HELP}), "
+        "or labels of a --config file's [controllers.LABEL] tables [default: the config "
+        "file's, else all built-ins]",
+    )
+    parser.add_argument(
+        "--plant",
+        type=plant_edits,
+        default="",
+        metavar="KEY=VALUE,...",
+        help="change the plant of every run, not the controllers' model, e.g. "
+        "mass2=1.5,payload=0.5 (keys: twolink simulate --help) [default: none]",
     )
     parser.add_argument(
         "--maneuvers",
@@ -206,6 +224,17 @@ def settings_from_args(args: argparse.Namespace) -> CompareSettings:
     )
 
 
+def _specs(chosen: list[ControllerEntry], plant: PlantPerturbation) -> dict[str, object]:
+    """The manifest's record of the users' controllers and of the changed plant, if any."""
+    out: dict[str, object] = {}
+    users = [e.as_dict() for e in chosen if e.spec is not None]
+    if users:
+        out["controller_specs"] = users
+    if plant.values:
+        out["plant"] = plant.as_dict()
+    return out
+
+
 def _note(run: CompareRun) -> str:
     """One finished run in a line: settling, offset, peak torque, compute time."""
     s = run.summary()
@@ -247,12 +276,40 @@ def run(args: argparse.Namespace) -> int:
     )
     limits = parse_limits(limit_args)
     maneuvers = list(select(maneuvers, catalog, "maneuver"))
-    controllers = list(select(args.controllers, CONTROLLERS, "controller"))
+    chosen = entries(args.controllers, args.config, list(CONTROLLERS))
+    controllers = [e.name for e in chosen]
+    plant = PlantPerturbation.parse(args.plant)
     base = load_model(
         args.model, gravity=args.gravity, timestep=args.timestep, integrator=args.integrator
     )
-    if "nmpc" in controllers:
-        settings.nmpc.control_every(base.opt.timestep)  # refuse a bad period before any run
+    dt = float(base.opt.timestep)
+    nominal = ArmParams.from_model(base)
+    points = [catalog[m] for m in maneuvers if not catalog[m].tracking]
+    tasks = [catalog[m] for m in maneuvers if catalog[m].tracking]
+    for i, entry in enumerate(chosen):
+        entry.control_every(settings, dt)  # refuse a bad period before any run
+        if entry.spec is None or entry.spec.kind == "builtin":
+            continue
+        # A user's controller makes its first call now, on a set point and on a tracking task;
+        # one whose factory refuses a moving reference skips the tracking tasks.
+        if points:
+            entry.probe(
+                nominal, points[0].q_target, limits[0], settings,
+                timestep=dt, control_every=1, q0=points[0].q0,
+            )  # fmt: skip
+        if tasks:
+            reference = tasks[0].reference_for(nominal)
+            try:
+                entry.build(nominal, reference, limits[0], settings, timestep=dt, control_every=1)
+            except ConfigError as exc:
+                chosen[i] = dataclasses.replace(entry, tracks=False)
+                print(f"twolink compare: note: skipping the tracking tasks: {exc}", file=sys.stderr)
+                continue
+            q0, qdot0 = start_state(reference)
+            entry.probe(
+                nominal, reference, limits[0], settings,
+                timestep=dt, control_every=1, q0=q0, qdot0=qdot0,
+            )  # fmt: skip
     check_rows(settings.duration / base.opt.timestep + 1, what="each run")
     with run_folder(args.out, COMMAND, overwrite=args.overwrite) as folder:
         start = time.perf_counter()
@@ -264,11 +321,12 @@ def run(args: argparse.Namespace) -> int:
                 base,
                 maneuvers=maneuvers,
                 limits=limits,
-                controllers=controllers,
+                controllers=chosen,
                 settings=settings,
                 model_path=args.model,
                 progress=lambda k, total, run: shown(k, total, _note(run)),
                 catalog=catalog,
+                plant=plant,
             )
         except Interrupted as exc:
             runs, failure, status = list(exc.trajectory), exc, "interrupted"
@@ -304,6 +362,7 @@ def run(args: argparse.Namespace) -> int:
                 },
                 limits=[limit_label(lim) for lim in limits],
                 controllers=controllers,
+                **_specs(chosen, plant),
                 files=[p.name for p in staged],
             )
             write_json(stage.dir / MANIFEST, info)

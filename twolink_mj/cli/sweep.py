@@ -10,6 +10,7 @@ from typing import Any
 
 from twolink_mj.cli.compare import _names, write_text
 from twolink_mj.cli.config_file import add_config_arguments
+from twolink_mj.cli.controller_options import SPEC_HELP, entries, spec_list
 from twolink_mj.cli.options import (
     KeepLinesFormatter,
     add_disturbances,
@@ -21,9 +22,9 @@ from twolink_mj.cli.options import (
 from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.errors import ConfigError, Interrupted
-from twolink_mj.experiments.compare.maneuvers import MANEUVERS
-from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
-from twolink_mj.experiments.compare.runner import parse_limits
+from twolink_mj.experiments.catalog.choices import parse_limits
+from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
 from twolink_mj.experiments.sweep.executors import EXECUTORS, check_executor
 from twolink_mj.experiments.sweep.runner import (
     BATCH_SAMPLES,
@@ -36,6 +37,7 @@ from twolink_mj.experiments.sweep.runner import (
 from twolink_mj.experiments.sweep.space import keys_help, parse_axis
 from twolink_mj.experiments.sweep.store import PLAN, RESULTS, check_plan
 from twolink_mj.experiments.sweep.task import SweepSettings
+from twolink_mj.plant.builder import nominal_params
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.folder import (
     MANIFEST,
@@ -52,10 +54,13 @@ HELP = "robustness sweep: grid or Monte Carlo over plant errors, disturbances, d
 DESCRIPTION = (
     "Run the chosen controllers on many perturbed plants (the controllers keep the nominal "
     "model of the MJCF) and write results.parquet (one row per sample and controller), "
-    "summary.md, plots/, worst.rrd and manifest.json. The closed-form controllers (one_step, "
-    "lq, ct_pd) run in the batch engine; the others one sample at a time. An interrupted "
+    "summary.md, plots/, worst.rrd and manifest.json. Controllers of the batch protocol "
+    "(control_batch: one_step, lq, ct_pd, and a user's that has it) run in the batch engine; "
+    "the others one sample at a time. An interrupted "
     "sweep keeps its finished samples; the same command resumes it."
 )
+# [controllers.LABEL] spec = "..", and the factory's keyword parameters.
+CONFIG_TABLES = ("controllers",)
 SUMMARY = "summary.md"
 DEFAULT_CONTROLLERS = ("one_step", "lq", "ct_pd")
 EPILOG = (
@@ -110,10 +115,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--controllers",
-        type=_names,
-        default=list(DEFAULT_CONTROLLERS),
-        help=f"comma-separated, from {','.join(CONTROLLERS)} "
-        f"[default: {','.join(DEFAULT_CONTROLLERS)}]",
+        type=spec_list,
+        default=None,
+        help=f"comma-separated: built-ins from {','.join(CONTROLLERS)}, or specs ({SPEC_HELP}), "
+        "or labels of a --config file's [controllers.LABEL] tables "
+        f"[default: the config file's, else {','.join(DEFAULT_CONTROLLERS)}]",
     )
     parser.add_argument(
         "--limits",
@@ -163,7 +169,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--batch-samples",
         type=int,
         default=BATCH_SAMPLES,
-        help="samples per task of a closed-form controller (one batch-engine call; the "
+        help="samples per task of a controller with control_batch (one batch-engine call; the "
         f"others take {SCALAR_SAMPLES} per task) [default: {BATCH_SAMPLES}]",
     )
     g = parser.add_argument_group("outputs")
@@ -209,10 +215,22 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
         disturbances=dist,
         seed=args.seed,
     )
+    chosen = entries(args.controllers, args.config, DEFAULT_CONTROLLERS)
+    nominal = nominal_params(
+        None if args.model is None else str(args.model.resolve()), gravity=args.gravity
+    )
+    dt = args.timestep if args.timestep is not None else load_model(args.model).opt.timestep
+    limits = parse_limits(args.limits)
+    for entry in chosen:  # a user's controller makes its first call now, on the nominal arm
+        m = settings.maneuver
+        entry.probe(
+            nominal, m.q_target, limits[0], settings.compare,
+            timestep=dt, control_every=settings.control_every, q0=m.q0,
+        )  # fmt: skip
     return SweepSpec(
         axes=axes,
-        controllers=tuple(args.controllers),
-        limits=parse_limits(args.limits),
+        controllers=tuple(chosen),
+        limits=limits,
         samples=args.samples,
         settings=settings,
         batch_samples=args.batch_samples,
@@ -275,6 +293,28 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _worst_commands(spec: SweepSpec, outcome: SweepOutcome, k: int) -> str:
+    """summary.md's last section: the worst runs, each as a ``twolink simulate`` command."""
+    from twolink_mj.experiments.sweep.worst import simulate_command, worst_rows  # rerun
+
+    entries = {c.name: c for c in spec.controllers}
+    lines = []
+    for rank, row in enumerate(worst_rows(outcome.table, k), start=1):
+        command = simulate_command(row, outcome.keys, spec.settings, entries[row["controller"]])
+        if command is None:
+            continue
+        lines.append(
+            f"{rank}. {row['controller']}, τmax {row['limit']}, sample {row['sample']} "
+            f"({row['status']}):\n\n    {command} --out runs/worst-{rank}\n"
+        )
+    if not lines:
+        return ""
+    return (
+        "\n## The worst runs, one by one\n\nEach command runs that sample again as one run "
+        "folder, bit for bit (add --video to render it, or twolink view it):\n\n" + "\n".join(lines)
+    )
+
+
 def _write_outputs(
     out: Path,
     spec: SweepSpec,
@@ -293,14 +333,20 @@ def _write_outputs(
         title = f"Sweep: {', '.join(a.text() for a in spec.axes)}"
         if status != "complete":
             title += f" (interrupted: {outcome.tasks_done}/{outcome.tasks_total} tasks)"
-        files.append(
-            write_text(out / SUMMARY, summary_markdown(outcome.table, outcome.keys, title=title))
-        )
+        text = summary_markdown(outcome.table, outcome.keys, title=title)
+        text += _worst_commands(spec, outcome, max(1, args.worst))
+        files.append(write_text(out / SUMMARY, text))
         if not args.no_plots:
             files += write_plots(out, outcome.table, outcome.keys, settings=spec.settings)
         if args.worst and status == "complete":
             worst = write_worst(
-                out / WORST, outcome.table, outcome.keys, spec.settings, spec.limits, k=args.worst
+                out / WORST,
+                outcome.table,
+                outcome.keys,
+                spec.settings,
+                spec.limits,
+                {c.name: c for c in spec.controllers},
+                k=args.worst,
             )
             if worst is not None:
                 files.append(worst)

@@ -3,29 +3,30 @@
 A :class:`SweepTask` is small and picklable, so that any executor (this process, a process
 pool, a Dask cluster) can run it with :func:`run_task`. Each sample becomes a plant (the MJCF
 through :func:`~twolink_mj.plant.builder.build_plant`, perturbed), a controller built on the
-NOMINAL model (the unedited MJCF) by the comparison's registry, and a closed-loop run; its row
-holds every varied value, the status and every metric. The closed-form controllers
-(``one_step``, ``lq``, ``ct_pd``) run their whole batch at once in the batch engine; the others
-run one sample after another in the scalar loop.
+NOMINAL model (the unedited MJCF) by the catalogue's factory, and a closed-loop run; its row
+holds every varied value, the status and every metric. Controllers of the batch protocol
+(``reset_batch``/``control_batch``: the closed-form ``one_step``, ``lq``, ``ct_pd``, and a
+user's that has it) run their whole batch at once in the batch engine; the others run one
+sample after another in the scalar loop.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from typing import Any
 
 import mujoco
-import numpy as np
 
-from twolink_mj.control.nmpc import NMPCSpec
+from twolink_mj.control.batch import has_batch
 from twolink_mj.errors import ConfigError, SimulationDiverged, TwolinkError
-from twolink_mj.experiments.compare.maneuvers import Maneuver
-from twolink_mj.experiments.compare.registry import CONTROLLERS, CompareSettings
+from twolink_mj.experiments.catalog.controllers import CompareSettings, ControllerEntry
+from twolink_mj.experiments.catalog.maneuvers import Maneuver
+from twolink_mj.experiments.sweep.batched import run_batched
+from twolink_mj.experiments.sweep.sample import SampleSetup, base_spec, sample_seed
 from twolink_mj.plant.builder import build_plant
-from twolink_mj.plant.mjcf import plant_spec
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PLANT_KEYS, PlantPerturbation
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label
@@ -92,7 +93,7 @@ class SweepTask:
 
     Attributes:
         index: the task's number in the sweep (its part file).
-        controller: a name in ``CONTROLLERS``.
+        controller: the catalogue's entry (a built-in, or a user's controller by its spec).
         limits: the torque box, or None (a sample's ``tau_max`` overrides it).
         keys: the varied keys.
         samples: the sample ids, (m,).
@@ -101,37 +102,12 @@ class SweepTask:
     """
 
     index: int
-    controller: str
+    controller: ControllerEntry
     limits: TorqueLimits | None
     keys: tuple[str, ...]
     samples: tuple[int, ...]
     values: tuple[tuple[float, ...], ...]
     settings: SweepSettings
-
-
-@dataclasses.dataclass(frozen=True)
-class SampleSetup:
-    """Everything one sample's run needs, resolved from the settings and its values."""
-
-    plant: mujoco.MjModel
-    controller: Any
-    initial: InitialState
-    target: tuple[float, float]
-    limits: TorqueLimits | None
-    disturbances: Disturbances
-    control_every: int
-    seed: int
-
-
-def sample_seed(seed: int, sample: int) -> int:
-    """The noise seed of one sample: independent of the executor and of the batch."""
-    return int(np.random.SeedSequence([int(seed), int(sample)]).generate_state(1)[0])
-
-
-@lru_cache(maxsize=4)
-def base_spec(path: str | None) -> mujoco.MjSpec:
-    """The MJCF's spec, parsed once per process (every plant is an edited copy of it)."""
-    return plant_spec(path)
 
 
 @lru_cache(maxsize=16)
@@ -182,7 +158,7 @@ def _compiled(
 
 def setup(
     settings: SweepSettings,
-    controller: str,
+    controller: ControllerEntry,
     limits: TorqueLimits | None,
     values: Mapping[str, float],
     sample: int,
@@ -233,11 +209,12 @@ def setup(
         settings.integrator,
     )
     nominal = _nominal(settings.model_path, settings.gravity)
-    entry = CONTROLLERS[controller]
-    ctrl = entry.build(nominal, maneuver, limits, compare)
-    every = settings.control_every
-    if entry.period is not None:
-        every = NMPCSpec(period=entry.period(compare)).control_every(plant.opt.timestep)
+    entry = controller
+    timestep = float(plant.opt.timestep)
+    every = entry.control_every(compare, timestep, settings.control_every)
+    ctrl = entry.build(
+        nominal, maneuver.q_target, limits, compare, timestep=timestep, control_every=every
+    )
     return SampleSetup(
         plant=plant,
         controller=ctrl,
@@ -304,17 +281,54 @@ def failed_row(message: str) -> dict[str, Any]:
     return row
 
 
-BatchRunner = Callable[[SweepSettings, Sequence[SampleSetup]], list[tuple[Trajectory, str]]]
+def nominal_plant(settings: SweepSettings) -> mujoco.MjModel:
+    """The sweep's plant without a sample's edits (for its timestep and options)."""
+    return _plant(
+        settings.model_path,
+        PlantPerturbation(),
+        None,
+        settings.gravity,
+        settings.timestep,
+        settings.integrator,
+    )
 
 
-def _batch_runner() -> BatchRunner:
-    """The batch engine's entry (imported here: the batch engine imports this module's types)."""
-    from twolink_mj.experiments.sweep.batched import run_batched
+def batchable(entry: ControllerEntry, settings: SweepSettings) -> bool:
+    """Whether the entry's controller implements the batch protocol (one built to ask).
 
-    return run_batched
+    It is built on the nominal arm for the sweep's maneuver; a factory that fails here fails
+    again per sample, where its rows say why, so the answer is then False.
+    """
+    timestep = float(nominal_plant(settings).opt.timestep)
+    try:
+        ctrl = entry.build(
+            _nominal(settings.model_path, settings.gravity),
+            settings.maneuver.q_target,
+            None,
+            settings.compare,
+            timestep=timestep,
+            control_every=entry.control_every(settings.compare, timestep, settings.control_every),
+        )
+    except TwolinkError:
+        return False
+    return has_batch(ctrl)
 
 
-BATCHED_CONTROLLERS = frozenset({"one_step", "lq", "ct_pd"})
+def _shared(setups: Sequence[SampleSetup]) -> list[SampleSetup]:
+    """The setups with one controller object per (target, box, period) where it cannot stack.
+
+    A controller of the batch protocol built twice from the same arguments is the same law,
+    and one object runs all its arms in one ``control_batch`` call (the closed-form laws
+    instead stack their objects into one law, arm by arm).
+    """
+    if not setups or getattr(type(setups[0].controller), "stack", None) is not None:
+        return list(setups)
+    first: dict[tuple[Any, ...], Any] = {}
+    out = []
+    for s in setups:
+        key = (s.target, s.limits, s.control_every)
+        out.append(dataclasses.replace(s, controller=first.setdefault(key, s.controller)))
+    return out
 
 
 def run_task(task: SweepTask) -> list[dict[str, Any]]:
@@ -331,9 +345,12 @@ def run_task(task: SweepTask) -> list[dict[str, Any]]:
             setups.append((i, setup(settings, task.controller, task.limits, values, sample)))
         except TwolinkError as exc:
             rows[i] = failed_row(str(exc))
-    runner = _batch_runner() if task.controller in BATCHED_CONTROLLERS else None
-    if runner is not None and setups:
-        results = runner(settings, [s for _, s in setups])
+    if setups and all(has_batch(s.controller) for _, s in setups):
+        results = run_batched(
+            _shared([s for _, s in setups]),
+            duration=settings.compare.duration,
+            spec=base_spec(settings.model_path),
+        )
     else:
         results = [run_sample(settings, s) for _, s in setups]
     for (i, s), (traj, status) in zip(setups, results, strict=True):
@@ -341,7 +358,7 @@ def run_task(task: SweepTask) -> list[dict[str, Any]]:
     out = []
     for sample, vals, row, label in zip(task.samples, task.values, rows, labels, strict=True):
         assert row is not None
-        head = {"controller": task.controller, "limit": label}
+        head = {"controller": task.controller.name, "limit": label}
         out.append(
             {"sample": int(sample), **head, **dict(zip(task.keys, vals, strict=True)), **row}
         )

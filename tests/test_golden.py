@@ -27,7 +27,11 @@ Exact or toleranced, case by case (``TOLERANCED`` says why for each):
   outputs (or the NMPC's parameters) by ±4 ulp at every call moves no array by more than
   2e-12 of its scale, so the tolerance leaves a margin of about 500; a real change (a weight
   moved by 1 %) moves them by 1e-4 or more, and ``test_the_check_catches_a_real_change`` shows
-  that it fails. Time and target (our own arithmetic) stay exact in these cases too.
+  that it fails. Time and target (our own arithmetic) stay exact in these cases too. The
+  reference was taken with OSQP; the QP MPCs now solve with DAQP by default (exact on its
+  active set, equal to OSQP's polished solution to 1e-9 per call), which moves their torques
+  by at most 1.7e-9 N m, within the tolerance; ``test_osqp_still_gives_the_reference`` runs
+  them with ``qp_solver="osqp"`` as well.
 
 Bit-for-bit replay on one machine is checked elsewhere (``tests/cli/test_config_file.py``).
 Regenerate the toleranced reference (only after a deliberate change of results) with
@@ -169,6 +173,14 @@ def test_compare_quick_runs_are_unchanged(compare_quick_runs, params):
     assert set(_reference()) == {_case(lim, n) for lim in LIMITS for n in TOLERANCED}
     for case, arrays in compare_quick_runs.items():
         assert problems(case, arrays, params) == [], case
+
+
+@pytest.mark.parametrize("name", ["mpc_n1", "mpc", "mpc_pred"])
+def test_osqp_still_gives_the_reference(name, params):
+    lim = parse_limits(["50"])[0]
+    settings = CompareSettings(duration=2.0, qp_solver="osqp")
+    run = run_one(load_model(), MANEUVERS["paper"], lim, name, settings)
+    assert problems(_case("50", name), run.trajectory.arrays(), params) == []
 
 
 def _other_machine() -> dict[str, dict[str, np.ndarray]]:

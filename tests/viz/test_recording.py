@@ -288,7 +288,9 @@ def test_text_lists_parameters_and_metrics(rrd, paper_run):
     assert f"| overshoot | {joint1.overshoot_pct:.4g} | {joint2.overshoot_pct:.4g} | % of" in text
     assert "settling_time" not in text and "3 s simulated, complete." in text
     metric_rows = [ln for ln in text.split("## Parameters")[0].splitlines() if ln.startswith("| ")]
-    assert len(metric_rows) == 14 and all(ln.count("|") == 5 for ln in metric_rows)
+    assert len(metric_rows) == 15 and all(ln.count("|") == 5 for ln in metric_rows)
+    drift1, drift2 = joint1.drift_rate, joint2.drift_rate
+    assert f"| drift, last 10 % | {drift1:.4g} | {drift2:.4g} | rad/s |" in text
     assert f"| joints[0].w0 | {paper_run.config.joints[0].w0:.6g} |" in text
     assert f"| duration | {paper_run.config.duration:.6g} |" in text
     assert "| q_target | -1.5708, 1.5708 |" in text

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, Literal
 
 from twolink_mj.control.baselines import computed_torque_pd, lq_controller, one_step_clipped
 from twolink_mj.control.design import JointDesign
@@ -243,6 +243,24 @@ def one_step(
     return one_step_clipped(model, joints, target, tau_max=limits)
 
 
+def _constrained(
+    model: ArmParams,
+    spec: MPCSpec,
+    target: Target,
+    limits: Limits,
+    constraints: Literal["frozen", "predicted"],
+    qp_solver: QPSolverName,
+) -> Any:
+    """The constrained MPC of ``spec``, or its tracking version for a moving reference."""
+    if isinstance(target, Reference):
+        return PreviewMPC(
+            model, spec, target, tau_max=limits, constraints=constraints, qp_solver=qp_solver
+        )
+    return ConstrainedMPC(
+        model, spec, target, tau_max=limits, constraints=constraints, qp_solver=qp_solver
+    )
+
+
 def mpc_n1(
     model: ArmParams,
     target: Target,
@@ -255,9 +273,7 @@ def mpc_n1(
     """The paper's one-step problem as a QP with the torque box."""
     del run
     spec = MPCSpec.paper((paper_joints() if joints is None else joints)[0])
-    if isinstance(target, Reference):
-        return PreviewMPC(model, spec, target, tau_max=limits, qp_solver=qp_solver)
-    return ConstrainedMPC(model, spec, target, tau_max=limits, qp_solver=qp_solver)
+    return _constrained(model, spec, target, limits, "frozen", qp_solver)
 
 
 def mpc(
@@ -271,9 +287,7 @@ def mpc(
 ) -> Any:
     """The N-step MPC, its torque box frozen at the current state."""
     del run
-    if isinstance(target, Reference):
-        return PreviewMPC(model, spec, target, tau_max=limits, qp_solver=qp_solver)
-    return ConstrainedMPC(model, spec, target, tau_max=limits, qp_solver=qp_solver)
+    return _constrained(model, spec, target, limits, "frozen", qp_solver)
 
 
 def mpc_pred(
@@ -287,13 +301,7 @@ def mpc_pred(
 ) -> Any:
     """The N-step MPC, its torque box along the predicted trajectory."""
     del run
-    if isinstance(target, Reference):
-        return PreviewMPC(
-            model, spec, target, tau_max=limits, constraints="predicted", qp_solver=qp_solver
-        )
-    return ConstrainedMPC(
-        model, spec, target, tau_max=limits, constraints="predicted", qp_solver=qp_solver
-    )
+    return _constrained(model, spec, target, limits, "predicted", qp_solver)
 
 
 def lq(model: ArmParams, target: Target, limits: Limits, run: RunSettings) -> Any:

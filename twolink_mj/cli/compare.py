@@ -56,8 +56,8 @@ DESCRIPTION = (
     "MJCF actuators), then write table.md, table.csv, four PNG figures and compare.rrd. "
     f"Defaults: all {len(CONTROLLERS)} controllers x 4 maneuvers x limits 50,100,200,none N m, "
     f"4 s each ({len(CONTROLLERS) * 16} runs), and the {_N_TRACKING} controllers with a tracking "
-    f"version x 3 tracking tasks x the same limits ({_N_TRACKING * 12} runs); about 2 minutes on "
-    "2 cores. --quick: the paper's maneuver, limits 50 and none, 2 s (a few seconds)."
+    f"version x 3 tracking tasks x the same limits ({_N_TRACKING * 12} runs); about 4.5 minutes "
+    "on a 2-core AMD EPYC. --quick: the paper's maneuver, limits 50 and none, 2 s (a few seconds)."
 )
 TABLE_MD = "table.md"
 TABLE_CSV = "table.csv"

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from types import FrameType
@@ -20,6 +21,7 @@ from types import FrameType
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 _received: int | None = None
 _raising = True
+_previous_hook = sys.unraisablehook
 
 
 def _handler(signum: int, _frame: FrameType | None) -> None:
@@ -30,12 +32,28 @@ def _handler(signum: int, _frame: FrameType | None) -> None:
         raise KeyboardInterrupt
 
 
+def _unraisable(unraisable: sys.UnraisableHookArgs) -> None:
+    """Drop the ``KeyboardInterrupt`` of a signal that landed where it cannot be raised.
+
+    A handler that runs inside a weakref callback or a ``__del__`` (an import's module-lock
+    callback, say) has its exception printed as "Exception ignored" and lost. The signal is
+    recorded all the same, and :func:`check` raises it again where it can be.
+    """
+    if isinstance(unraisable.exc_value, KeyboardInterrupt) and _received is not None:
+        return
+    _previous_hook(unraisable)
+
+
 def install() -> None:
     """Route SIGINT and SIGTERM to the interrupt handler (main thread only; else a no-op)."""
     global _received
     _received = None
     if threading.current_thread() is not threading.main_thread():
         return
+    global _previous_hook
+    if sys.unraisablehook is not _unraisable:
+        _previous_hook = sys.unraisablehook
+        sys.unraisablehook = _unraisable
     for sig in HANDLED:
         signal.signal(sig, _handler)
 

@@ -111,3 +111,38 @@ def test_simulate_takes_negative_pairs_without_equals(tmp_path, flags, q0, qd):
     params = json.loads((out / "manifest.json").read_text())["parameters"]
     np.testing.assert_allclose(params["q0"], q0)
     np.testing.assert_allclose(params["q_target"], qd)
+
+
+def test_a_signal_lost_in_an_import_callback_still_stops_the_command(tmp_path, capsys, monkeypatch):
+    """A signal whose KeyboardInterrupt lands in a weakref callback (an import's module lock,
+    as seen once under load in CI) is printed as "Exception ignored" and lost by Python; the
+    command must still stop, with the one line and exit 130, having written nothing."""
+    import signal
+    import weakref
+
+    import twolink_mj.cli.main as entry
+
+    real = entry.build_parser
+
+    def loading(command):
+        parser = real(command)
+
+        class Held:
+            pass
+
+        held = Held()
+        ref = weakref.ref(held, lambda _ref: signal.raise_signal(signal.SIGINT))
+        del held  # the callback runs now; its KeyboardInterrupt cannot propagate
+        assert ref() is None
+        return parser
+
+    monkeypatch.setattr(entry, "build_parser", loading)
+    try:
+        code = main(["simulate", "--duration", "0.1", "--out", str(tmp_path / "run")])
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    err = capsys.readouterr().err
+    assert code == 130
+    assert err.strip() == "twolink simulate: interrupted", err
+    assert not (tmp_path / "run").exists()

@@ -111,6 +111,7 @@ def _main(words: list[str]) -> int:
             words = attach_negative_values(_subparser(parser, name), words)
         args = parser.parse_args(words)
         args = _with_files(parser, args, words)
+        signals.check()  # a signal that landed in an import's callback was recorded, not raised
         code = int(args._run(args) or 0)
         _flush_stdout()  # here, where a closed pipe can still be answered quietly
         return code

@@ -18,7 +18,17 @@ class ModelError(TwolinkError):
 
 
 class ConfigError(TwolinkError, ValueError):
-    """A parameter is out of its valid range (the message names the value and the valid range)."""
+    """A parameter is out of its valid range (the message names the value and the valid range).
+
+    Attributes:
+        param: the Python parameter the message names first (``"move_time"``), or None. The
+            library speaks of parameters; the command line maps ``param`` to its own flag
+            (``--move-time``) in one place.
+    """
+
+    def __init__(self, message: str, *, param: str | None = None) -> None:
+        super().__init__(message)
+        self.param = param
 
 
 class SimulationDiverged(TwolinkError):

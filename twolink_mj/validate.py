@@ -5,8 +5,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-
 from twolink_mj.errors import ConfigError
 
 
@@ -43,6 +41,8 @@ def pair(name: str, value: float | Sequence[float]) -> tuple[float, float]:
     Raises:
         ConfigError: if there are not one or two finite numbers.
     """
+    import numpy as np  # here: the checks above serve --help, which imports no numpy
+
     arr = np.atleast_1d(np.asarray(value, dtype=object))
     if arr.ndim != 1 or arr.size not in (1, 2):
         raise ConfigError(f"{name} = {value!r}: give one value or two (one per joint)")

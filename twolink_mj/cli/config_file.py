@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.runs.environment import differences
 
 # Options that say where a run goes or how it is shown, not what it is: never stored for a
 # replay, and not taken from one.
@@ -88,6 +87,8 @@ def _warn_on_other_environment(path: Path, recorded: object) -> None:
     A solver's rounding (OSQP, CasADi) depends on both, so such a replay is equal to the
     original run to its tolerance, not to the bit.
     """
+    from twolink_mj.runs.environment import differences  # importlib.metadata: not for --help
+
     if not isinstance(recorded, dict):
         return
     changed = differences(recorded)

@@ -18,7 +18,8 @@ A label of such a table can then be named on the command line (``--controllers m
 from __future__ import annotations
 
 # The catalogue (which imports every controller, CasADi's included) is imported only when a
-# controller is named, so that a plain `twolink simulate` starts without it.
+# controller is named, so that a plain `twolink simulate` starts without it; control.spec (numpy,
+# MuJoCo) only when a spec is read, so that --help imports neither.
 import argparse
 import math
 from collections.abc import Mapping, Sequence
@@ -26,10 +27,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from twolink_mj.cli.config_file import load_toml
-from twolink_mj.control.spec import ControllerSpec, resolve, split_label
 from twolink_mj.errors import ConfigError
 
 if TYPE_CHECKING:
+    from twolink_mj.control.spec import ControllerSpec
     from twolink_mj.experiments.catalog.controllers import ControllerEntry
 
 SPEC_HELP = (
@@ -116,6 +117,8 @@ def _with_table(
     text: str, tables: Mapping[str, tuple[str, dict[str, Any]]]
 ) -> tuple[str, dict[str, Any] | None]:
     """``text`` as a full spec and its parameters: a config table's, if it names one."""
+    from twolink_mj.control.spec import split_label
+
     label, spec = split_label(text)
     if spec not in tables:
         return text, None
@@ -143,6 +146,7 @@ def simulate_spec(text: str | None, config: Path | None) -> ControllerSpec | Non
         text = next(iter(tables))
     if text is None:
         return None
+    from twolink_mj.control.spec import resolve
     from twolink_mj.experiments.catalog.controllers import BUILTIN_FACTORIES
 
     full, params = _with_table(text, tables)

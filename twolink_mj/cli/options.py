@@ -1,4 +1,8 @@
-"""Argument groups shared by the subcommands: plant, maneuver, controller design, output."""
+"""Argument groups shared by the subcommands: plant, maneuver, controller design, output.
+
+Its imports are the light modules only (no numpy, no MuJoCo): every ``--help`` builds these
+groups, and ``tests/cli/test_startup.py`` checks that it imports neither.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import argparse
 import math
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from twolink_mj.control.design import (
     ZETA_PAPER,
@@ -15,13 +20,14 @@ from twolink_mj.control.design import (
     design_from_spec,
 )
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS
-from twolink_mj.plant.mjcf import INTEGRATORS
+from twolink_mj.plant.choices import CORIOLIS_VARIANTS, INTEGRATOR_NAMES
 from twolink_mj.plant.perturbation import PlantPerturbation, keys_help
-from twolink_mj.runs.config import PAPER_DURATION, PAPER_Q0, PAPER_QD, PAPER_W0, RunConfig
-from twolink_mj.sim.closed_loop import HOLDS
+from twolink_mj.runs.choices import PAPER_DURATION, PAPER_Q0, PAPER_QD, PAPER_W0
+from twolink_mj.sim.choices import BAND_REFERENCES, HOLDS
 from twolink_mj.sim.disturbance import Disturbances, TorqueDisturbance
-from twolink_mj.sim.metrics import BAND_REFERENCES
+
+if TYPE_CHECKING:
+    from twolink_mj.runs.config import RunConfig
 
 _EXPR = re.compile(r"^[0-9eE.+\-*/() pi]+$")
 
@@ -203,7 +209,7 @@ def add_plant(parser: argparse.ArgumentParser) -> None:
         "--timestep", type=number, default=None, help="physics timestep [s] [default: MJCF, 0.001]"
     )
     g.add_argument(
-        "--integrator", choices=sorted(INTEGRATORS), default=None, help="[default: MJCF, rk4]"
+        "--integrator", choices=sorted(INTEGRATOR_NAMES), default=None, help="[default: MJCF, rk4]"
     )
 
 
@@ -367,6 +373,8 @@ def joints_from_args(args: argparse.Namespace) -> tuple[JointDesign, JointDesign
 
 def run_config_from_args(args: argparse.Namespace) -> RunConfig:
     """A :class:`RunConfig` from the plant, maneuver, design, disturbance and extras groups."""
+    from twolink_mj.runs.config import RunConfig
+
     plant, disturbances = disturbances_from_args(args)
     return RunConfig(
         joints=joints_from_args(args),

@@ -12,8 +12,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from twolink_mj.runs.folder import folder_contents
-
 
 def add_output(parser: argparse.ArgumentParser, default: Path, *, replay: bool = False) -> None:
     """``--out`` (``default`` unless given) and ``--overwrite``.
@@ -56,6 +54,8 @@ def output_dir(args: argparse.Namespace) -> Path:
 
 def replay_folder(run_dir: Path) -> Path:
     """``RUN-replay``, or ``RUN-replay-2``, ... : the first such sibling that is new or empty."""
+    from twolink_mj.runs.folder import folder_contents  # numpy: not for --help
+
     base = run_dir if run_dir.name else run_dir.absolute()
     for n in range(1, 10_000):
         candidate = base.with_name(f"{base.name}-replay" + (f"-{n}" if n > 1 else ""))

@@ -5,25 +5,21 @@ from __future__ import annotations
 import argparse
 import dataclasses
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from twolink_mj.cli.options import number, numbers, run_config_from_args
-from twolink_mj.control.reference import (
-    KINDS,
-    QuinticReference,
-    Reference,
-    SineReference,
-    TipCircle,
-    TipLine,
-    WaypointReference,
-    start_state,
-)
+from twolink_mj.control.choices import CLASSIC_SINE
+from twolink_mj.control.choices import REFERENCE_KINDS as KINDS
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.kinematics import ELBOWS
-from twolink_mj.plant.params import ArmParams
-from twolink_mj.runs.config import RunConfig
+from twolink_mj.plant.choices import ELBOWS
+
+if TYPE_CHECKING:
+    from twolink_mj.control.reference import Reference
+    from twolink_mj.plant.params import ArmParams
+    from twolink_mj.runs.config import RunConfig
 
 DEFAULT_MOVE_TIME = 1.5
-_CLASSIC = SineReference.classic()
+_CLASSIC = CLASSIC_SINE
 DEFAULT_CENTER = (0.8, 1.0)
 DEFAULT_RADIUS = 0.3
 DEFAULT_PERIOD = 2.0
@@ -159,6 +155,14 @@ def reference_from_args(
     Raises:
         ConfigError: naming the bad value (an unreachable or too fast path included).
     """
+    from twolink_mj.control.reference import (
+        QuinticReference,
+        SineReference,
+        TipCircle,
+        TipLine,
+        WaypointReference,
+    )
+
     kind = getattr(args, "reference", "step") or "step"
     lengths = (params.l1, params.l2)
     if kind == "step":
@@ -198,6 +202,8 @@ def run_config_with_reference(args: argparse.Namespace) -> RunConfig:
     Raises:
         ConfigError: naming the bad value.
     """
+    from twolink_mj.control.reference import start_state
+
     config = run_config_from_args(args)
     q0 = config.q0
     ref = reference_from_args(args, config.nominal(), q0)

@@ -11,14 +11,17 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from twolink_mj.cli.options import number
 from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.errors import ConfigError
-from twolink_mj.runs.folder import folder_contents
+from twolink_mj.viz.choices import DEFAULT_QUALITY, MAX_FPS, QUALITY_PRESETS, VIDEO
 from twolink_mj.viz.gl_backend import check_rendering, resolve_backend
-from twolink_mj.viz.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, CameraSpec
-from twolink_mj.viz.video import MAX_FPS, VIDEO, VideoOptions, render_run
+
+if TYPE_CHECKING:
+    from twolink_mj.viz.render_scene import CameraSpec
+    from twolink_mj.viz.video import VideoOptions
 
 COMMAND = "render"
 ORDER = 20
@@ -178,6 +181,8 @@ def add_video_arguments(parser: argparse.ArgumentParser, *, switch: bool = True)
 
 
 def _camera_from_args(args: argparse.Namespace) -> CameraSpec:
+    from twolink_mj.viz.render_scene import CameraSpec
+
     free = {
         "lookat": args.video_lookat,
         "distance": args.video_distance,
@@ -203,6 +208,8 @@ def video_options_from_args(args: argparse.Namespace, *, probe: bool = True) -> 
     """
     if not getattr(args, "video", True):
         return None
+    from twolink_mj.viz.video import VideoOptions  # numpy, MuJoCo: only for a video
+
     width, height = args.video_resolution
     options = VideoOptions(
         fps=args.video_fps,
@@ -248,6 +255,8 @@ def render_from_args(run_dir: str | Path, args: argparse.Namespace) -> list[Path
             f"instead of {options.width}x{options.height}",
             file=sys.stderr,
         )
+    from twolink_mj.viz.video import render_run
+
     shown = Progress("render", "frames", quiet=getattr(args, "quiet", False))
     result = render_run(run_dir, options, progress=shown)
     width, height = result.size
@@ -298,6 +307,8 @@ def check_video_folder(run_dir: Path, output: Path) -> None:
     folder = Path(output).parent
     if folder.resolve() == Path(run_dir).resolve():
         return
+    from twolink_mj.runs.folder import folder_contents
+
     contents = folder_contents(folder)
     if contents.kind is not None or contents.note:
         raise ConfigError(

@@ -10,10 +10,7 @@ from pathlib import Path
 from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
-from twolink_mj.plant.mjcf import load_model
-from twolink_mj.runs.config import PAPER_DURATION
-from twolink_mj.runs.folder import list_in_manifest, run_folder
-from twolink_mj.viz.video import check_before_run
+from twolink_mj.runs.choices import PAPER_DURATION
 
 COMMAND = "reproduce-paper"
 ORDER = 30
@@ -59,6 +56,9 @@ def run(args: argparse.Namespace) -> int:
     """
     # Imported here: matplotlib and rerun, which `reproduce-paper --help` does not need.
     from twolink_mj.experiments.paper.reproduce import CHOSEN_DIR, reproduce
+    from twolink_mj.plant.mjcf import load_model
+    from twolink_mj.runs.folder import list_in_manifest, run_folder
+    from twolink_mj.viz.video import check_before_run
 
     args.video_output = Path(args.out) / VIDEO_NAME
     options = video_options_from_args(args)  # refuse bad video options or MUJOCO_GL first

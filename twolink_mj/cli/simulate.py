@@ -27,7 +27,6 @@ from twolink_mj.cli.output_options import add_output, output_dir
 from twolink_mj.cli.reference_options import add_reference, run_config_with_reference
 from twolink_mj.cli.render import add_video_arguments, render_from_args, video_options_from_args
 from twolink_mj.cli.rerun_options import add_rerun_args, live_run, recording_targets
-from twolink_mj.control.spec import ControllerSpec, from_dict, probe, split_label
 from twolink_mj.errors import (
     ConfigError,
     Interrupted,
@@ -35,11 +34,12 @@ from twolink_mj.errors import (
     TwolinkError,
     WriteFailed,
 )
-from twolink_mj.plant.torque_box import TorqueLimits
 
 if TYPE_CHECKING:
     import mujoco
 
+    from twolink_mj.control.spec import ControllerSpec
+    from twolink_mj.plant.torque_box import TorqueLimits
     from twolink_mj.runs.config import RunConfig
     from twolink_mj.sim.metrics import RunMetrics
     from twolink_mj.viz.scene_log import ArmScene
@@ -203,6 +203,8 @@ def torque_box(text: str) -> str:
 
 def limits_of(text: str | None) -> TorqueLimits | None:
     """The torque box of ``--limits`` text (None or ``none``: no box)."""
+    from twolink_mj.plant.torque_box import TorqueLimits  # MuJoCo: not for --help
+
     if text is None or text.strip().lower() == "none":
         return None
     values = numbers(text)
@@ -214,6 +216,8 @@ def _controller_spec(args: argparse.Namespace) -> ControllerSpec | None:
 
     A replay finds the recorded factory again and refuses a source file that changed.
     """
+    from twolink_mj.control.spec import from_dict, split_label
+
     replay = getattr(args, "replay", None)
     if replay is not None:
         path = replay / "manifest.json" if replay.is_dir() else replay
@@ -230,6 +234,7 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     # Imported here, not at the top: `twolink simulate --help` needs none of them. rerun
     # (viz.recording, viz.scene_log) comes in only where the recording is made, so that a
     # refused run never pays for it.
+    from twolink_mj.control.spec import probe
     from twolink_mj.plant.params import unmodeled
     from twolink_mj.runs.config import ideal_loop, result_of
     from twolink_mj.runs.folder import run_folder, write_run

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from twolink_mj.cli.options import number
+from twolink_mj.viz.choices import SPEEDS
 
 COMMAND = "view"
 ORDER = 25
@@ -23,8 +24,6 @@ DESCRIPTION = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The view command's options."""
-    from twolink_mj.viz.viewer import SPEEDS
-
     parser.add_argument(
         "run_dir", type=Path, metavar="RUN_DIR", help="a folder written by twolink simulate --out"
     )

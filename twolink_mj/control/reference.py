@@ -34,6 +34,8 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twolink_mj.control.choices import CLASSIC_SINE
+from twolink_mj.control.choices import REFERENCE_KINDS as KINDS
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant import kinematics
 from twolink_mj.plant.kinematics import ELBOWS, Elbow
@@ -42,7 +44,6 @@ from twolink_mj.validate import finite, non_negative, pair, positive
 Array = NDArray[np.float64]
 Sample = tuple[float, float, float, float, float, float]
 
-KINDS: tuple[str, ...] = ("step", "quintic", "sine", "waypoints", "line", "circle")
 # Default bounds of a tip path's joint motion: well past what the arm can do under 50 N m
 # (about 15 rad/s^2), far below what a path grazing a singularity asks.
 MAX_RATE = 20.0  # [rad/s]
@@ -191,8 +192,7 @@ class SineReference:
     @classmethod
     def classic(cls) -> SineReference:
         """θd = (π/6 (1 - cos 2πt), π/4 (1 - cos 2πt)): offset = amplitude, phase -π/2."""
-        a = (math.pi / 6, math.pi / 4)
-        return cls(offset=a, amplitude=a, frequency=(1.0, 1.0), phase=(-math.pi / 2,) * 2)
+        return cls(**CLASSIC_SINE._asdict())
 
     def at(self, t: float) -> Sample:
         """θd, θ̇d, θ̈d on floats."""

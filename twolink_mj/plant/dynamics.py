@@ -16,16 +16,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant.choices import CORIOLIS_VARIANTS as CORIOLIS_VARIANTS
+from twolink_mj.plant.choices import CoriolisVariant as CoriolisVariant
 from twolink_mj.plant.params import ArmParams
-
-CoriolisVariant = Literal["lagrangian", "printed"]
-CORIOLIS_VARIANTS: tuple[str, ...] = ("lagrangian", "printed")
 
 Array = NDArray[np.float64]
 TermsFn = Callable[[float, float, float, float], tuple[float, float, float, float, float]]

@@ -20,16 +20,14 @@ p'' = J θ'' + J' θ'. Every function works on batches (trailing axis 2).
 
 from __future__ import annotations
 
-from typing import Literal
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant.choices import ELBOWS as ELBOWS
+from twolink_mj.plant.choices import Elbow as Elbow
 
 Array = NDArray[np.float64]
-Elbow = Literal["positive", "negative"]
-ELBOWS: tuple[str, ...] = ("positive", "negative")
 
 
 def _split(x: ArrayLike) -> tuple[Array, Array]:

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from twolink_mj.errors import ConfigError, ModelError
+from twolink_mj.plant.choices import INTEGRATOR_NAMES
 from twolink_mj.validate import positive
 
 
@@ -29,10 +30,7 @@ def _default_model_path() -> Path:
 DEFAULT_MODEL_PATH = _default_model_path()
 
 INTEGRATORS = {
-    "euler": mujoco.mjtIntegrator.mjINT_EULER,
-    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
-    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    name: getattr(mujoco.mjtIntegrator, f"mjINT_{name.upper()}") for name in INTEGRATOR_NAMES
 }
 
 _TOL = 1e-9

@@ -27,11 +27,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Iterable, Mapping
-
-import mujoco
-import numpy as np
+from typing import TYPE_CHECKING
 
 from twolink_mj.errors import ConfigError
+
+if TYPE_CHECKING:
+    import mujoco
 
 
 @dataclasses.dataclass(frozen=True)
@@ -190,6 +191,9 @@ class PlantPerturbation:
         Raises:
             ConfigError: if the spec is not the two-link arm these keys edit.
         """
+        # numpy here, not at the top: the keys and their parsing serve --help, which has none.
+        import numpy as np
+
         spec = spec.copy()
         if not self.values:
             return spec
@@ -237,6 +241,8 @@ def _stretch(link: mujoco.MjsBody, child: mujoco.MjsBody | None, length: float) 
     The link's length is the distance to its point mass (``ipos``), as :class:`ArmParams` reads
     it; every z along the link is scaled by the same factor.
     """
+    import numpy as np
+
     old = float(np.linalg.norm(link.ipos))
     if old <= 0:
         raise ConfigError(f"link {link.name!r} has its point mass at its joint; cannot stretch it")

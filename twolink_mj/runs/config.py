@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -33,6 +32,10 @@ from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.runs.choices import PAPER_DURATION as PAPER_DURATION
+from twolink_mj.runs.choices import PAPER_Q0 as PAPER_Q0
+from twolink_mj.runs.choices import PAPER_QD as PAPER_QD
+from twolink_mj.runs.choices import PAPER_W0 as PAPER_W0
 from twolink_mj.sim.closed_loop import HOLDS, Hold, simulate
 from twolink_mj.sim.disturbance import Disturbances
 from twolink_mj.sim.linear_reference import linear_loop_of
@@ -44,11 +47,6 @@ if TYPE_CHECKING:
     pass
 
 Array = NDArray[np.float64]
-
-PAPER_Q0 = (math.pi / 2, -math.pi / 2)
-PAPER_QD = (-math.pi / 2, math.pi / 2)
-PAPER_W0 = 4.0
-PAPER_DURATION = 3.0
 
 
 def paper_joints(w0: float = PAPER_W0, zeta: float = ZETA_PAPER) -> tuple[JointDesign, JointDesign]:

@@ -36,7 +36,7 @@ import dataclasses
 import itertools
 import struct
 from collections.abc import Callable
-from typing import Literal, Protocol
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -46,14 +46,14 @@ from twolink_mj.control.protocol import Controller, ControlOutput, TorqueFn, che
 from twolink_mj.control.reference import Reference
 from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
 from twolink_mj.plant.mjcf import READOUT_SIZE, readout_sensors
+from twolink_mj.sim.choices import HOLDS as HOLDS
+from twolink_mj.sim.choices import Hold as Hold
 from twolink_mj.sim.disturbance import DIVERGENCE_RATE, Disturbances, TorqueDisturbance, quantize
 from twolink_mj.sim.mujoco_warnings import captured_warnings
 from twolink_mj.sim.trajectory import InitialState, Trajectory, check_rows
 from twolink_mj.validate import non_negative, pair, positive
 
 Array = NDArray[np.float64]
-Hold = Literal["torque", "synthetic"]
-HOLDS: tuple[str, ...] = ("torque", "synthetic")
 ControlFn = Callable[[float, float, float, float, float], ControlOutput]
 
 # Column layout of a readout row: q (2), q̇ (2), applied force (2), elbow and tip (x, y, z each).

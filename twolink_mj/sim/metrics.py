@@ -20,7 +20,6 @@ settling time for that reason, and the torque a run spends to get there (``peak_
 from __future__ import annotations
 
 import dataclasses
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,11 +27,10 @@ from numpy.typing import NDArray
 from twolink_mj.control.saturation import AT_LIMIT_TOL
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.sim.choices import BAND_REFERENCES as BAND_REFERENCES
+from twolink_mj.sim.choices import BandReference as BandReference
 from twolink_mj.sim.trajectory import Trajectory
 from twolink_mj.validate import non_negative, positive
-
-BandReference = Literal["step", "final"]
-BAND_REFERENCES: tuple[str, ...] = ("step", "final")
 
 Array = NDArray[np.float64]
 

@@ -18,6 +18,9 @@ from numpy.typing import NDArray
 
 from twolink_mj.errors import ConfigError
 from twolink_mj.validate import finite, positive
+from twolink_mj.viz.choices import DEFAULT_QUALITY as DEFAULT_QUALITY
+from twolink_mj.viz.choices import QUALITY_PRESETS as QUALITY_PRESETS
+from twolink_mj.viz.choices import Quality as Quality
 from twolink_mj.viz.gl_backend import open_context
 
 Array = NDArray[np.float64]
@@ -43,29 +46,6 @@ _RADIUS_FIRST = (
 BACKDROP_RGBA = (0.8, 0.82, 0.86, 1.0)
 # The largest frame any GL implementation we target can render offscreen.
 MAX_SIZE = 4096
-
-
-@dataclasses.dataclass(frozen=True)
-class Quality:
-    """A rendering preset; shadows and multisampling dominate the cost on a CPU renderer.
-
-    Attributes:
-        name: the preset's name.
-        shadows: shadow mapping (and reflections) on.
-        multisamples: multisample anti-aliasing samples per pixel, 0 for none.
-    """
-
-    name: str
-    shadows: bool
-    multisamples: int
-
-
-QUALITY_PRESETS: dict[str, Quality] = {
-    "fast": Quality("fast", shadows=False, multisamples=0),
-    "standard": Quality("standard", shadows=False, multisamples=4),
-    "high": Quality("high", shadows=True, multisamples=4),
-}
-DEFAULT_QUALITY = "fast"
 
 
 def quality_preset(name: str) -> Quality:

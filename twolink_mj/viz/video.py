@@ -37,6 +37,8 @@ from twolink_mj.runs.folder import (
 )
 from twolink_mj.sim.trajectory import Trajectory
 from twolink_mj.validate import non_negative, positive
+from twolink_mj.viz.choices import MAX_FPS as MAX_FPS
+from twolink_mj.viz.choices import VIDEO as VIDEO
 from twolink_mj.viz.gl_backend import RenderError
 from twolink_mj.viz.render_scene import (
     DEFAULT_QUALITY,
@@ -54,10 +56,8 @@ from twolink_mj.viz.render_scene import (
     tip_positions,
 )
 
-VIDEO = "video.mp4"
 # What ffmpeg says when the file system, not the video, is at fault.
 _IO_REASONS = ("No space left on device", "Disk quota exceeded", "Input/output error")
-MAX_FPS = 240.0
 # How far the drawn trail may depart from the tip's recorded path [m]: about a fifth of a pixel
 # at 640x480 from the front camera.
 TRAIL_TOLERANCE = 0.002

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from twolink_mj.errors import ConfigError
 from twolink_mj.sim.trajectory import Trajectory
 from twolink_mj.validate import positive
+from twolink_mj.viz.choices import SPEEDS as SPEEDS
 from twolink_mj.viz.gl_backend import has_display
 from twolink_mj.viz.render_scene import (
     REFERENCE_RGBA,
@@ -51,7 +52,6 @@ Array = NDArray[np.float64]
 KEY_SPACE, KEY_MINUS, KEY_EQUAL, KEY_R = 32, 45, 61, 82
 KEY_BACKSPACE, KEY_RIGHT, KEY_LEFT = 259, 262, 263
 KEY_KP_SUBTRACT, KEY_KP_ADD = 333, 334
-SPEEDS = (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0, 2.0, 4.0, 8.0)
 STEP_S = 1 / 30  # simulated time one arrow key moves a paused replay [s]: a video frame
 FRAME_S = 1 / 60  # wall time between the viewer's updates [s]
 CLOSE_S = 0.5  # longest wait for the viewer's thread to end after closing its window [s]

@@ -7,40 +7,33 @@ import dataclasses
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from twolink_mj.cli.config_file import add_config_arguments, load_toml
 from twolink_mj.cli.controller_options import SPEC_HELP, entries, spec_list
 from twolink_mj.cli.options import add_metrics, add_plant, number, plant_edits
 from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress
-from twolink_mj.control.mpc_qp import QP_SOLVERS
-from twolink_mj.control.nmpc import NMPC_SOLVERS, NMPCSpec
-from twolink_mj.control.reference import start_state
+from twolink_mj.control.choices import NMPC_DEFAULTS, NMPC_SOLVERS, QP_SOLVERS
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.catalog.choices import parse_limits, select
-from twolink_mj.experiments.catalog.controllers import (
-    CONTROLLERS,
+from twolink_mj.experiments.catalog.menu import (
+    CONTROLLER_TRACKS,
     DEFAULT_DURATION,
     DEFAULT_LIMITS,
-    DEFAULT_MPC,
-    CompareSettings,
-    ControllerEntry,
+    DEFAULT_MPC_TUNING,
+    MANEUVERS_FILE,
+    TRACKING_TASKS_FILE,
+    descriptions,
 )
-from twolink_mj.experiments.catalog.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
-from twolink_mj.experiments.compare.runner import CompareRun, run_comparison
-from twolink_mj.experiments.compare.table import table_csv, table_markdown
-from twolink_mj.plant.mjcf import load_model
-from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PlantPerturbation
-from twolink_mj.plant.torque_box import limit_label
-from twolink_mj.runs.folder import (
-    MANIFEST,
-    atomic_write,
-    manifest,
-    run_folder,
-    write_json,
-)
-from twolink_mj.sim.trajectory import check_rows
+
+# The parser is built from the light modules above (the catalogue's menu, the choices); the
+# controllers, the simulation and the writers (numpy, MuJoCo, CasADi, OSQP, matplotlib,
+# rerun) are imported where the command runs, so that `twolink compare --help` needs none.
+if TYPE_CHECKING:
+    from twolink_mj.experiments.catalog.controllers import CompareSettings, ControllerEntry
+    from twolink_mj.experiments.compare.runner import CompareRun
 
 COMMAND = "compare"
 # Tables of a --config file that are not options: [maneuvers.NAME] q0 = [..], q_target = [..].
@@ -50,14 +43,15 @@ ORDER = 40
 HELP = (
     "compare MPC, LQ, computed-torque PD and nonlinear MPC under torque limits (table, plots, .rrd)"
 )
-_N_TRACKING = sum(1 for e in CONTROLLERS.values() if e.tracks)
+_N_TRACKING = sum(CONTROLLER_TRACKS.values())
 DESCRIPTION = (
     "Run every controller on each maneuver under each torque limit (plant limits through the "
     "MJCF actuators), then write table.md, table.csv, four PNG figures and compare.rrd. "
-    f"Defaults: all {len(CONTROLLERS)} controllers x 4 maneuvers x limits 50,100,200,none N m, "
-    f"4 s each ({len(CONTROLLERS) * 16} runs), and the {_N_TRACKING} controllers with a tracking "
-    f"version x 3 tracking tasks x the same limits ({_N_TRACKING * 12} runs); about 4.5 minutes "
-    "on a 2-core AMD EPYC. --quick: the paper's maneuver, limits 50 and none, 2 s (a few seconds)."
+    f"Defaults: all {len(CONTROLLER_TRACKS)} controllers x 4 maneuvers x limits 50,100,200,none "
+    f"N m, 4 s each ({len(CONTROLLER_TRACKS) * 16} runs), and the {_N_TRACKING} controllers with "
+    f"a tracking version x 3 tracking tasks x the same limits ({_N_TRACKING * 12} runs); about "
+    "4.5 minutes on a 2-core AMD EPYC. --quick: the paper's maneuver, limits 50 and none, 2 s "
+    "(a few seconds)."
 )
 TABLE_MD = "table.md"
 TABLE_CSV = "table.csv"
@@ -69,6 +63,7 @@ _DEFAULT_LIMITS_TEXT = ",".join("none" if x is None else f"{x:g}" for x in DEFAU
 
 def write_text(path: Path, text: str) -> Path:
     """Write a text file atomically."""
+    from twolink_mj.runs.folder import atomic_write
 
     def write(tmp: Path) -> None:
         tmp.write_text(text, encoding="utf-8")
@@ -88,9 +83,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--controllers",
         type=spec_list,
         default=None,
-        help=f"comma-separated: built-ins from {','.join(CONTROLLERS)}, or specs ({SPEC_HELP}), "
-        "or labels of a --config file's [controllers.LABEL] tables [default: the config "
-        "file's, else all built-ins]",
+        help=f"comma-separated: built-ins from {','.join(CONTROLLER_TRACKS)}, or specs "
+        f"({SPEC_HELP}), or labels of a --config file's [controllers.LABEL] tables [default: "
+        "the config file's, else all built-ins]",
     )
     parser.add_argument(
         "--plant",
@@ -105,10 +100,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=_names,
         default=None,
         help="comma-separated, from "
-        + "; ".join(f"{m.name}: {m.description}" for m in MANEUVERS.values())
+        + "; ".join(f"{n}: {d}" for n, d in descriptions(MANEUVERS_FILE).items())
         + "; tracking tasks (each controller's tracking version; the offset-free ones skip "
         "them): "
-        + "; ".join(f"{m.name}: {m.description}" for m in TRACKING_TASKS.values())
+        + "; ".join(f"{n}: {d}" for n, d in descriptions(TRACKING_TASKS_FILE).items())
         + " [default: all; --quick: paper]",
     )
     parser.add_argument(
@@ -136,26 +131,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--mpc-horizon",
         type=int,
-        default=DEFAULT_MPC.horizon,
-        help=f"prediction horizon N [steps] [default: {DEFAULT_MPC.horizon}]",
+        default=DEFAULT_MPC_TUNING.horizon,
+        help=f"prediction horizon N [steps] [default: {DEFAULT_MPC_TUNING.horizon}]",
     )
     g.add_argument(
         "--mpc-control-horizon",
         type=int,
-        default=DEFAULT_MPC.control_horizon,
-        help=f"control horizon Nu <= N [steps] [default: {DEFAULT_MPC.control_horizon}]",
+        default=DEFAULT_MPC_TUNING.control_horizon,
+        help=f"control horizon Nu <= N [steps] [default: {DEFAULT_MPC_TUNING.control_horizon}]",
     )
     g.add_argument(
         "--mpc-step",
         type=number,
-        default=DEFAULT_MPC.step,
-        help=f"prediction step [s] [default: {DEFAULT_MPC.step:g}]",
+        default=DEFAULT_MPC_TUNING.step,
+        help=f"prediction step [s] [default: {DEFAULT_MPC_TUNING.step:g}]",
     )
     g.add_argument(
         "--mpc-r",
         type=number,
-        default=DEFAULT_MPC.r,
-        help=f"weight of v^2 [s^4/rad^2] [default: {DEFAULT_MPC.r:g}]",
+        default=DEFAULT_MPC_TUNING.r,
+        help=f"weight of v^2 [s^4/rad^2] [default: {DEFAULT_MPC_TUNING.r:g}]",
     )
     g.add_argument(
         "--qp-solver",
@@ -164,7 +159,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="QP solver of mpc_n1, mpc, mpc_pred and mpc_of: daqp (dense active set, exact on "
         "its active set) or osqp (ADMM, polished) [default: daqp]",
     )
-    nm = NMPCSpec()
+    nm = NMPC_DEFAULTS
     g = parser.add_argument_group("nonlinear MPC (nmpc, nmpc_sqp)")
     g.add_argument(
         "--nmpc-period",
@@ -196,6 +191,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def settings_from_args(args: argparse.Namespace) -> CompareSettings:
     """The comparison's tuning from the arguments (validated by the spec classes)."""
+    from twolink_mj.control.nmpc import NMPCSpec
+    from twolink_mj.experiments.catalog.controllers import DEFAULT_MPC, CompareSettings
+
     duration = (
         args.duration
         if args.duration is not None
@@ -255,6 +253,17 @@ def _note(run: CompareRun) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Validate everything, run the comparison, write the outputs."""
+    from twolink_mj.control.reference import start_state
+    from twolink_mj.experiments.catalog.controllers import CONTROLLERS
+    from twolink_mj.experiments.catalog.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
+    from twolink_mj.experiments.compare.runner import run_comparison
+    from twolink_mj.experiments.compare.table import table_csv, table_markdown
+    from twolink_mj.plant.mjcf import load_model
+    from twolink_mj.plant.params import ArmParams
+    from twolink_mj.plant.torque_box import limit_label
+    from twolink_mj.runs.folder import MANIFEST, manifest, run_folder, write_json
+    from twolink_mj.sim.trajectory import check_rows
+
     settings = settings_from_args(args)
     catalog = {**MANEUVERS, **TRACKING_TASKS}
     if args.config is not None:

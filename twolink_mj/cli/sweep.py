@@ -6,7 +6,7 @@ import argparse
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from twolink_mj.cli.compare import _names, write_text
 from twolink_mj.cli.config_file import add_config_arguments
@@ -23,30 +23,15 @@ from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress, add_quiet
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.experiments.catalog.choices import parse_limits
-from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings
-from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
-from twolink_mj.experiments.sweep.executors import EXECUTORS, check_executor
-from twolink_mj.experiments.sweep.runner import (
-    BATCH_SAMPLES,
-    SCALAR_SAMPLES,
-    SweepOutcome,
-    SweepSpec,
-    plan_tasks,
-    run_sweep,
-)
+from twolink_mj.experiments.catalog.menu import CONTROLLER_TRACKS, MANEUVERS_FILE, descriptions
+from twolink_mj.experiments.sweep.choices import BATCH_SAMPLES, EXECUTORS, SCALAR_SAMPLES
 from twolink_mj.experiments.sweep.space import keys_help, parse_axis
-from twolink_mj.experiments.sweep.store import PLAN, RESULTS, check_plan
-from twolink_mj.experiments.sweep.task import SweepSettings
-from twolink_mj.plant.builder import nominal_params
-from twolink_mj.plant.mjcf import load_model
-from twolink_mj.runs.folder import (
-    MANIFEST,
-    check_writable,
-    manifest,
-    run_folder,
-    write_json,
-)
-from twolink_mj.sim.trajectory import BATCH_ROW_BYTES, check_rows
+
+# The parser is built from the light modules above; the sweep's runner, store and tasks
+# (numpy, MuJoCo, pyarrow, the controllers) are imported where the command runs, so that
+# `twolink sweep --help` needs none of them.
+if TYPE_CHECKING:
+    from twolink_mj.experiments.sweep.runner import SweepOutcome, SweepSpec
 
 COMMAND = "sweep"
 ORDER = 45
@@ -117,8 +102,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--controllers",
         type=spec_list,
         default=None,
-        help=f"comma-separated: built-ins from {','.join(CONTROLLERS)}, or specs ({SPEC_HELP}), "
-        "or labels of a --config file's [controllers.LABEL] tables "
+        help=f"comma-separated: built-ins from {','.join(CONTROLLER_TRACKS)}, or specs "
+        f"({SPEC_HELP}), or labels of a --config file's [controllers.LABEL] tables "
         f"[default: the config file's, else {','.join(DEFAULT_CONTROLLERS)}]",
     )
     parser.add_argument(
@@ -130,7 +115,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--maneuver",
-        choices=sorted(MANEUVERS),
+        choices=sorted(descriptions(MANEUVERS_FILE)),
         default="paper",
         help="the move (a sample's q0_*/qd_* keys override it) [default: paper]",
     )
@@ -191,6 +176,13 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
     Raises:
         ConfigError: naming the option and what would be valid.
     """
+    from twolink_mj.experiments.catalog.controllers import CompareSettings
+    from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
+    from twolink_mj.experiments.sweep.runner import SweepSpec
+    from twolink_mj.experiments.sweep.task import SweepSettings
+    from twolink_mj.plant.builder import nominal_params
+    from twolink_mj.plant.mjcf import load_model
+
     if not args.vary:
         raise ConfigError("give at least one --vary KEY=SPEC (see twolink sweep --help)")
     axes = tuple(parse_axis(text) for text in args.vary)
@@ -254,6 +246,13 @@ def _progress(quiet: bool) -> Callable[[int, int, float], None]:
 
 def run(args: argparse.Namespace) -> int:
     """Validate everything, run (or resume) the sweep, write the outputs."""
+    from twolink_mj.experiments.sweep.executors import check_executor
+    from twolink_mj.experiments.sweep.runner import plan_tasks, run_sweep
+    from twolink_mj.experiments.sweep.store import PLAN, RESULTS, check_plan
+    from twolink_mj.plant.mjcf import load_model
+    from twolink_mj.runs.folder import MANIFEST, check_writable, run_folder
+    from twolink_mj.sim.trajectory import BATCH_ROW_BYTES, check_rows
+
     spec = spec_from_args(args)
     check_executor(args.executor, args.workers, args.scheduler)
     plan_tasks(spec)  # refuse bad samples before the folder is made
@@ -324,8 +323,10 @@ def _write_outputs(
 ) -> None:
     # The writers bring in matplotlib: only now, not for --help.
     from twolink_mj.experiments.sweep.plots import write_plots
+    from twolink_mj.experiments.sweep.store import PLAN, RESULTS
     from twolink_mj.experiments.sweep.summary import summary_markdown
     from twolink_mj.experiments.sweep.worst import WORST, write_worst  # rerun
+    from twolink_mj.runs.folder import MANIFEST, manifest, write_json
 
     files: list[Path] = []
     status = "complete" if outcome is not None and outcome.complete else "interrupted"

@@ -52,6 +52,8 @@ from numpy.typing import NDArray
 
 from twolink_mj import signals
 from twolink_mj.control.boxed import BoxedController
+from twolink_mj.control.choices import QP_SOLVERS as QP_SOLVERS
+from twolink_mj.control.choices import QPSolverName as QPSolverName
 from twolink_mj.control.mpc_problem import CondensedProblem, MPCSpec
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.dynamics import float_terms
@@ -63,8 +65,6 @@ Array = NDArray[np.float64]
 Terms = tuple[float, float, float, float, float]  # M11, M12, M22 [kg m^2], b1, b2 [N m]
 ConstraintModel = Literal["frozen", "predicted"]
 CONSTRAINT_MODELS: tuple[str, ...] = ("frozen", "predicted")
-QPSolverName = Literal["daqp", "osqp"]
-QP_SOLVERS: tuple[str, ...] = ("daqp", "osqp")
 
 _STATUS = {
     osqp.SolverStatus.OSQP_SOLVED: "solved",

@@ -53,21 +53,21 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from twolink_mj import signals
 from twolink_mj.control.boxed import BoxedController
+from twolink_mj.control.choices import NMPC_DEFAULTS
+from twolink_mj.control.choices import NMPC_SOLVERS as NMPC_SOLVERS
+from twolink_mj.control.choices import NMPCSolver as NMPCSolver
 from twolink_mj.control.saturation import AT_LIMIT_TOL
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.validate import non_negative, positive
-
-NMPCSolver = Literal["fatrop", "ipopt", "sqp"]
-NMPC_SOLVERS: tuple[str, ...] = ("fatrop", "ipopt", "sqp")
 
 _STATUS = {
     "Solve_Succeeded": "solved",
@@ -99,9 +99,9 @@ class NMPCSpec:
             stage-wise Riccati factorization) or ``"sqp"`` (CasADi sqpmethod with qrqp).
     """
 
-    horizon: int = 20
-    step: float = 0.05
-    period: float = 0.02
+    horizon: int = NMPC_DEFAULTS.horizon
+    step: float = NMPC_DEFAULTS.step
+    period: float = NMPC_DEFAULTS.period
     substeps: int = 2
     q_e: float = 1.0
     q_d: float = 0.02
@@ -110,7 +110,7 @@ class NMPCSpec:
     r: float = 1e-5
     max_iter: int = 100
     tol: float = 1e-6
-    solver: NMPCSolver = "ipopt"
+    solver: NMPCSolver = NMPC_DEFAULTS.solver
 
     def __post_init__(self) -> None:
         if self.solver not in NMPC_SOLVERS:

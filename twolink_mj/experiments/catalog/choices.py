@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.torque_box import TorqueLimits
+
+if TYPE_CHECKING:
+    from twolink_mj.plant.torque_box import TorqueLimits
 
 
 def parse_limits(values: Sequence[str | float | None]) -> tuple[TorqueLimits | None, ...]:
@@ -14,6 +17,8 @@ def parse_limits(values: Sequence[str | float | None]) -> tuple[TorqueLimits | N
     Raises:
         ConfigError: on a value that is neither ``"none"`` nor a positive number.
     """
+    from twolink_mj.plant.torque_box import TorqueLimits  # MuJoCo: not for --help
+
     out: list[TorqueLimits | None] = []
     for v in values:
         if v is None or (isinstance(v, str) and v.strip().lower() == "none"):

@@ -49,20 +49,17 @@ from twolink_mj.control.tracking import (
 )
 from twolink_mj.control.tracking_nmpc import TrackingNMPC
 from twolink_mj.errors import ConfigError
+from twolink_mj.experiments.catalog.menu import DEFAULT_DURATION as DEFAULT_DURATION
+from twolink_mj.experiments.catalog.menu import DEFAULT_LIMITS as DEFAULT_LIMITS
+from twolink_mj.experiments.catalog.menu import DEFAULT_MPC_TUNING
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.runs.config import paper_joints
 from twolink_mj.sim.metrics import BAND_REFERENCES, BandReference
 from twolink_mj.validate import positive
 
-# The multi-step MPC of the comparison: a 1 s horizon of 50 ms steps, three moves. Tuned so that
-# without limits it is about as fast and uses about as much torque as the paper's design
-# (settles in 0.77 s vs 0.73 s, peak 143 vs 120 N m on the paper's maneuver).
-DEFAULT_MPC = MPCSpec(
-    horizon=20, control_horizon=3, step=0.05, q_e=1.0, q_d=0.02, p_e=1.0, p_d=0.02, r=3e-3
-)
-DEFAULT_LIMITS: tuple[float | None, ...] = (50.0, 100.0, 200.0, None)
-DEFAULT_DURATION = 4.0
+# The multi-step MPC of the comparison (its tuning: menu.DEFAULT_MPC_TUNING).
+DEFAULT_MPC = MPCSpec(**DEFAULT_MPC_TUNING._asdict())
 
 
 @dataclasses.dataclass(frozen=True)

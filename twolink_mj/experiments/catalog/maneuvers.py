@@ -8,13 +8,12 @@ Point-to-point moves are in ``maneuvers.toml``, tracking tasks (a moving referen
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from collections.abc import Mapping
-from importlib import resources
 from typing import Any
 
 from twolink_mj.control.reference import Reference, reference_from_dict, start_state
 from twolink_mj.errors import ConfigError
+from twolink_mj.experiments.catalog.menu import MANEUVERS_FILE, TRACKING_TASKS_FILE, task_tables
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.validate import pair
 
@@ -124,9 +123,8 @@ def _lengths(spec: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _builtin(name: str) -> dict[str, Maneuver]:
-    text = resources.files(__package__).joinpath(name).read_text()
-    return maneuvers_from(tomllib.loads(text), source=name)
+    return maneuvers_from(task_tables(name), source=name)
 
 
-MANEUVERS: dict[str, Maneuver] = _builtin("maneuvers.toml")
-TRACKING_TASKS: dict[str, Maneuver] = _builtin("tracking_tasks.toml")
+MANEUVERS: dict[str, Maneuver] = _builtin(MANEUVERS_FILE)
+TRACKING_TASKS: dict[str, Maneuver] = _builtin(TRACKING_TASKS_FILE)

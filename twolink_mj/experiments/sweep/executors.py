@@ -21,9 +21,9 @@ from collections.abc import Iterator, Sequence
 from typing import Any
 
 from twolink_mj.errors import ConfigError
+from twolink_mj.experiments.sweep.choices import EXECUTORS as EXECUTORS
 from twolink_mj.experiments.sweep.task import SweepTask, run_task
 
-EXECUTORS = ("local", "processes", "dask")
 Done = tuple[SweepTask, list[dict[str, Any]]]
 
 

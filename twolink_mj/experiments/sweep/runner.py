@@ -24,6 +24,8 @@ from twolink_mj.experiments.catalog.controllers import (
     ControllerEntry,
     controller_entry,
 )
+from twolink_mj.experiments.sweep.choices import BATCH_SAMPLES as BATCH_SAMPLES
+from twolink_mj.experiments.sweep.choices import SCALAR_SAMPLES as SCALAR_SAMPLES
 from twolink_mj.experiments.sweep.executors import run_tasks
 from twolink_mj.experiments.sweep.space import Axis, sample_table
 from twolink_mj.experiments.sweep.store import (
@@ -35,11 +37,6 @@ from twolink_mj.experiments.sweep.store import (
 )
 from twolink_mj.experiments.sweep.task import SweepSettings, SweepTask, batchable
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label
-
-# Samples per task: a batchable controller's task fills the batch engine; a scalar task stays
-# short so that a pool keeps every worker busy and an interrupt loses little.
-BATCH_SAMPLES = 250
-SCALAR_SAMPLES = 4
 
 
 @dataclasses.dataclass(frozen=True)

@@ -39,17 +39,18 @@ import itertools
 import math
 import re
 from collections.abc import Callable, Sequence
-
-import numpy as np
-from scipy.stats import truncnorm
+from typing import TYPE_CHECKING
 
 from twolink_mj.control.design import ZETA_PAPER, design_from_spec
-from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.perturbation import PLANT_KEYS, PlantPerturbation
-from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.sim.disturbance import Disturbances
 from twolink_mj.validate import finite
+
+# numpy, scipy, MPCSpec and TorqueLimits are imported where they are used: the keys' table
+# serves `twolink sweep --help`, which imports none of them.
+if TYPE_CHECKING:
+    import numpy as np
 
 INF = math.inf
 
@@ -113,7 +114,18 @@ def _disturbance_rule(name: str) -> Callable[[float], object]:
 
 def _mpc_rule(name: str) -> Callable[[float], object]:
     # The weights' own check (MPCSpec's), on a spec whose other fields are valid.
-    return lambda v: MPCSpec(horizon=1, control_horizon=1, step=1.0, **{name: v})
+    def rule(v: float) -> object:
+        from twolink_mj.control.mpc_problem import MPCSpec
+
+        return MPCSpec(horizon=1, control_horizon=1, step=1.0, **{name: v})
+
+    return rule
+
+
+def _torque_rule(v: float) -> object:
+    from twolink_mj.plant.torque_box import TorqueLimits
+
+    return TorqueLimits((v, v))
 
 
 def _finite_rule(name: str) -> Callable[[float], object]:
@@ -175,7 +187,7 @@ def _keys() -> dict[str, SweepKey]:
         ),
         SweepKey(
             "tau_max", "N m", 0.0, INF, "torque limit of both joints (not with --limits)", False,
-            True, rule=lambda v: TorqueLimits((v, v)),
+            True, rule=_torque_rule,
         ),
     ]  # fmt: skip
     return {k.name: k for k in keys}
@@ -295,6 +307,8 @@ def parse_axis(text: str) -> Axis:
             ) from None
         if n < 1 or (n == 1 and a != b):
             raise ConfigError(f"--vary {key}={spec}: n = {n} must be >= 2 (or 1 with a = b)")
+        import numpy as np
+
         values = tuple(float(v) for v in np.linspace(a, b, n))
     else:
         values = tuple(_number(key, v) for v in spec.split(","))
@@ -322,6 +336,9 @@ def sample_table(
     Raises:
         ConfigError: a key is varied twice, or ``samples`` < 1 with a distribution axis.
     """
+    import numpy as np
+    from scipy.stats import truncnorm
+
     names = [a.key for a in axes]
     if len(set(names)) != len(names):
         twice = sorted({n for n in names if names.count(n) > 1})

@@ -9,6 +9,10 @@ median over the rounds is printed, so that a shared machine's load drifts out. T
 ``twolink SUBCOMMAND --help`` <= 0.3 s, ``twolink reproduce-paper`` <= 2x a default
 ``twolink simulate``.
 
+The commands run as a user's do, from compiled modules: ``PYTHONDONTWRITEBYTECODE`` is
+dropped from their environment, and a first, untimed ``twolink simulate`` writes the
+``__pycache__`` (with it set, every run compiles the package's modules again, about 0.1 s).
+
     python scripts/bench_startup.py [--rounds 5] [--no-paper]
 """
 
@@ -46,6 +50,7 @@ def main() -> None:
     )
     args = parser.parse_args()
     env = dict(os.environ, RERUN_ANALYTICS="0")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     py = [sys.executable]
     twolink = [*py, "-m", "twolink_mj"]
     with tempfile.TemporaryDirectory() as tmp:

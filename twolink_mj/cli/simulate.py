@@ -239,7 +239,6 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     from twolink_mj.runs.config import ideal_loop, result_of
     from twolink_mj.runs.folder import run_folder, write_run
     from twolink_mj.sim.trajectory import check_rows
-    from twolink_mj.viz.video import check_before_run
 
     config = run_config_with_reference(args)
     spec = _controller_spec(args)
@@ -262,6 +261,8 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
                 f"{spec.named!r} has none"
             )
     if video_options is not None:
+        from twolink_mj.viz.video import check_before_run  # numpy, MuJoCo's renderer
+
         check_before_run(video_options, model, duration=config.duration)
     left_out = unmodeled(model)
     if left_out:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -49,6 +48,8 @@ def load_toml(path: Path) -> dict[str, Any]:
     Raises:
         ConfigError: naming the file and the problem.
     """
+    import tomllib  # here: a run without --config or --replay reads no TOML
+
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)

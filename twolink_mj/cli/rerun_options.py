@@ -14,15 +14,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import ipaddress
-import socket
 import sys
 import time
-import webbrowser
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
-from urllib.parse import urlparse
 
 from twolink_mj.errors import ConfigError
 
@@ -111,6 +107,8 @@ class RecordingTargets:
 
 
 def _listening(host: str, port: int) -> bool:
+    import socket  # here and below: only --connect and --serve need the network modules
+
     try:
         with socket.create_connection((host, port), timeout=1.0):
             return True
@@ -119,6 +117,8 @@ def _listening(host: str, port: int) -> bool:
 
 
 def _free(port: int, bind: str) -> bool:
+    import socket
+
     family = socket.AF_INET6 if ":" in bind else socket.AF_INET
     with socket.socket(family) as s:
         try:
@@ -145,6 +145,8 @@ def recording_targets(args: argparse.Namespace, default: Path) -> RecordingTarge
         path = args.save
     connect = None
     if args.connect:
+        from urllib.parse import urlparse
+
         url = urlparse(args.url)
         if url.scheme not in ("rerun", "rerun+http", "rerun+https") or url.path != "/proxy":
             raise ConfigError(
@@ -160,6 +162,9 @@ def recording_targets(args: argparse.Namespace, default: Path) -> RecordingTarge
     serve = None
     bind = getattr(args, "bind", DEFAULT_BIND)
     if args.serve:
+        import ipaddress
+        import socket
+
         try:
             socket.getaddrinfo(bind, None, flags=socket.AI_NUMERICHOST)
         except (socket.gaierror, UnicodeError):
@@ -230,6 +235,8 @@ class LiveRun:
                 flush=True,
             )
             if targets.open_browser:
+                import webbrowser
+
                 webbrowser.open(self.server.web_url)
 
     def chunk(self, part: Trajectory) -> None:

@@ -7,6 +7,7 @@ versions, so ``--replay`` compares what a manifest recorded with what runs now.
 
 from __future__ import annotations
 
+import email
 import platform
 from collections.abc import Mapping
 from functools import cache
@@ -38,11 +39,24 @@ def package_versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
     for name in PACKAGES:
         try:
-            out[name] = metadata.version(name)
+            out[name] = _version(name)
         except metadata.PackageNotFoundError:
             out[name] = "not installed"
     out["cpu"] = cpu_model()
     return out
+
+
+def _version(name: str) -> str:
+    """``metadata.version(name)``, from the metadata's header block alone.
+
+    numpy's and scipy's METADATA carry their licence texts after the headers, and ``metadata``
+    parses all of it: reading the headers alone takes a third of the time (issue 21: every
+    ``twolink simulate`` writes a manifest).
+    """
+    dist = metadata.distribution(name)
+    text = dist.read_text("METADATA") or dist.read_text("PKG-INFO") or dist.read_text("") or ""
+    version = email.message_from_string(text.partition("\n\n")[0])["Version"]
+    return str(version) if version is not None else dist.version
 
 
 def differences(recorded: Mapping[str, object]) -> list[str]:

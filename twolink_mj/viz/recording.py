@@ -23,7 +23,6 @@ import socket
 import subprocess
 import time
 import uuid
-import webbrowser
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -648,6 +647,8 @@ def serve_recording(
         server.stop()
         raise
     if open_browser:
+        import webbrowser  # here: only --serve opens a browser; writing run.rrd does not
+
         webbrowser.open(server.web_url)
     return server
 

@@ -10,7 +10,8 @@ from pathlib import Path
 
 from twolink_mj.cli.config_file import add_config_arguments, load_toml
 from twolink_mj.cli.controller_options import SPEC_HELP, entries, spec_list
-from twolink_mj.cli.options import add_metrics, add_plant, number, plant_edits
+from twolink_mj.cli.converters import names, number, whole
+from twolink_mj.cli.options import add_metrics, add_plant, plant_edits, plant_options
 from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress
 from twolink_mj.control.mpc_qp import QP_SOLVERS
@@ -29,8 +30,6 @@ from twolink_mj.experiments.catalog.controllers import (
 from twolink_mj.experiments.catalog.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
 from twolink_mj.experiments.compare.runner import CompareRun, run_comparison
 from twolink_mj.experiments.compare.table import table_csv, table_markdown
-from twolink_mj.plant.mjcf import load_model
-from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.plant.torque_box import limit_label
 from twolink_mj.runs.folder import (
@@ -76,10 +75,6 @@ def write_text(path: Path, text: str) -> Path:
     return atomic_write(path, write)
 
 
-def _names(text: str) -> list[str]:
-    return [t.strip() for t in text.split(",") if t.strip()]
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The compare command's options."""
     add_config_arguments(parser)
@@ -102,7 +97,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--maneuvers",
-        type=_names,
+        type=names,
         default=None,
         help="comma-separated, from "
         + "; ".join(f"{m.name}: {m.description}" for m in MANEUVERS.values())
@@ -113,7 +108,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--limits",
-        type=_names,
+        type=names,
         default=None,
         help="torque limits [N m] for both joints, comma-separated, 'none' for no limit "
         f"[default: {_DEFAULT_LIMITS_TEXT}; --quick: {','.join(QUICK_LIMITS)}]",
@@ -135,13 +130,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("multi-step MPC (mpc, mpc_pred)")
     g.add_argument(
         "--mpc-horizon",
-        type=int,
+        type=whole,
         default=DEFAULT_MPC.horizon,
         help=f"prediction horizon N [steps] [default: {DEFAULT_MPC.horizon}]",
     )
     g.add_argument(
         "--mpc-control-horizon",
-        type=int,
+        type=whole,
         default=DEFAULT_MPC.control_horizon,
         help=f"control horizon Nu <= N [steps] [default: {DEFAULT_MPC.control_horizon}]",
     )
@@ -174,7 +169,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--nmpc-horizon",
-        type=int,
+        type=whole,
         default=nm.horizon,
         help=f"shooting intervals N [default: {nm.horizon}]",
     )
@@ -279,11 +274,10 @@ def run(args: argparse.Namespace) -> int:
     chosen = entries(args.controllers, args.config, list(CONTROLLERS))
     controllers = [e.name for e in chosen]
     plant = PlantPerturbation.parse(args.plant)
-    base = load_model(
-        args.model, gravity=args.gravity, timestep=args.timestep, integrator=args.integrator
-    )
+    options = plant_options(args)
+    base = options.build()
     dt = float(base.opt.timestep)
-    nominal = ArmParams.from_model(base)
+    nominal = options.nominal()
     points = [catalog[m] for m in maneuvers if not catalog[m].tracking]
     tasks = [catalog[m] for m in maneuvers if catalog[m].tracking]
     for i, entry in enumerate(chosen):
@@ -318,12 +312,11 @@ def run(args: argparse.Namespace) -> int:
         shown = Progress("compare", "runs", quiet=args.quiet)
         try:
             runs = run_comparison(
-                base,
+                options,
                 maneuvers=maneuvers,
                 limits=limits,
                 controllers=chosen,
                 settings=settings,
-                model_path=args.model,
                 progress=lambda k, total, run: shown(k, total, _note(run)),
                 catalog=catalog,
                 plant=plant,

@@ -20,6 +20,7 @@ import twolink_mj
 from twolink_mj import signals
 from twolink_mj.cli.argv import attach_negative_values
 from twolink_mj.cli.commands import COMMANDS, find
+from twolink_mj.cli.flags import as_flags
 from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError, WriteFailed
 
 EXIT_FAILED = 1
@@ -102,13 +103,15 @@ def _main(words: list[str]) -> int:
     signals.install()
     command = _command(words)
     name = command if find(command) is not None else None
+    sub: argparse.ArgumentParser | None = None  # whose flags name the library's parameters
     try:
         os.environ.setdefault("RERUN_ANALYTICS", "0")
         # Inside the try: importing a subcommand takes seconds, and a signal then is an
         # interrupt like any other (one line, 130 or 143), not an import's traceback.
         parser = build_parser(command)
         if name is not None:
-            words = attach_negative_values(_subparser(parser, name), words)
+            sub = _subparser(parser, name)
+            words = attach_negative_values(sub, words)
         args = parser.parse_args(words)
         args = _with_files(parser, args, words)
         signals.check()  # a signal that landed in an import's callback was recorded, not raised
@@ -122,7 +125,7 @@ def _main(words: list[str]) -> int:
     except WriteFailed as exc:
         return _fail(name, f"failed: {exc}", EXIT_FAILED)
     except TwolinkError as exc:
-        return _fail(name, f"error: {exc}", EXIT_USAGE)
+        return _fail(name, f"error: {as_flags(sub, exc)}", EXIT_USAGE)
     except KeyboardInterrupt:
         return _fail(name, "interrupted", _interrupted())
     except BrokenPipeError:

@@ -3,10 +3,17 @@
 from __future__ import annotations
 
 import argparse
-import math
-import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from twolink_mj.cli.converters import (  # number and numbers: re-exported for the subcommands
+    count,
+    non_negative_number,
+    number,
+    numbers,
+    periods,
+    whole,
+)
 from twolink_mj.control.design import (
     ZETA_PAPER,
     JointDesign,
@@ -23,33 +30,10 @@ from twolink_mj.sim.closed_loop import HOLDS
 from twolink_mj.sim.disturbance import Disturbances, TorqueDisturbance
 from twolink_mj.sim.metrics import BAND_REFERENCES
 
-_EXPR = re.compile(r"^[0-9eE.+\-*/() pi]+$")
+if TYPE_CHECKING:
+    from twolink_mj.plant.options import PlantOptions
 
-
-def number(text: str) -> float:
-    """A float, or an expression of numbers and ``pi`` such as ``pi/2`` or ``-3*pi/4``."""
-    s = text.strip()
-    try:
-        return float(s)
-    except ValueError:
-        pass
-    if not _EXPR.match(s) or "**" in s:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number or an expression of pi")
-    try:
-        value = eval(s.replace("pi", repr(math.pi)), {"__builtins__": {}}, {})  # noqa: S307
-    except Exception as exc:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not a number or an expression of pi"
-        ) from exc
-    return float(value)
-
-
-def numbers(text: str) -> tuple[float, ...]:
-    """One value or two, comma-separated: ``4`` or ``4,8`` or ``pi/2,-pi/2``."""
-    parts = [p for p in text.split(",")]
-    if len(parts) not in (1, 2) or any(not p.strip() for p in parts):
-        raise argparse.ArgumentTypeError(f"{text!r}: give one value, or two separated by a comma")
-    return tuple(number(p) for p in parts)
+__all__ = ["number", "numbers"]
 
 
 def plant_edits(text: str) -> str:
@@ -68,38 +52,6 @@ def torque_disturbance(text: str) -> str:
     except ConfigError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text.strip()
-
-
-def non_negative_number(text: str) -> float:
-    """A number (or expression of pi) >= 0, finite."""
-    x = number(text)
-    if not (math.isfinite(x) and x >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number >= 0")
-    return x
-
-
-def seed_number(text: str) -> int:
-    """A seed: a whole number >= 0 (numpy's generators take no negative seed)."""
-    try:
-        n = int(text.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 0") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be a whole number >= 0")
-    return n
-
-
-def periods(text: str) -> int:
-    """A whole number of control periods >= 0."""
-    try:
-        n = int(text.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not a whole number of control periods (0, 1, 2, ...)"
-        ) from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0 control periods")
-    return n
 
 
 class KeepLinesFormatter(argparse.HelpFormatter):
@@ -207,6 +159,32 @@ def add_plant(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def plant_options(args: argparse.Namespace) -> PlantOptions:
+    """The plant's options of --model, --gravity, --timestep and --integrator, checked.
+
+    Raises:
+        ConfigError: a value out of range (naming its parameter, which the CLI maps to the flag).
+    """
+    from twolink_mj.plant.options import PlantOptions
+
+    return PlantOptions(
+        model_path=None if args.model is None else str(args.model.resolve()),
+        gravity=args.gravity,
+        timestep=args.timestep,
+        integrator=args.integrator,
+    )
+
+
+def add_control_every(group: argparse._ActionsContainer, note: str = "") -> None:
+    """--control-every: the control period in physics steps (``note``: what else it does)."""
+    group.add_argument(
+        "--control-every",
+        type=whole,
+        default=1,
+        help=f"control period in physics steps, zero-order hold between{note} [default: 1]",
+    )
+
+
 def add_maneuver(parser: argparse.ArgumentParser) -> None:
     """--q0, --qdot0, --qd, --duration."""
     g = parser.add_argument_group("maneuver (pairs are comma-separated: --q0 -1,1 or --q0=-1,1)")
@@ -277,12 +255,7 @@ def add_design(parser: argparse.ArgumentParser) -> None:
         help="C vector in the controller: derived (lagrangian) or the paper's printed one "
         "[default: lagrangian]",
     )
-    g.add_argument(
-        "--control-every",
-        type=int,
-        default=1,
-        help="control period in physics steps, zero-order hold between [default: 1]",
-    )
+    add_control_every(g)
     g.add_argument(
         "--hold",
         choices=HOLDS,
@@ -303,7 +276,7 @@ def add_run_extras(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--seed",
-        type=seed_number,
+        type=count,
         default=0,
         help="seed of all randomness in the run, a whole number >= 0 [default: 0]",
     )
@@ -368,16 +341,17 @@ def joints_from_args(args: argparse.Namespace) -> tuple[JointDesign, JointDesign
 def run_config_from_args(args: argparse.Namespace) -> RunConfig:
     """A :class:`RunConfig` from the plant, maneuver, design, disturbance and extras groups."""
     plant, disturbances = disturbances_from_args(args)
+    options = plant_options(args)
     return RunConfig(
         joints=joints_from_args(args),
         q0=PAPER_Q0 if args.q0 is None else args.q0,
         qdot0=(0.0, 0.0) if args.qdot0 is None else args.qdot0,
         q_target=args.qd,
         duration=args.duration,
-        model_path=None if args.model is None else str(args.model.resolve()),
-        gravity=args.gravity,
-        timestep=args.timestep,
-        integrator=args.integrator,
+        model_path=options.model_path,
+        gravity=options.gravity,
+        timestep=options.timestep,
+        integrator=options.integrator,
         control_every=args.control_every,
         hold=args.hold,
         coriolis=args.coriolis,

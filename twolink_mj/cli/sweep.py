@@ -8,16 +8,18 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from twolink_mj.cli.compare import _names, write_text
+from twolink_mj.cli.compare import write_text
 from twolink_mj.cli.config_file import add_config_arguments
 from twolink_mj.cli.controller_options import SPEC_HELP, entries, spec_list
+from twolink_mj.cli.converters import count, names, number, whole
 from twolink_mj.cli.options import (
     KeepLinesFormatter,
+    add_control_every,
     add_disturbances,
     add_plant,
     add_run_extras,
     disturbances_from_args,
-    number,
+    plant_options,
 )
 from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress, add_quiet
@@ -37,8 +39,6 @@ from twolink_mj.experiments.sweep.runner import (
 from twolink_mj.experiments.sweep.space import keys_help, parse_axis
 from twolink_mj.experiments.sweep.store import PLAN, RESULTS, check_plan
 from twolink_mj.experiments.sweep.task import SweepSettings
-from twolink_mj.plant.builder import nominal_params
-from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.folder import (
     MANIFEST,
     check_writable,
@@ -109,7 +109,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--samples",
-        type=int,
+        type=whole,
         default=100,
         help="Monte Carlo draws per grid point (with uniform/normal keys) [default: 100]",
     )
@@ -123,7 +123,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--limits",
-        type=_names,
+        type=names,
         default=["none"],
         help="torque limits [N m] of both joints, comma-separated, 'none' for no limit; each "
         "is a separate set of runs [default: none]",
@@ -137,13 +137,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--duration", type=number, default=3.0, help="simulated time per run [s] [default: 3]"
     )
-    parser.add_argument(
-        "--control-every",
-        type=int,
-        default=1,
-        help="control period in physics steps (delay counts these periods; the NMPC keeps its "
-        "own period) [default: 1]",
-    )
+    add_control_every(parser, "; --delay counts these periods, the NMPC keeps its own period")
     g = parser.add_argument_group("execution")
     g.add_argument(
         "--executor",
@@ -154,7 +148,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--workers",
-        type=int,
+        type=whole,
         default=None,
         help="processes (processes, or a Dask LocalCluster) [default: one per core]",
     )
@@ -167,14 +161,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--batch-samples",
-        type=int,
+        type=whole,
         default=BATCH_SAMPLES,
         help="samples per task of a controller with control_batch (one batch-engine call; the "
         f"others take {SCALAR_SAMPLES} per task) [default: {BATCH_SAMPLES}]",
     )
     g = parser.add_argument_group("outputs")
     g.add_argument(
-        "--worst", type=int, default=5, help="runs replayed into worst.rrd [default: 5; 0: none]"
+        "--worst", type=count, default=5, help="runs replayed into worst.rrd [default: 5; 0: none]"
     )
     g.add_argument("--no-plots", action="store_true", help="skip plots/")
     add_quiet(parser)
@@ -194,32 +188,29 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
     if not args.vary:
         raise ConfigError("give at least one --vary KEY=SPEC (see twolink sweep --help)")
     axes = tuple(parse_axis(text) for text in args.vary)
-    if args.worst < 0:
-        raise ConfigError(f"--worst = {args.worst} must be >= 0")
     plant, dist = disturbances_from_args(args)
     if args.q_noise:
         import dataclasses
 
         dist = dataclasses.replace(dist, q_noise=args.q_noise)
+    options = plant_options(args)
     settings = SweepSettings(
         maneuver=MANEUVERS[args.maneuver],
         compare=CompareSettings(
             duration=args.duration, band=args.band, band_reference=args.band_reference
         ),
-        model_path=None if args.model is None else str(args.model.resolve()),
-        gravity=args.gravity,
-        timestep=args.timestep,
-        integrator=args.integrator,
+        model_path=options.model_path,
+        gravity=options.gravity,
+        timestep=options.timestep,
+        integrator=options.integrator,
         control_every=args.control_every,
         plant=plant,
         disturbances=dist,
         seed=args.seed,
     )
     chosen = entries(args.controllers, args.config, DEFAULT_CONTROLLERS)
-    nominal = nominal_params(
-        None if args.model is None else str(args.model.resolve()), gravity=args.gravity
-    )
-    dt = args.timestep if args.timestep is not None else load_model(args.model).opt.timestep
+    nominal = options.nominal()
+    dt = float(options.build().opt.timestep)
     limits = parse_limits(args.limits)
     for entry in chosen:  # a user's controller makes its first call now, on the nominal arm
         m = settings.maneuver
@@ -257,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     check_executor(args.executor, args.workers, args.scheduler)
     plan_tasks(spec)  # refuse bad samples before the folder is made
-    timestep = args.timestep if args.timestep is not None else load_model(args.model).opt.timestep
+    timestep = float(spec.settings.options.build().opt.timestep)
     rows = args.duration / timestep + 1
     check_rows(rows, what="each run")
     check_rows(rows, runs=max(1, args.batch_samples), what="each batch", row_bytes=BATCH_ROW_BYTES)

@@ -26,7 +26,7 @@ from twolink_mj.control.vector_law import LawRows, Row
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.dynamics import float_constants
 from twolink_mj.plant.params import ArmParams
-from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.plant.torque_box import TauMax
 from twolink_mj.validate import finite, non_negative, positive
 
 # Defaults of the baselines (their rationale is in the module docstring and the README).
@@ -57,7 +57,7 @@ class LinearLawController(LawRows, BoxedController):
         gains: tuple[tuple[float, float, float], tuple[float, float, float]],
         q_target: tuple[float, float],
         *,
-        tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+        tau_max: TauMax = None,
     ) -> None:
         if len(gains) != 2 or any(len(g) != 3 for g in gains):
             raise ConfigError(f"gains must be ((k1, k2, k3), (k1, k2, k3)); got {gains!r}")
@@ -105,7 +105,7 @@ def one_step_clipped(
     joints: tuple[JointDesign, JointDesign],
     q_target: tuple[float, float],
     *,
-    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+    tau_max: TauMax = None,
 ) -> LinearLawController:
     """The paper's one-step MPC (eq. 15 with each joint's design), torque clipped to the box."""
     gains = tuple((j.k1, j.k2, j.k3) for j in joints)
@@ -135,7 +135,7 @@ def lq_controller(
     q_e: float = LQ_Q_E,
     q_d: float = LQ_Q_D,
     r: float = LQ_R,
-    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+    tau_max: TauMax = None,
 ) -> LinearLawController:
     """LQ on each feedback-linearized joint (:func:`lq_gains`), torque clipped to the box.
 
@@ -152,7 +152,7 @@ def computed_torque_pd(
     *,
     w: float = PD_W,
     zeta: float = PD_ZETA,
-    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+    tau_max: TauMax = None,
 ) -> LinearLawController:
     """Computed-torque PD, kp = w² [1/s^2] and kd = 2 ζ w [1/s], torque clipped to the box."""
     w = positive("PD w", w)

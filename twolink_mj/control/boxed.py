@@ -16,7 +16,7 @@ from twolink_mj.control.linearization import ArmTerms
 from twolink_mj.control.log import ControlLog, ControlRecord
 from twolink_mj.control.saturation import AT_LIMIT_TOL, saturate
 from twolink_mj.plant.params import ArmParams
-from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.plant.torque_box import TauMax, TorqueLimits
 from twolink_mj.validate import pair
 
 
@@ -35,7 +35,7 @@ class BoxedController:
         self,
         params: ArmParams,
         q_target: tuple[float, float],
-        tau_max: float | tuple[float, float] | TorqueLimits | None,
+        tau_max: TauMax,
     ) -> None:
         self.params = params
         self.q_target = pair("q_target", q_target)

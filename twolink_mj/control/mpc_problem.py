@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from twolink_mj.control.design import JointDesign
 from twolink_mj.errors import ConfigError
-from twolink_mj.validate import non_negative, positive
+from twolink_mj.validate import non_negative, positive, whole
 
 Array = NDArray[np.float64]
 
@@ -62,10 +62,7 @@ class MPCSpec:
 
     def __post_init__(self) -> None:
         for name in ("horizon", "control_horizon"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or int(value) != value or value < 1:
-                raise ConfigError(f"MPC {name} = {value!r} must be a whole number >= 1")
-            object.__setattr__(self, name, int(value))
+            object.__setattr__(self, name, whole(f"MPC {name}", getattr(self, name)))
         if self.control_horizon > self.horizon:
             raise ConfigError(
                 f"control horizon Nu = {self.control_horizon} must be <= the prediction "

@@ -56,8 +56,8 @@ from twolink_mj.control.mpc_problem import CondensedProblem, MPCSpec
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.dynamics import float_terms
 from twolink_mj.plant.params import ArmParams
-from twolink_mj.plant.torque_box import TorqueLimits
-from twolink_mj.validate import positive
+from twolink_mj.plant.torque_box import TauMax
+from twolink_mj.validate import positive, whole
 
 Array = NDArray[np.float64]
 Terms = tuple[float, float, float, float, float]  # M11, M12, M22 [kg m^2], b1, b2 [N m]
@@ -168,7 +168,7 @@ class ConstrainedMPC(BoxedController):
         spec: MPCSpec,
         q_target: tuple[float, float],
         *,
-        tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+        tau_max: TauMax = None,
         constraints: ConstraintModel = "frozen",
         qdot_max: float | None = None,
         qp_solver: QPSolverName = "daqp",
@@ -179,8 +179,7 @@ class ConstrainedMPC(BoxedController):
             raise ConfigError(f"constraints = {constraints!r}; valid: {CONSTRAINT_MODELS}")
         if qp_solver not in QP_SOLVERS:
             raise ConfigError(f"qp_solver = {qp_solver!r}; valid: {QP_SOLVERS}")
-        if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
-            raise ConfigError(f"max_iter = {max_iter!r} must be a whole number >= 1")
+        whole("max_iter", max_iter)
         super().__init__(params, q_target, tau_max)
         self.problem = CondensedProblem.build(spec)
         self.constraints: ConstraintModel = constraints

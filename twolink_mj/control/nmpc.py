@@ -63,8 +63,8 @@ from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.saturation import AT_LIMIT_TOL
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.params import ArmParams
-from twolink_mj.plant.torque_box import TorqueLimits
-from twolink_mj.validate import non_negative, positive
+from twolink_mj.plant.torque_box import TauMax
+from twolink_mj.validate import non_negative, positive, whole
 
 NMPCSolver = Literal["fatrop", "ipopt", "sqp"]
 NMPC_SOLVERS: tuple[str, ...] = ("fatrop", "ipopt", "sqp")
@@ -116,10 +116,7 @@ class NMPCSpec:
         if self.solver not in NMPC_SOLVERS:
             raise ConfigError(f"NMPC solver = {self.solver!r}; valid: {NMPC_SOLVERS}")
         for name in ("horizon", "substeps", "max_iter"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or int(value) != value or value < 1:
-                raise ConfigError(f"NMPC {name} = {value!r} must be a whole number >= 1")
-            object.__setattr__(self, name, int(value))
+            object.__setattr__(self, name, whole(f"NMPC {name}", getattr(self, name)))
         for name in ("step", "period", "tol"):
             positive(f"NMPC {name}", getattr(self, name))
         for name in ("q_e", "q_d", "p_e", "p_d", "r"):
@@ -222,7 +219,7 @@ class NonlinearMPC(BoxedController):
         q_target: tuple[float, float],
         *,
         spec: NMPCSpec | None = None,
-        tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+        tau_max: TauMax = None,
     ) -> None:
         super().__init__(params, q_target, tau_max)
         self.spec = spec if spec is not None else NMPCSpec()

@@ -49,7 +49,7 @@ from twolink_mj.control.observer import (
 )
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.params import ArmParams
-from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.plant.torque_box import TauMax
 from twolink_mj.validate import non_negative, positive
 
 # LQI's integral weight: with LQ's defaults it places the poles at -4 and -2√2 ± 2√2 j [rad/s],
@@ -59,7 +59,7 @@ LQI_Q_I = 16.0
 # integration): a step of π would otherwise charge the integral during the whole transient.
 LQI_BAND = 0.2
 
-TauMax = float | tuple[float, float] | TorqueLimits | None
+TauMax = TauMax
 
 
 class _Observed:

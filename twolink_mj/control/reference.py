@@ -140,7 +140,7 @@ class QuinticReference:
     def __post_init__(self) -> None:
         object.__setattr__(self, "q0", pair("quintic q0", self.q0))
         object.__setattr__(self, "q1", pair("quintic q1", self.q1))
-        positive("move time", self.move_time)
+        positive("move_time", self.move_time)
         non_negative("quintic start", self.start)
 
     def at(self, t: float) -> Sample:
@@ -408,7 +408,8 @@ class TipPath:
                 f"{self.kind} path is too fast for the joints near a singularity: at t = "
                 f"{t[i]:.4g} s, tip ({p[i, 0]:.6g}, {p[i, 1]:.6g}) m, |sin θ2| = {s2[i]:.3g}, "
                 f"the joints need |θ̇| up to {worst_rate:.4g} rad/s (max_rate {self.max_rate:g}) "
-                f"and |θ̈| up to {worst_accel:.4g} rad/s^2 (max_accel {self.max_accel:g}); " + hint
+                f"and |θ̈| up to {worst_accel:.4g} rad/s^2 (max_accel {self.max_accel:g}); " + hint,
+                param=self._timing(),
             )
 
     def _duration(self) -> float:
@@ -445,7 +446,7 @@ class TipLine(TipPath):
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", pair("line start", self.start))
         object.__setattr__(self, "end", pair("line end", self.end))
-        positive("move time", self.move_time)
+        positive("move_time", self.move_time)
         _frozen_check(self)
 
     def _centre(self) -> tuple[float, float]:
@@ -456,7 +457,7 @@ class TipLine(TipPath):
         return 0.0, self.move_time
 
     def _timing(self) -> str:
-        return "--move-time"
+        return "move_time"
 
     def _duration(self) -> float:
         return self.move_time
@@ -501,8 +502,8 @@ class TipCircle(TipPath):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", pair("circle center", self.center))
-        positive("circle radius", self.radius)
-        positive("circle period", self.period)
+        positive("radius", self.radius)
+        positive("period", self.period)
         finite("circle phase", self.phase)
         if math.hypot(*self.center) <= self.radius:
             raise ConfigError(
@@ -521,7 +522,7 @@ class TipCircle(TipPath):
         return 0.0, self.period
 
     def _timing(self) -> str:
-        return "--period"
+        return "period"
 
     def _duration(self) -> float:
         return self.period

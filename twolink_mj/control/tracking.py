@@ -35,7 +35,7 @@ from twolink_mj.control.mpc_qp import ConstrainedMPC, ConstraintModel, QPSolverN
 from twolink_mj.control.reference import Reference
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.params import ArmParams
-from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.plant.torque_box import TauMax
 from twolink_mj.validate import finite, positive
 
 Array = NDArray[np.float64]
@@ -77,7 +77,7 @@ class TrackingLaw(BoxedController):
         gains: Gains,
         reference: Reference,
         *,
-        tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+        tau_max: TauMax = None,
         feedforward: bool = True,
     ) -> None:
         if len(gains) != 2 or any(len(g) != 3 for g in gains):
@@ -110,7 +110,7 @@ def one_step_tracking(
     joints: tuple[JointDesign, JointDesign],
     reference: Reference,
     *,
-    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+    tau_max: TauMax = None,
     feedforward: bool = True,
 ) -> TrackingLaw:
     """The paper's one-step MPC re-derived for a moving θd (``docs/tracking.md``), clipped."""
@@ -125,7 +125,7 @@ def lq_tracking(
     q_e: float = LQ_Q_E,
     q_d: float = LQ_Q_D,
     r: float = LQ_R,
-    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+    tau_max: TauMax = None,
 ) -> TrackingLaw:
     """LQ on each linearized joint's error (:func:`~twolink_mj.control.baselines.lq_gains`).
 
@@ -142,7 +142,7 @@ def ct_pd_tracking(
     *,
     w: float = PD_W,
     zeta: float = PD_ZETA,
-    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+    tau_max: TauMax = None,
 ) -> TrackingLaw:
     """Computed-torque PD with feed-forward: v = θ̈d + kd (θ̇d - θ̇) + kp (θd - θ), clipped."""
     w = positive("PD w", w)
@@ -180,7 +180,7 @@ class PreviewMPC(ConstrainedMPC):
         spec: MPCSpec,
         reference: Reference,
         *,
-        tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+        tau_max: TauMax = None,
         constraints: ConstraintModel = "frozen",
         qp_solver: QPSolverName = "daqp",
         eps: float = 1e-7,

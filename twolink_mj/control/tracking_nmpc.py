@@ -18,7 +18,7 @@ from twolink_mj.control.reference import Reference
 from twolink_mj.control.tracking import check_reference, reference_start
 from twolink_mj.plant.dynamics import inverse_dynamics
 from twolink_mj.plant.params import ArmParams
-from twolink_mj.plant.torque_box import TorqueLimits
+from twolink_mj.plant.torque_box import TauMax
 
 Array = NDArray[np.float64]
 
@@ -41,7 +41,7 @@ class TrackingNMPC(NonlinearMPC):
         reference: Reference,
         *,
         spec: NMPCSpec | None = None,
-        tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+        tau_max: TauMax = None,
     ) -> None:
         self.reference = check_reference(reference)
         super().__init__(params, reference_start(self.reference), spec=spec, tau_max=tau_max)

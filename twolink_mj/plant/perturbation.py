@@ -60,17 +60,29 @@ class PlantKey:
             x = float(value)
         except (TypeError, ValueError):
             raise ConfigError(f"plant key {self.name} = {value!r} is not a number") from None
-        below = x <= self.low if self.low_open else x < self.low
-        if not math.isfinite(x) or below or x > self.high:
-            raise ConfigError(
-                f"plant key {self.name} = {value!r} is out of range: valid is "
-                f"{self.range_text()} [{self.unit}] ({self.meaning})"
-            )
+        if not self.contains(x):
+            raise ConfigError(f"plant key {self.name} = {value!r} {self.out_of_range()}")
         return x
 
+    def contains(self, x: float) -> bool:
+        """Whether ``x`` is finite and in the key's range."""
+        below = x <= self.low if self.low_open else x < self.low
+        return math.isfinite(x) and not below and x <= self.high
+
+    def out_of_range(self) -> str:
+        """The end of a message on a value out of range: the range, the unit, the meaning."""
+        return f"is out of range: valid is {self.range_text()} [{self.unit}] ({self.meaning})"
+
     def range_text(self) -> str:
-        """``(0, 100]`` or ``[0, 1000]``."""
-        return f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}]"
+        """``(0, 100]``, ``[0, 1000]`` or ``[0.707107, inf)``."""
+        open_ = "(" if self.low_open or self.low == -math.inf else "["
+        close = ")" if self.high == math.inf else "]"
+        return f"{open_}{self.low:g}, {self.high:g}{close}"
+
+    def help_line(self, widths: tuple[int, int] = (10, 14)) -> str:
+        """The key's line of ``--help``: name, range, unit, meaning, in columns ``widths``."""
+        name, interval = f"{self.name:{widths[0]}s}", f"{self.range_text():{widths[1]}s}"
+        return f"  {name} {interval} [{self.unit}]  {self.meaning}"
 
 
 def _keys() -> dict[str, PlantKey]:
@@ -113,11 +125,11 @@ def _keys() -> dict[str, PlantKey]:
 PLANT_KEYS: dict[str, PlantKey] = _keys()
 
 
-def keys_help() -> str:
-    """The keys with unit and range, one per line, for ``--help``."""
-    return "\n".join(
-        f"  {k.name:10s} {k.range_text():14s} [{k.unit}]  {k.meaning}" for k in PLANT_KEYS.values()
-    )
+def keys_help(
+    keys: Mapping[str, PlantKey] | None = None, widths: tuple[int, int] = (10, 14)
+) -> str:
+    """The keys (default ``PLANT_KEYS``) with unit and range, one per line, for ``--help``."""
+    return "\n".join(k.help_line(widths) for k in (keys or PLANT_KEYS).values())
 
 
 @dataclasses.dataclass(frozen=True)

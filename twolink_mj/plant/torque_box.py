@@ -1,20 +1,20 @@
 """The plant's torque box |τi| <= τmax,i, set in the MJCF's own actuator limits.
 
-:func:`limited_model` edits the plant's :class:`mujoco.MjSpec` (``ctrlrange`` and
-``forcerange`` of both motors), so no second copy of the plant's constants exists; MuJoCo then
-clamps every control to the box, whatever a controller commands. Controllers read the same
+:func:`box_spec` edits the plant's :class:`mujoco.MjSpec` (``ctrlrange`` and ``forcerange``
+of both motors; :func:`~twolink_mj.plant.builder.build_plant` takes ``limits=``), so no second
+copy of the plant's constants exists; MuJoCo then clamps every control to the box, whatever a
+controller commands. Controllers read the same
 :class:`TorqueLimits` to respect the box themselves (:mod:`twolink_mj.control.saturation`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
+from typing import TypeAlias
 
 import mujoco
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.mjcf import compile_plant, plant_spec
 from twolink_mj.validate import pair, positive
 
 
@@ -35,7 +35,7 @@ class TorqueLimits:
         )
 
     @classmethod
-    def of(cls, tau_max: float | tuple[float, float] | TorqueLimits | None) -> TorqueLimits | None:
+    def of(cls, tau_max: TauMax) -> TorqueLimits | None:
         """Normalize a limit given as None (no limit), one value, a pair or a TorqueLimits."""
         if tau_max is None or isinstance(tau_max, TorqueLimits):
             return tau_max
@@ -52,36 +52,13 @@ class TorqueLimits:
         return f"{t1:g}" if t1 == t2 else f"{t1:g}/{t2:g}"
 
 
+TauMax: TypeAlias = float | tuple[float, float] | TorqueLimits | None
+"""A torque box as a controller takes it: None (no box), one limit, a pair [N m], or the box."""
+
+
 def limit_label(limits: TorqueLimits | None) -> str:
     """``"none"`` for no limit, else :meth:`TorqueLimits.label`."""
     return "none" if limits is None else limits.label()
-
-
-def limited_model(
-    limits: TorqueLimits | None,
-    *,
-    base: mujoco.MjModel,
-    path: str | Path | None = None,
-) -> mujoco.MjModel:
-    """The plant with actuator limits set to the box, its options copied from ``base``.
-
-    Args:
-        limits: the torque box, or None for the unlimited plant (``base`` itself is returned).
-        base: the plant as loaded by :func:`twolink_mj.plant.mjcf.load_model` (with any gravity,
-            timestep or integrator overrides); its options are copied into the new model.
-        path: the MJCF file ``base`` came from; defaults to ``models/twolink.xml``.
-
-    Returns:
-        A compiled, checked model whose motors clamp ctrl and force to ±tau_max.
-    """
-    if limits is None:
-        return base
-    spec = box_spec(plant_spec(path), limits)
-    model = compile_plant(spec)
-    model.opt.gravity[:] = base.opt.gravity
-    model.opt.timestep = base.opt.timestep
-    model.opt.integrator = base.opt.integrator
-    return model
 
 
 def box_spec(spec: mujoco.MjSpec, limits: TorqueLimits | None) -> mujoco.MjSpec:

@@ -4,18 +4,17 @@ A :class:`RunConfig` carries every parameter of a run; :func:`execute` builds th
 MJCF with the run's perturbations, :func:`~twolink_mj.plant.builder.build_plant`), builds the
 controller on the *nominal* model (the unperturbed MJCF,
 :func:`~twolink_mj.plant.builder.nominal_params`) and simulates with the run's disturbances.
-The command line, the paper reproduction and the sweeps all go through here, so a run's
-manifest always means the same.
+``twolink simulate`` and the paper reproduction go through here, so a run's manifest always
+means the same (a sweep's samples build their plants through the same
+:class:`~twolink_mj.plant.options.PlantOptions`, in :mod:`twolink_mj.experiments.sweep.task`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from collections.abc import Callable
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -27,9 +26,8 @@ from twolink_mj.control.paper_mpc import FeedbackLinearizedMPC
 from twolink_mj.control.reference import Reference, start_state
 from twolink_mj.control.spec import ControllerSpec, build
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.builder import build_plant, nominal_params
 from twolink_mj.plant.dynamics import CORIOLIS_VARIANTS, CoriolisVariant
-from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH
+from twolink_mj.plant.options import PlantOptions
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.plant.torque_box import TorqueLimits
@@ -38,10 +36,7 @@ from twolink_mj.sim.disturbance import Disturbances
 from twolink_mj.sim.linear_reference import linear_loop_of
 from twolink_mj.sim.metrics import BAND_REFERENCES, BandReference, RunMetrics, run_metrics
 from twolink_mj.sim.trajectory import InitialState, Trajectory
-from twolink_mj.validate import non_negative, pair, positive
-
-if TYPE_CHECKING:
-    pass
+from twolink_mj.validate import non_negative, one_of, pair, positive, whole
 
 Array = NDArray[np.float64]
 
@@ -139,18 +134,12 @@ class RunConfig:
         positive("duration", self.duration)
         positive("band", self.band)
         non_negative("q_noise_std", self.q_noise_std)
-        if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
-            raise ConfigError(f"seed = {self.seed!r} must be a whole number >= 0")
-        if self.timestep is not None:
-            positive("timestep", self.timestep)
-        if int(self.control_every) != self.control_every or self.control_every < 1:
-            raise ConfigError(f"control_every = {self.control_every!r} must be a whole number >= 1")
-        if self.hold not in HOLDS:
-            raise ConfigError(f"hold = {self.hold!r}; valid: {HOLDS}")
-        if self.coriolis not in CORIOLIS_VARIANTS:
-            raise ConfigError(f"coriolis = {self.coriolis!r}; valid: {CORIOLIS_VARIANTS}")
-        if self.band_reference not in BAND_REFERENCES:
-            raise ConfigError(f"band_reference = {self.band_reference!r}; valid: {BAND_REFERENCES}")
+        whole("seed", self.seed, 0)
+        _ = self.options  # checks model_path, gravity, timestep and integrator
+        whole("control_every", self.control_every)
+        one_of("hold", self.hold, HOLDS)
+        one_of("coriolis", self.coriolis, CORIOLIS_VARIANTS)
+        one_of("band_reference", self.band_reference, BAND_REFERENCES)
         if not isinstance(self.plant, PlantPerturbation):
             raise ConfigError(f"plant = {self.plant!r} must be a PlantPerturbation")
         if not isinstance(self.disturbances, Disturbances):
@@ -168,26 +157,22 @@ class RunConfig:
             return dataclasses.replace(self.disturbances, q_noise=self.q_noise_std)
         return self.disturbances
 
+    @property
+    def options(self) -> PlantOptions:
+        """The plant's options: ``model_path``, ``gravity``, ``timestep``, ``integrator``."""
+        return PlantOptions(self.model_path, self.gravity, self.timestep, self.integrator)
+
     def load(self) -> mujoco.MjModel:
-        """The plant for this run: the MJCF with its perturbations and overrides, checked."""
-        return build_plant(
-            self.model_path,
-            perturbation=self.plant,
-            limits=self.limits,
-            gravity=self.gravity,
-            timestep=self.timestep,
-            integrator=self.integrator,
-        )
+        """The plant for this run: the MJCF with its perturbations and overrides, checked.
+
+        Cached per MJCF version (:func:`~twolink_mj.plant.builder.build_plant`): the model is
+        shared, do not edit it.
+        """
+        return self.options.build(perturbation=self.plant, limits=self.limits)
 
     def nominal(self) -> ArmParams:
         """The controller's model: the unperturbed MJCF under the run's nominal g."""
-        path = Path(self.model_path) if self.model_path is not None else DEFAULT_MODEL_PATH
-        try:
-            st = path.stat()
-            stamp = (st.st_mtime_ns, st.st_size)
-        except OSError:
-            stamp = (0, -1)  # let the parser report it
-        return _nominal(str(path), self.gravity, stamp)
+        return self.options.nominal()
 
     def controller(self, model: mujoco.MjModel | None = None) -> Any:
         """The run's controller on the nominal model (:meth:`nominal`).
@@ -282,17 +267,6 @@ class RunResult:
     metrics: RunMetrics
     q_linear: Array
     qdot_linear: Array
-
-
-@functools.lru_cache(maxsize=64)
-def _nominal(path: str, gravity: float | None, stamp: tuple[int, int]) -> ArmParams:
-    """:func:`nominal_params`, once per file version (``stamp``: mtime and size) and g.
-
-    Parsing and compiling the MJCF costs about 1 ms, a few % of a short run, and every run
-    of a sweep or a comparison asks again.
-    """
-    del stamp
-    return nominal_params(path, gravity=gravity)
 
 
 def execute(config: RunConfig, *, progress: Callable[[float], None] | None = None) -> RunResult:

@@ -37,6 +37,7 @@ from twolink_mj.sim.arm_bank import ArmBank, bank_of, group_plants
 from twolink_mj.sim.disturbance import DIVERGENCE_RATE, Disturbances
 from twolink_mj.sim.mujoco_warnings import captured_warnings
 from twolink_mj.sim.trajectory import BATCH_ROW_BYTES, InitialState, Trajectory, check_rows
+from twolink_mj.validate import whole
 
 Array = NDArray[np.float64]
 
@@ -117,8 +118,7 @@ def simulate_batch(
         )
     if not duration > 0:
         raise ConfigError(f"duration = {duration!r} must be > 0 [s]")
-    if int(control_every) != control_every or control_every < 1:
-        raise ConfigError(f"control_every = {control_every!r} must be a whole number >= 1")
+    whole("control_every", control_every)
     inits = _per_sample("initial", initial, n, InitialState)
     dists = _per_sample("disturbances", disturbances, n, Disturbances)
     seed_list = _seeds(seeds, n)

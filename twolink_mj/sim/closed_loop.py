@@ -42,6 +42,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twolink_mj import validate
 from twolink_mj.control.protocol import Controller, ControlOutput, TorqueFn, check_controller
 from twolink_mj.control.reference import Reference
 from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
@@ -132,11 +133,8 @@ def simulate(
         )
     duration = positive("duration", duration)
     dt = positive("timestep", model.opt.timestep)
-    if int(control_every) != control_every or control_every < 1:
-        raise ConfigError(f"control_every = {control_every!r} must be a whole number >= 1")
-    control_every = int(control_every)
-    if int(watch_every) != watch_every or watch_every < 1:
-        raise ConfigError(f"watch_every = {watch_every!r} must be a whole number >= 1")
+    control_every = validate.whole("control_every", control_every)
+    validate.whole("watch_every", watch_every)
     chunk_steps = max(1, round(positive("chunk_time", chunk_time) / dt))
     if hold not in HOLDS:
         raise ConfigError(f"hold = {hold!r}; valid: {HOLDS}")

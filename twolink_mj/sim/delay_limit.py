@@ -33,7 +33,7 @@ from twolink_mj.control.design import JointDesign
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.dynamics import gravity_jacobian, mass_matrix
 from twolink_mj.plant.params import ArmParams
-from twolink_mj.validate import pair, positive
+from twolink_mj.validate import pair, positive, whole
 
 Array = NDArray[np.float64]
 
@@ -88,9 +88,7 @@ def loop_matrix(
     State (z_k, u_(k−1), …, u_(k−d)); u_k = F z_k with F = [−K1 + A_g, −K2] (K1, K2 the
     joints' k1, k2 on the diagonal) enters the line and u_(k−d) drives the arm.
     """
-    if int(delay) != delay or delay < 0:
-        raise ConfigError(f"delay = {delay!r} must be a whole number of periods >= 0")
-    d = int(delay)
+    d = whole("delay", delay, 0, of="periods")
     phi, gamma, a_g = period_map(params, q_target, period, hold=hold)
     gain = np.hstack(
         [-np.diag([joints[0].k1, joints[1].k1]) + a_g, -np.diag([joints[0].k2, joints[1].k2])]

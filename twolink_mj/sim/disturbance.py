@@ -39,7 +39,7 @@ import dataclasses
 import math
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.validate import non_negative, pair
+from twolink_mj.validate import non_negative, pair, whole
 
 DIVERGENCE_RATE = 1e4
 """The largest true joint rate |q̇i| [rad/s] of a run that has not diverged.
@@ -132,9 +132,7 @@ class Disturbances:
         non_negative("q_noise", self.q_noise)
         non_negative("qdot_noise", self.qdot_noise)
         non_negative("quantization", self.quantization)
-        if int(self.delay) != self.delay or self.delay < 0:
-            raise ConfigError(f"delay = {self.delay!r} must be a whole number of periods >= 0")
-        object.__setattr__(self, "delay", int(self.delay))
+        object.__setattr__(self, "delay", whole("delay", self.delay, 0, of="periods"))
 
     def __bool__(self) -> bool:
         return bool(

@@ -45,9 +45,10 @@ def check_rows(
         raise ConfigError(
             f"{what} would hold {shown} rows"
             + (f" x {runs} runs" if runs > 1 else "")
-            + f" (duration / timestep + 1), over the memory budget of "
+            + f", over the memory budget of "
             f"{MEMORY_BUDGET / 1024**3:g} GiB (at most {most} rows, {most // 1000} s at a "
-            "1 ms timestep); shorten --duration or lengthen --timestep"
+            "1 ms timestep); shorten duration or lengthen the timestep",
+            param="duration",
         )
     return int(rows)
 

@@ -1,8 +1,9 @@
 """Running the comparison: every controller on every maneuver under every torque limit.
 
-Each run uses the same plant (the MJCF, with the limit set in its actuators by
-:func:`twolink_mj.plant.torque_box.limited_model`), the same metrics and the same recording, so
-the rows of the table differ only in the controller. The controllers log their own per-call
+Each run uses the same plant (the MJCF, with the limit set in its actuators, built by
+:meth:`PlantOptions.build <twolink_mj.plant.options.PlantOptions.build>`, cached per MJCF
+version), the same metrics and the same recording, so the rows of the table differ only in the
+controller. The controllers log their own per-call
 compute time and solver status (``control_record()``); this module reads those logs after
 each run.
 """
@@ -12,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -25,11 +25,10 @@ from twolink_mj.experiments.catalog.choices import parse_limits as parse_limits 
 from twolink_mj.experiments.catalog.choices import select
 from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings, ControllerEntry
 from twolink_mj.experiments.catalog.maneuvers import MANEUVERS, Maneuver
-from twolink_mj.plant.builder import build_plant
-from twolink_mj.plant.mjcf import INTEGRATORS, plant_spec
+from twolink_mj.plant.options import PlantOptions
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PlantPerturbation
-from twolink_mj.plant.torque_box import TorqueLimits, limit_label, limited_model
+from twolink_mj.plant.torque_box import TorqueLimits, limit_label
 from twolink_mj.sim.closed_loop import simulate
 from twolink_mj.sim.metrics import RunMetrics, run_metrics
 from twolink_mj.sim.trajectory import InitialState, Trajectory
@@ -164,31 +163,35 @@ def summarize(run: CompareRun) -> RunSummary:
     )
 
 
+def plant_options(base: PlantOptions | mujoco.MjModel) -> PlantOptions:
+    """``base`` itself, or the options a model of ``models/twolink.xml`` was compiled with."""
+    return base if isinstance(base, PlantOptions) else PlantOptions.of_model(base)
+
+
 def run_one(
-    base: mujoco.MjModel,
+    base: PlantOptions | mujoco.MjModel,
     maneuver: Maneuver,
     limits: TorqueLimits | None,
     controller: str | ControllerEntry,
     settings: CompareSettings,
     *,
-    model_path: str | Path | None = None,
     plant: mujoco.MjModel | None = None,
     nominal: ArmParams | None = None,
 ) -> CompareRun:
     """Run one controller on one maneuver under one limit (its tracking version on a task).
 
     Args:
-        base: the unlimited plant (options such as gravity already applied).
+        base: the plant's options, or an unlimited plant of ``models/twolink.xml`` whose
+            options (g, timestep, integrator) the limited plant takes.
         maneuver: the move.
         limits: the torque box, or None.
         controller: a name in ``CONTROLLERS``, or an entry (a user's controller).
         settings: shared tuning.
-        model_path: the MJCF ``base`` came from (for the limited copy).
         plant: the limited plant, if already built.
         nominal: the controller's model; None: the plant's own (``ArmParams.from_model``).
     """
     entry = _entry(controller)
-    model = plant if plant is not None else limited_model(limits, base=base, path=model_path)
+    model = plant if plant is not None else plant_options(base).build(limits=limits)
     params = ArmParams.from_model(model) if nominal is None else nominal
     target: Any = maneuver.q_target
     initial = InitialState(maneuver.q0)
@@ -237,20 +240,21 @@ def _entry(controller: str | ControllerEntry) -> ControllerEntry:
 
 
 def run_comparison(
-    base: mujoco.MjModel,
+    base: PlantOptions | mujoco.MjModel,
     *,
     maneuvers: Sequence[str],
     limits: Sequence[TorqueLimits | None],
     controllers: Sequence[str | ControllerEntry],
     settings: CompareSettings,
-    model_path: str | Path | None = None,
     progress: Callable[[int, int, CompareRun], None] | None = None,
     catalog: Mapping[str, Maneuver] = MANEUVERS,
     plant: PlantPerturbation | None = None,
 ) -> list[CompareRun]:
     """Every controller on every maneuver under every limit, in that nesting.
 
-    ``maneuvers`` are names in ``catalog`` (the built-in ``maneuvers.toml`` by default);
+    ``base`` is the plant's options, or an unlimited plant of ``models/twolink.xml`` whose
+    options the runs take. ``maneuvers`` are names in ``catalog`` (the built-in
+    ``maneuvers.toml`` by default);
     ``controllers`` are names in ``CONTROLLERS`` or entries (a user's controller). With
     ``plant``, every controller runs on the same changed plant and keeps the nominal model of
     the unchanged one.
@@ -267,35 +271,19 @@ def run_comparison(
     total = len(limits) * sum(
         1 for m in chosen_m for c in chosen_c if not (catalog[m].tracking and not c.tracks)
     )
+    options = plant_options(base)
     changed = plant is not None and bool(plant.values)
-    nominal = ArmParams.from_model(base) if changed else None
+    nominal = options.nominal() if changed else None
     runs: list[CompareRun] = []
     try:
         for m_name in chosen_m:
             for lim in limits:
-                model = limited_model(lim, base=base, path=model_path)
-                if changed:
-                    assert plant is not None
-                    model = build_plant(
-                        spec=plant_spec(model_path),
-                        perturbation=plant,
-                        limits=lim,
-                        gravity=float(-base.opt.gravity[2]),
-                        timestep=float(base.opt.timestep),
-                        integrator=_integrator(base),
-                    )
+                model = options.build(perturbation=plant if changed else None, limits=lim)
                 for entry in chosen_c:
                     if catalog[m_name].tracking and not entry.tracks:
                         continue  # no tracking version (the offset-free controllers)
                     run = run_one(
-                        base,
-                        catalog[m_name],
-                        lim,
-                        entry,
-                        settings,
-                        model_path=model_path,
-                        plant=model,
-                        nominal=nominal,
+                        options, catalog[m_name], lim, entry, settings, plant=model, nominal=nominal
                     )
                     runs.append(run)
                     if progress is not None:
@@ -303,8 +291,3 @@ def run_comparison(
     except (KeyboardInterrupt, Interrupted):
         raise Interrupted(f"interrupted after {len(runs)} of {total} runs", runs) from None
     return runs
-
-
-def _integrator(model: mujoco.MjModel) -> str:
-    """The name of ``model``'s integrator, as ``build_plant`` takes it."""
-    return next(k for k, v in INTEGRATORS.items() if int(v) == int(model.opt.integrator))

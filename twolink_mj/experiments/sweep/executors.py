@@ -22,6 +22,7 @@ from typing import Any
 
 from twolink_mj.errors import ConfigError
 from twolink_mj.experiments.sweep.task import SweepTask, run_task
+from twolink_mj.validate import one_of, whole
 
 EXECUTORS = ("local", "processes", "dask")
 Done = tuple[SweepTask, list[dict[str, Any]]]
@@ -39,14 +40,13 @@ def check_executor(executor: str, workers: int | None, scheduler: str | None) ->
     """Refuse an unknown executor, a bad worker count, or a scheduler without ``dask``.
 
     Raises:
-        ConfigError: naming the option and what would be valid.
+        ConfigError: naming the parameter and what would be valid.
     """
-    if executor not in EXECUTORS:
-        raise ConfigError(f"--executor {executor!r}; valid: {', '.join(EXECUTORS)}")
-    if workers is not None and (int(workers) != workers or workers < 1):
-        raise ConfigError(f"--workers = {workers!r} must be a whole number >= 1")
+    one_of("executor", executor, EXECUTORS)
+    if workers is not None:
+        whole("workers", workers)
     if scheduler is not None and executor != "dask":
-        raise ConfigError("--scheduler needs --executor dask")
+        raise ConfigError("scheduler needs executor='dask'", param="scheduler")
 
 
 def run_tasks(
@@ -112,7 +112,7 @@ def _dask(tasks: Sequence[SweepTask], workers: int, scheduler: str | None) -> It
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise ConfigError(
-            "--executor dask needs dask.distributed: pip install -e '.[dask]'"
+            "executor 'dask' needs dask.distributed: pip install -e '.[dask]'", param="executor"
         ) from None
     with contextlib.ExitStack() as stack:
         if scheduler is None:
@@ -130,7 +130,8 @@ def _dask(tasks: Sequence[SweepTask], workers: int, scheduler: str | None) -> It
                 client = stack.enter_context(Client(scheduler, timeout=10))
             except (OSError, TimeoutError) as exc:
                 raise ConfigError(
-                    f"--scheduler {scheduler}: no Dask scheduler answered ({exc})"
+                    f"scheduler {scheduler!r}: no Dask scheduler answered ({exc})",
+                    param="scheduler",
                 ) from None
         futures = {client.submit(run_task, t, pure=False): t for t in tasks}
         try:

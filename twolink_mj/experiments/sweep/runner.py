@@ -35,6 +35,7 @@ from twolink_mj.experiments.sweep.store import (
 )
 from twolink_mj.experiments.sweep.task import SweepSettings, SweepTask, batchable
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label
+from twolink_mj.validate import whole
 
 # Samples per task: a batchable controller's task fills the batch engine; a scalar task stays
 # short so that a pool keeps every worker busy and an interrupt loses little.
@@ -64,22 +65,26 @@ class SweepSpec:
 
     def __post_init__(self) -> None:
         if not self.controllers:
-            raise ConfigError(f"--controllers: none given; valid: {', '.join(CONTROLLERS)}")
+            raise ConfigError(
+                f"controllers: none given; valid: {', '.join(CONTROLLERS)}", param="controllers"
+            )
         object.__setattr__(
             self,
             "controllers",
             tuple(controller_entry(c) if isinstance(c, str) else c for c in self.controllers),
         )
         if not self.limits:
-            raise ConfigError("--limits: give at least one limit (a number in N m or none)")
+            raise ConfigError(
+                "limits: give at least one limit (a number in N m or none)", param="limits"
+            )
         if any(a.key == "tau_max" for a in self.axes) and self.limits != (None,):
             given = ",".join(limit_label(lim) for lim in self.limits)
             raise ConfigError(
-                f"--vary tau_max sets each sample's torque limit, and --limits {given} would "
-                "label its rows with a limit they did not run under: leave --limits out"
+                f"axis tau_max sets each sample's torque limit, and limits='{given}' would "
+                "label its rows with a limit they did not run under: leave the limits out",
+                param="axis",
             )
-        if int(self.batch_samples) != self.batch_samples or self.batch_samples < 1:
-            raise ConfigError(f"batch_samples = {self.batch_samples!r} must be >= 1")
+        whole("batch_samples", self.batch_samples)
 
     def plan(self) -> dict[str, Any]:
         """Everything that decides the results, JSON-ready (the resume check compares it)."""
@@ -189,7 +194,7 @@ def run_sweep(
     results_dir = None if results_dir is None else Path(results_dir)
     keys, table, tasks = plan_tasks(spec)
     if table.shape[0] == 0:
-        raise ConfigError("the sweep has no samples: give at least one --vary")
+        raise ConfigError("axes: the sweep has no samples: give at least one", param="axes")
     check_plan(out, spec.plan())
     done = done_tasks(out) & set(range(len(tasks)))
     resumed = len(done)

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
-from functools import lru_cache
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from twolink_mj.plant.mjcf import plant_spec
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.sim.disturbance import Disturbances
 from twolink_mj.sim.trajectory import InitialState
@@ -32,9 +30,3 @@ class SampleSetup:
 def sample_seed(seed: int, sample: int) -> int:
     """The noise seed of one sample: independent of the executor and of the batch."""
     return int(np.random.SeedSequence([int(seed), int(sample)]).generate_state(1)[0])
-
-
-@lru_cache(maxsize=4)
-def base_spec(path: str | None) -> mujoco.MjSpec:
-    """The MJCF's spec, parsed once per process (every plant is an edited copy of it)."""
-    return plant_spec(path)

@@ -46,38 +46,28 @@ from scipy.stats import truncnorm
 from twolink_mj.control.design import ZETA_PAPER, design_from_spec
 from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.errors import ConfigError
-from twolink_mj.plant.perturbation import PLANT_KEYS, PlantPerturbation
+from twolink_mj.plant.perturbation import PLANT_KEYS, PlantKey, PlantPerturbation
+from twolink_mj.plant.perturbation import keys_help as _keys_help
 from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.sim.disturbance import Disturbances
-from twolink_mj.validate import finite
+from twolink_mj.validate import finite, whole
 
 INF = math.inf
 
 
 @dataclasses.dataclass(frozen=True)
-class SweepKey:
-    """A key a sweep can vary: its unit, valid range, meaning, and the run's own check.
+class SweepKey(PlantKey):
+    """A key a sweep can vary: a :class:`PlantKey` (unit, valid range, meaning) and the run's check.
 
     Attributes:
+        integer: the key takes whole numbers only (``delay``).
         rule: what the run does with a value of this key, called on it (raising ConfigError
             for a value the run refuses); the range is that rule's, written out for
             ``--help`` and for a distribution's support.
     """
 
-    name: str
-    unit: str
-    low: float
-    high: float
-    meaning: str
     integer: bool = False
-    low_open: bool = False
     rule: Callable[[float], object] | None = None
-
-    def range_text(self) -> str:
-        """``(0, 100]``, ``[0, 1000]`` or ``[0.707107, inf)``."""
-        close = ")" if self.high == INF else "]"
-        open_ = "(" if self.low_open or self.low == -INF else "["
-        return f"{open_}{self.low:g}, {self.high:g}{close}"
 
     @property
     def bounded(self) -> bool:
@@ -86,13 +76,8 @@ class SweepKey:
 
     def check(self, value: float) -> float:
         """``value`` if it is valid for this key, else a ConfigError saying what is."""
-        below = value <= self.low if self.low_open else value < self.low
-        if not math.isfinite(value) or below or value > self.high:
-            interval = self.range_text()
-            raise ConfigError(
-                f"{self.name} = {value:g} is out of range: valid is {interval} [{self.unit}] "
-                f"({self.meaning})"
-            )
+        if not self.contains(value):
+            raise ConfigError(f"{self.name} = {value:g} {self.out_of_range()}")
         if self.integer and value != int(value):
             raise ConfigError(f"{self.name} = {value:g} must be a whole number ({self.meaning})")
         if self.rule is not None:
@@ -101,6 +86,10 @@ class SweepKey:
             except ConfigError as exc:
                 raise ConfigError(f"{self.name} = {value:g} is refused by the run: {exc}") from None
         return value
+
+    def help_line(self, widths: tuple[int, int] = (10, 14)) -> str:
+        """The key's line of ``--help`` (whole-number keys say so)."""
+        return super().help_line(widths) + ("; whole numbers" if self.integer else "")
 
 
 def _plant_rule(name: str) -> Callable[[float], object]:
@@ -122,30 +111,27 @@ def _finite_rule(name: str) -> Callable[[float], object]:
 
 def _keys() -> dict[str, SweepKey]:
     keys = [
-        SweepKey(
-            k.name, k.unit, k.low, k.high, k.meaning, low_open=k.low_open, rule=_plant_rule(k.name)
-        )
-        for k in PLANT_KEYS.values()
+        SweepKey(**dataclasses.asdict(k), rule=_plant_rule(k.name)) for k in PLANT_KEYS.values()
     ]
     keys += [
         SweepKey(
-            "delay", "control periods", 0, INF, "measuring-to-applying delay", True,
+            "delay", "control periods", 0, INF, False, "measuring-to-applying delay", True,
             rule=_disturbance_rule("delay"),
         ),
         SweepKey(
-            "q_noise", "rad", 0.0, INF, "std of the noise on the measured angles",
+            "q_noise", "rad", 0.0, INF, False, "std of the noise on the measured angles",
             rule=_disturbance_rule("q_noise"),
         ),
         SweepKey(
-            "qdot_noise", "rad/s", 0.0, INF, "std of the noise on the measured rates",
+            "qdot_noise", "rad/s", 0.0, INF, False, "std of the noise on the measured rates",
             rule=_disturbance_rule("qdot_noise"),
         ),
         SweepKey(
-            "quantization", "rad", 0.0, INF, "encoder resolution of the angles",
+            "quantization", "rad", 0.0, INF, False, "encoder resolution of the angles",
             rule=_disturbance_rule("quantization"),
         ),
         *(
-            SweepKey(name, "rad", -INF, INF, meaning, rule=_finite_rule(name))
+            SweepKey(name, "rad", -INF, INF, False, meaning, rule=_finite_rule(name))
             for name, meaning in (
                 ("q0_1", "initial angle of joint 1"),
                 ("q0_2", "initial angle of joint 2"),
@@ -154,28 +140,28 @@ def _keys() -> dict[str, SweepKey]:
             )
         ),
         SweepKey(
-            "w0", "rad/s", 0.0, INF, "natural frequency of the one-step design", False, True,
+            "w0", "rad/s", 0.0, INF, True, "natural frequency of the one-step design",
             rule=lambda v: design_from_spec(v, ZETA_PAPER),
         ),
         # eq. 21 has real roots only for ζ >= √2/2 (design_from_spec refuses less).
         SweepKey(
-            "zeta", "-", ZETA_PAPER, INF, "damping ratio of the one-step design",
+            "zeta", "-", ZETA_PAPER, INF, False, "damping ratio of the one-step design",
             rule=lambda v: design_from_spec(4.0, v),
         ),
         SweepKey(
-            "mpc_q_e", "1/rad^2", 0.0, INF, "N-step MPC weight of the angle error",
+            "mpc_q_e", "1/rad^2", 0.0, INF, False, "N-step MPC weight of the angle error",
             rule=_mpc_rule("q_e"),
         ),
         SweepKey(
-            "mpc_q_d", "s^2/rad^2", 0.0, INF, "N-step MPC weight of the rate error",
+            "mpc_q_d", "s^2/rad^2", 0.0, INF, False, "N-step MPC weight of the rate error",
             rule=_mpc_rule("q_d"),
         ),
         SweepKey(
-            "mpc_r", "s^4/rad^2", 0.0, INF, "N-step MPC weight of v", rule=_mpc_rule("r"),
+            "mpc_r", "s^4/rad^2", 0.0, INF, False, "N-step MPC weight of v", rule=_mpc_rule("r"),
         ),
         SweepKey(
-            "tau_max", "N m", 0.0, INF, "torque limit of both joints (not with --limits)", False,
-            True, rule=lambda v: TorqueLimits((v, v)),
+            "tau_max", "N m", 0.0, INF, True, "torque limit of both joints (not with --limits)",
+            rule=lambda v: TorqueLimits((v, v)),
         ),
     ]  # fmt: skip
     return {k.name: k for k in keys}
@@ -186,11 +172,7 @@ SWEEP_KEYS: dict[str, SweepKey] = _keys()
 
 def keys_help() -> str:
     """One line per key with its valid range and unit, for ``--help``."""
-    return "\n".join(
-        f"  {k.name:13s} {k.range_text():15s} [{k.unit}]  {k.meaning}"
-        + ("; whole numbers" if k.integer else "")
-        for k in SWEEP_KEYS.values()
-    )
+    return _keys_help(SWEEP_KEYS, (13, 15))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -224,35 +206,36 @@ def _number(key: str, text: str) -> float:
     try:
         return float(text)
     except ValueError:
-        raise ConfigError(f"--vary {key}: {text!r} is not a number") from None
+        raise ConfigError(f"axis {key}: {text!r} is not a number", param="axis") from None
 
 
 def _check_distribution(
     info: SweepKey, kind: str, nums: tuple[float, ...], spec: str
 ) -> tuple[float, ...]:
     """A distribution's parameters if its support is valid for the key, else a ConfigError."""
-    where = f"--vary {info.name}={spec}"
+    where = f"axis {info.name}={spec}"
     if kind == "uniform":
         a, b = nums
         if not a < b:
-            raise ConfigError(f"{where}: needs a < b")
+            raise ConfigError(f"{where}: needs a < b", param="axis")
         info.check(a)
         info.check(b)
         return nums
     mu, sigma = nums[0], nums[1]
     if not (math.isfinite(mu) and math.isfinite(sigma) and sigma > 0):
-        raise ConfigError(f"{where}: needs a finite mean and sigma > 0")
+        raise ConfigError(f"{where}: needs a finite mean and sigma > 0", param="axis")
     if kind == "normal":
         if info.bounded:
             raise ConfigError(
                 f"{where}: a normal draw can fall outside {info.name}'s valid range "
                 f"{info.range_text()} [{info.unit}], which the run refuses; give "
-                f"truncnormal(mu,sigma,lo,hi) with lo and hi inside it, or uniform(a,b)"
+                f"truncnormal(mu,sigma,lo,hi) with lo and hi inside it, or uniform(a,b)",
+                param="axis",
             )
         return nums
     lo, hi = nums[2], nums[3]
     if not lo < hi:
-        raise ConfigError(f"{where}: needs lo < hi")
+        raise ConfigError(f"{where}: needs lo < hi", param="axis")
     info.check(lo)
     info.check(hi)
     return nums
@@ -272,16 +255,20 @@ def parse_axis(text: str) -> Axis:
     )
     key, sep, spec = (s.strip() for s in text.partition("="))
     if not sep or not key or not spec:
-        raise ConfigError(f"--vary {text!r} must be {usage}")
+        raise ConfigError(f"axis {text!r} must be {usage}", param="axis")
     if key not in SWEEP_KEYS:
-        raise ConfigError(f"--vary: unknown key {key!r}; valid keys: {', '.join(SWEEP_KEYS)}")
+        raise ConfigError(
+            f"axis: unknown key {key!r}; valid keys: {', '.join(SWEEP_KEYS)}", param="axis"
+        )
     info = SWEEP_KEYS[key]
     match = _DIST.match(spec)
     if match:
         kind = match.group(1)
         parts = [p.strip() for p in match.group(2).split(",")]
         if len(parts) != _ARITY[kind]:
-            raise ConfigError(f"--vary {key}={spec}: {kind} takes {_ARITY[kind]} numbers; {usage}")
+            raise ConfigError(
+                f"axis {key}={spec}: {kind} takes {_ARITY[kind]} numbers; {usage}", param="axis"
+            )
         nums = tuple(_number(key, p) for p in parts)
         return Axis(key, kind, _check_distribution(info, kind, nums, spec))
     if spec.count(":") == 2:
@@ -291,17 +278,19 @@ def parse_axis(text: str) -> Axis:
             n = int(n_text)
         except ValueError:
             raise ConfigError(
-                f"--vary {key}={spec}: n = {n_text!r} must be a whole number"
+                f"axis {key}={spec}: n = {n_text!r} must be a whole number", param="axis"
             ) from None
         if n < 1 or (n == 1 and a != b):
-            raise ConfigError(f"--vary {key}={spec}: n = {n} must be >= 2 (or 1 with a = b)")
+            raise ConfigError(
+                f"axis {key}={spec}: n = {n} must be >= 2 (or 1 with a = b)", param="axis"
+            )
         values = tuple(float(v) for v in np.linspace(a, b, n))
     else:
         values = tuple(_number(key, v) for v in spec.split(","))
     for v in values:
         info.check(v)
     if len(set(values)) != len(values):
-        raise ConfigError(f"--vary {key}={spec}: the values repeat")
+        raise ConfigError(f"axis {key}={spec}: the values repeat", param="axis")
     return Axis(key, "grid", values)
 
 
@@ -325,15 +314,14 @@ def sample_table(
     names = [a.key for a in axes]
     if len(set(names)) != len(names):
         twice = sorted({n for n in names if names.count(n) > 1})
-        raise ConfigError(f"--vary: key(s) {', '.join(twice)} given more than once")
+        raise ConfigError(f"axes: key(s) {', '.join(twice)} given more than once", param="axes")
     grid = [a for a in axes if a.kind == "grid"]
     drawn = [a for a in axes if a.kind != "grid"]
     combos = list(itertools.product(*(a.values for a in grid)))
     points = np.array(combos, dtype=float).reshape(len(combos), len(grid))
     if not drawn:
         return tuple(a.key for a in grid), points
-    if int(samples) != samples or samples < 1:
-        raise ConfigError(f"--samples = {samples!r} must be a whole number >= 1")
+    whole("samples", samples)
     rng = np.random.default_rng(seed)
     total = int(samples)
     columns = []

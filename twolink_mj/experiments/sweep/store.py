@@ -47,13 +47,16 @@ def check_plan(out: Path, plan: Mapping[str, Any]) -> bool:
         try:
             old = json.loads(path.read_text())
         except (OSError, ValueError) as exc:
-            raise ConfigError(f"{path} is unreadable ({exc}); choose another --out") from None
+            raise ConfigError(
+                f"{str(path)!r} is unreadable ({exc}); choose another out", param="out"
+            ) from None
         new = json.loads(text)
         if old != new:
             changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
             raise ConfigError(
-                f"{out} holds another sweep (its {', '.join(changed)} differ); run the same "
-                "command to resume it, or choose another --out"
+                f"{str(out)!r} holds another sweep (its {', '.join(changed)} differ); run the "
+                "same command to resume it, or choose another out",
+                param="out",
             )
         return True
     atomic_write(path, lambda tmp: _write_text(tmp, text))

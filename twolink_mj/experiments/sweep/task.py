@@ -2,12 +2,13 @@
 
 A :class:`SweepTask` is small and picklable, so that any executor (this process, a process
 pool, a Dask cluster) can run it with :func:`run_task`. Each sample becomes a plant (the MJCF
-through :func:`~twolink_mj.plant.builder.build_plant`, perturbed), a controller built on the
-NOMINAL model (the unedited MJCF) by the catalogue's factory, and a closed-loop run; its row
-holds every varied value, the status and every metric. Controllers of the batch protocol
-(``reset_batch``/``control_batch``: the closed-form ``one_step``, ``lq``, ``ct_pd``, and a
-user's that has it) run their whole batch at once in the batch engine; the others run one
-sample after another in the scalar loop.
+through :meth:`PlantOptions.build <twolink_mj.plant.options.PlantOptions.build>`, perturbed,
+cached per MJCF version: samples that share their plant share one compiled model), a
+controller built on the NOMINAL model (the unedited MJCF) by the catalogue's factory, and a
+closed-loop run; its row holds every varied value, the status and every metric. Controllers
+of the batch protocol (``reset_batch``/``control_batch``: the closed-form ``one_step``,
+``lq``, ``ct_pd``, and a user's that has it) run their whole batch at once in the batch
+engine; the others run one sample after another in the scalar loop.
 """
 
 from __future__ import annotations
@@ -15,19 +16,18 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping, Sequence
-from functools import lru_cache
 from typing import Any
 
 import mujoco
 
 from twolink_mj.control.batch import has_batch
-from twolink_mj.errors import ConfigError, SimulationDiverged, TwolinkError
+from twolink_mj.errors import SimulationDiverged, TwolinkError
 from twolink_mj.experiments.catalog.controllers import CompareSettings, ControllerEntry
 from twolink_mj.experiments.catalog.maneuvers import Maneuver
 from twolink_mj.experiments.sweep.batched import run_batched
-from twolink_mj.experiments.sweep.sample import SampleSetup, base_spec, sample_seed
-from twolink_mj.plant.builder import build_plant
-from twolink_mj.plant.params import ArmParams
+from twolink_mj.experiments.sweep.sample import SampleSetup, sample_seed
+from twolink_mj.plant.builder import model_spec
+from twolink_mj.plant.options import PlantOptions
 from twolink_mj.plant.perturbation import PLANT_KEYS, PlantPerturbation
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label
 from twolink_mj.runs.config import paper_joints
@@ -35,6 +35,7 @@ from twolink_mj.sim.closed_loop import simulate
 from twolink_mj.sim.disturbance import Disturbances
 from twolink_mj.sim.metrics import RunMetrics, run_metrics
 from twolink_mj.sim.trajectory import InitialState, Trajectory
+from twolink_mj.validate import whole
 
 # The metrics of each joint that go into a row, as ``<name>_<joint>``.
 JOINT_METRICS = (
@@ -82,9 +83,13 @@ class SweepSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        every = self.control_every
-        if int(every) != every or every < 1:
-            raise ConfigError(f"--control-every = {every!r} must be a whole number >= 1")
+        whole("control_every", self.control_every)
+        _ = self.options  # checks model_path, gravity, timestep and integrator
+
+    @property
+    def options(self) -> PlantOptions:
+        """The plant's options: ``model_path``, ``gravity``, ``timestep``, ``integrator``."""
+        return PlantOptions(self.model_path, self.gravity, self.timestep, self.integrator)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,52 +113,6 @@ class SweepTask:
     samples: tuple[int, ...]
     values: tuple[tuple[float, ...], ...]
     settings: SweepSettings
-
-
-@lru_cache(maxsize=16)
-def _nominal(path: str | None, gravity: float | None) -> ArmParams:
-    from twolink_mj.plant.builder import nominal_params
-
-    return nominal_params(spec=base_spec(path), gravity=gravity)
-
-
-def _plant(
-    path: str | None,
-    perturbation: PlantPerturbation,
-    limits: TorqueLimits | None,
-    gravity: float | None,
-    timestep: float | None,
-    integrator: str | None,
-) -> mujoco.MjModel:
-    """The compiled plant of these edits, once per process (about 0.7 ms a compile).
-
-    Samples that share their plant (a sweep over w0, ζ, the delay, the noise or the initial
-    state) share one compiled model: nothing runs on a plant changes it (each run has its own
-    ``MjData``), and a model compiled twice from the same edits is the same model. The key
-    holds the values' ``repr`` too, which tells -0.0 from 0.0 (equal, with equal hashes).
-    """
-    args = (path, perturbation, limits, gravity, timestep, integrator)
-    return _compiled(repr(args), *args)
-
-
-@lru_cache(maxsize=512)
-def _compiled(
-    exact: str,
-    path: str | None,
-    perturbation: PlantPerturbation,
-    limits: TorqueLimits | None,
-    gravity: float | None,
-    timestep: float | None,
-    integrator: str | None,
-) -> mujoco.MjModel:
-    return build_plant(
-        spec=base_spec(path),
-        perturbation=perturbation,
-        limits=limits,
-        gravity=gravity,
-        timestep=timestep,
-        integrator=integrator,
-    )
 
 
 def setup(
@@ -200,15 +159,8 @@ def setup(
             r=values.get("mpc_r", mpc.r),
         )
         compare = dataclasses.replace(compare, mpc=mpc)
-    plant = _plant(
-        settings.model_path,
-        perturbation,
-        limits,
-        settings.gravity,
-        settings.timestep,
-        settings.integrator,
-    )
-    nominal = _nominal(settings.model_path, settings.gravity)
+    plant = settings.options.build(perturbation=perturbation, limits=limits)
+    nominal = settings.options.nominal()
     entry = controller
     timestep = float(plant.opt.timestep)
     every = entry.control_every(compare, timestep, settings.control_every)
@@ -283,14 +235,7 @@ def failed_row(message: str) -> dict[str, Any]:
 
 def nominal_plant(settings: SweepSettings) -> mujoco.MjModel:
     """The sweep's plant without a sample's edits (for its timestep and options)."""
-    return _plant(
-        settings.model_path,
-        PlantPerturbation(),
-        None,
-        settings.gravity,
-        settings.timestep,
-        settings.integrator,
-    )
+    return settings.options.build()
 
 
 def batchable(entry: ControllerEntry, settings: SweepSettings) -> bool:
@@ -302,7 +247,7 @@ def batchable(entry: ControllerEntry, settings: SweepSettings) -> bool:
     timestep = float(nominal_plant(settings).opt.timestep)
     try:
         ctrl = entry.build(
-            _nominal(settings.model_path, settings.gravity),
+            settings.options.nominal(),
             settings.maneuver.q_target,
             None,
             settings.compare,
@@ -349,7 +294,7 @@ def run_task(task: SweepTask) -> list[dict[str, Any]]:
         results = run_batched(
             _shared([s for _, s in setups]),
             duration=settings.compare.duration,
-            spec=base_spec(settings.model_path),
+            spec=model_spec(settings.model_path),
         )
     else:
         results = [run_sample(settings, s) for _, s in setups]

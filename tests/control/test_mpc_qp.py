@@ -15,7 +15,8 @@ from twolink_mj.control.mpc_qp import ConstrainedMPC, QPSolution
 from twolink_mj.errors import ConfigError
 from twolink_mj.experiments.catalog.controllers import DEFAULT_MPC
 from twolink_mj.plant import dynamics
-from twolink_mj.plant.torque_box import TorqueLimits, limited_model
+from twolink_mj.plant.builder import build_plant
+from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
 from twolink_mj.sim.closed_loop import simulate
 from twolink_mj.sim.metrics import run_metrics
@@ -46,7 +47,7 @@ class Recorder:
 
 
 def _run(model, controller, duration=1.5):
-    plant = limited_model(TorqueLimits((TIGHT, TIGHT)), base=model)
+    plant = build_plant(limits=TorqueLimits((TIGHT, TIGHT)))
     return simulate(plant, controller, InitialState(PAPER_Q0), duration=duration, target=PAPER_QD)
 
 

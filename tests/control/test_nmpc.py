@@ -10,7 +10,8 @@ from scipy.integrate import solve_ivp
 from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC, forward_dynamics_expr, rk4_map
 from twolink_mj.errors import ConfigError, Interrupted
 from twolink_mj.plant import dynamics
-from twolink_mj.plant.torque_box import TorqueLimits, limited_model
+from twolink_mj.plant.builder import build_plant
+from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
 from twolink_mj.sim.closed_loop import simulate
 from twolink_mj.sim.metrics import run_metrics
@@ -47,7 +48,7 @@ def test_rk4_map_converges_to_a_tight_ode_solve(params):
 @pytest.mark.parametrize("solver", ["ipopt", "fatrop", "sqp"])
 def test_nmpc_converges_on_the_papers_maneuver_within_the_box(model, params, solver):
     limit = 50.0
-    plant = limited_model(TorqueLimits((limit, limit)), base=model)
+    plant = build_plant(limits=TorqueLimits((limit, limit)))
     nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver=solver), tau_max=limit)
     every = nmpc.spec.control_every(plant.opt.timestep)
     assert every == 20
@@ -108,7 +109,7 @@ def test_fatrop_solves_the_same_nlp_as_ipopt_at_every_call_of_a_run(model, param
     # multiplier (degenerate), a looser tol leaves each iterate up to 1e-2 N m inside the bound,
     # a difference of the solvers' stopping points, not of the NLP.
     limit = 50.0
-    plant = limited_model(TorqueLimits((limit, limit)), base=model)
+    plant = build_plant(limits=TorqueLimits((limit, limit)))
     spec = NMPCSpec(tol=1e-12, max_iter=200)
     fatrop = NonlinearMPC(
         params, PAPER_QD, spec=NMPCSpec(**{**spec.as_dict(), "solver": "fatrop"}), tau_max=limit

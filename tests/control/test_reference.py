@@ -167,8 +167,10 @@ def test_a_fast_path_near_a_singularity_is_refused_with_the_period_that_works():
     with pytest.raises(ConfigError) as exc:
         TipCircle((0.0, 1.5), 0.49, 0.5, lengths=LENGTHS)
     msg = str(exc.value)
-    assert "near a singularity" in msg and "--period >=" in msg
-    slower = float(msg.split("--period >= ")[1].split(" s")[0])
+    # The library names the parameter (the command line writes it as --period).
+    assert "near a singularity" in msg and "slow it down: period >=" in msg
+    assert exc.value.param == "period"
+    slower = float(msg.split("period >= ")[1].split(" s")[0])
     TipCircle((0.0, 1.5), 0.49, slower * 1.001, lengths=LENGTHS)  # the suggested period works
 
 

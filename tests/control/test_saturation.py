@@ -9,12 +9,14 @@ import pytest
 from twolink_mj.control.linearization import ArmTerms
 from twolink_mj.control.saturation import realized_v
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant.builder import build_plant
 from twolink_mj.plant.mjcf import load_model
-from twolink_mj.plant.torque_box import TorqueLimits, limited_model
+from twolink_mj.plant.options import PlantOptions
+from twolink_mj.plant.torque_box import TorqueLimits
 
 
 def test_limited_plant_clamps_the_applied_torque(model):
-    plant = limited_model(TorqueLimits((30.0, 10.0)), base=model)
+    plant = build_plant(limits=TorqueLimits((30.0, 10.0)))
     data = mujoco.MjData(plant)
     data.qpos[:] = (0.4, -0.3)
     for ctrl, expected in (((100.0, -100.0), (30.0, -10.0)), ((12.5, 3.0), (12.5, 3.0))):
@@ -30,11 +32,16 @@ def test_limited_plant_clamps_the_applied_torque(model):
 
 def test_limited_plant_keeps_the_base_options():
     base = load_model(gravity=10.0, timestep=0.002, integrator="euler")
-    plant = limited_model(TorqueLimits((50.0, 50.0)), base=base)
-    assert plant.opt.timestep == 0.002
-    assert plant.opt.integrator == base.opt.integrator
-    np.testing.assert_array_equal(plant.opt.gravity, base.opt.gravity)
-    assert limited_model(None, base=base) is base
+    box = TorqueLimits((50.0, 40.0))
+    for plant in (
+        build_plant(limits=box, gravity=10.0, timestep=0.002, integrator="euler"),
+        PlantOptions.of_model(base).build(limits=box),
+    ):
+        assert plant.opt.timestep == 0.002
+        assert plant.opt.integrator == base.opt.integrator
+        np.testing.assert_array_equal(plant.opt.gravity, base.opt.gravity)
+        np.testing.assert_array_equal(plant.actuator_forcerange, [[-50.0, 50.0], [-40.0, 40.0]])
+        np.testing.assert_array_equal(plant.body_mass, base.body_mass)
 
 
 def test_arm_terms_match_mujoco(model, params, rng):

@@ -23,8 +23,9 @@ from twolink_mj.control.tracking import (
 from twolink_mj.control.tracking_nmpc import TrackingNMPC
 from twolink_mj.experiments.catalog.controllers import DEFAULT_MPC
 from twolink_mj.plant import dynamics
+from twolink_mj.plant.builder import build_plant
 from twolink_mj.plant.mjcf import load_model
-from twolink_mj.plant.torque_box import TorqueLimits, limited_model
+from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
 from twolink_mj.sim.closed_loop import simulate
 from twolink_mj.sim.metrics import tracking_metrics
@@ -124,7 +125,7 @@ def test_preview_mpc_on_a_constant_reference_is_the_set_point_mpc(params, rng):
 def test_preview_mpc_beats_the_clipped_one_step_law_on_the_fast_move_at_50_nm(model, params):
     # Slow by nature: the preview MPC solves its constrained QP (OSQP) at each of 2000 steps.
     lim = TorqueLimits((50.0, 50.0))
-    plant = limited_model(lim, base=model)
+    plant = build_plant(limits=lim)
     q0, w0 = start_state(FAST)
     runs = {}
     for name, ctrl in {
@@ -154,7 +155,7 @@ def test_every_tracking_controller_tracks_and_keeps_the_box(model, params, name)
                     control_every=every)  # fmt: skip
     # measured RMS: lq 4.5e-4, ct_pd 4.0e-4 rad (1 ms hold), nmpc 7e-3 rad (20 ms period)
     assert _rms(free) < (1e-2 if name == "nmpc" else 1e-3)
-    boxed = simulate(limited_model(lim, base=model), build(lim), InitialState(q0, w0),
+    boxed = simulate(build_plant(limits=lim), build(lim), InitialState(q0, w0),
                      duration=1.0, target=ref, control_every=every)  # fmt: skip
     assert np.abs(boxed.tau).max() <= 50.0 + 1e-9
 

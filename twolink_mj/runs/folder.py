@@ -74,7 +74,7 @@ KINDS = ("simulate", "compare", "sweep", "reproduce-paper")
 _TEMPORARY = re.compile(r"^\..+\.tmp-\d+")  # temporary_sibling's names
 
 
-def check_writable(path: str | Path, *, flag: str = "--out") -> Path:
+def check_writable(path: str | Path, *, flag: str = "out") -> Path:
     """Refuse a folder that could not be made and written, without creating anything.
 
     Raises:
@@ -94,12 +94,13 @@ def check_writable(path: str | Path, *, flag: str = "--out") -> Path:
     if reason is not None:
         raise ConfigError(
             f"output dir {str(out)!r} cannot be written ({reason}); pass {flag} with a writable "
-            "folder"
+            "folder",
+            param=flag,
         )
     return out
 
 
-def prepare_output_dir(path: str | Path, *, flag: str = "--out") -> Path:
+def prepare_output_dir(path: str | Path, *, flag: str = "out") -> Path:
     """Create the output folder if needed and prove it is writable, before any work is done.
 
     Raises:
@@ -116,7 +117,8 @@ def prepare_output_dir(path: str | Path, *, flag: str = "--out") -> Path:
         reason = exc.strerror or str(exc)
         raise ConfigError(
             f"output dir {str(out)!r} cannot be written ({reason}); "
-            f"pass {flag} with a writable folder"
+            f"pass {flag} with a writable folder",
+            param=flag,
         ) from exc
     return out
 
@@ -204,7 +206,7 @@ def _kind_of(info: dict[str, Any], present: set[str]) -> str | None:
 
 
 def check_claim(
-    out: str | Path, kind: str, *, overwrite: bool = False, flag: str = "--out"
+    out: str | Path, kind: str, *, overwrite: bool = False, flag: str = "out"
 ) -> bool:
     """Refuse a folder that holds another kind of run, or anything that is not a run.
 
@@ -212,7 +214,7 @@ def check_claim(
         out: the output folder.
         kind: the kind of run about to be written (one of :data:`KINDS`).
         overwrite: replace whatever the folder holds (the caller then does).
-        flag: the option that named the folder, for the message.
+        flag: the parameter (or option) that named the folder, for the message.
 
     Returns:
         True when the folder holds something (of any kind) that ``overwrite`` replaces.
@@ -230,8 +232,9 @@ def check_claim(
         return False
     raise ConfigError(
         f"output dir {str(out)!r} holds {contents.describe()}; twolink {kind} would mix its "
-        f"files with them or delete them: choose another {flag}, or pass --overwrite to "
-        "replace what it holds"
+        f"files with them or delete them: choose another {flag}, or pass overwrite=True to "
+        "replace what it holds",
+        param=flag,
     )
 
 
@@ -285,7 +288,7 @@ class RunFolder:
 
 @contextlib.contextmanager
 def run_folder(
-    path: str | Path, kind: str, *, overwrite: bool = False, flag: str = "--out"
+    path: str | Path, kind: str, *, overwrite: bool = False, flag: str = "out"
 ) -> Iterator[RunFolder]:
     """Make ``path`` if needed, lock it, and claim it for a run of ``kind`` (:func:`check_claim`).
 
@@ -305,7 +308,7 @@ def run_folder(
 
 
 @contextlib.contextmanager
-def made_dirs(path: str | Path, *, flag: str = "--out") -> Iterator[Path]:
+def made_dirs(path: str | Path, *, flag: str = "out") -> Iterator[Path]:
     """:func:`prepare_output_dir` for the block; the folders it made are removed if left empty."""
     out = Path(path)
     made = []
@@ -370,7 +373,8 @@ def output_lock(out: str | Path) -> Iterator[None]:
             os.close(fd)
             raise ConfigError(
                 f"output dir {str(out)!r} is in use by another run ({holder} holds "
-                f"{str(lock)!r}); wait for it to end, or stop it, or choose another --out"
+                f"{str(lock)!r}); wait for it to end, or stop it, or choose another out",
+                param="out",
             ) from None
         except OSError as exc:  # pragma: no cover - a file system without locks
             os.close(fd)

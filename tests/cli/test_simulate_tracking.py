@@ -68,7 +68,9 @@ def test_a_circle_leaving_the_workspace_is_refused_and_nothing_written(tmp_path,
     [
         (["--reference", "waypoints"], "needs --waypoints"),
         (["--reference", "sine", "--frequency", "0"], "frequency[0] = 0 must be > 0"),
-        (["--reference", "quintic", "--move-time=-1"], "move time = -1 must be > 0"),
+        # The library's move_time, named as the flag by the command line
+        (["--reference", "quintic", "--move-time=-1"], "error: --move-time = -1 must be > 0"),
+        (["--reference", "circle", "--period", "0"], "error: --period = 0 must be > 0"),
         (["--reference", "circle", "--center", "0,0.2", "--radius", "0.5"], "encloses"),
         (["--reference", "line", "--line-start", "1"], "give a point as X,Y"),
     ],

@@ -249,13 +249,19 @@ def test_another_sweep_into_the_same_folder_is_refused_untouched(reference, caps
         (["--controllers", "pid"], "unknown"),
         (["--limits", "-5"], "tau_max"),
         (["--executor", "local", "--scheduler", "tcp://x:1"], "--scheduler needs --executor dask"),
-        (["--control-every", "0"], "--control-every = 0 must be a whole number >= 1"),
-        (["--samples", "0"], "--samples = 0 must be a whole number >= 1"),
+        # argparse's own message, from the typed converters
+        (["--control-every", "0"], "argument --control-every: '0' must be a whole number >= 1"),
+        (["--samples", "0"], "argument --samples: '0' must be a whole number >= 1"),
+        (["--workers", "1.5"], "argument --workers: '1.5' is not a whole number >= 1"),
     ],
 )
 def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, extra, match):
     out = tmp_path / "never"
-    assert main([*_sweep_args(out), *extra]) == 2
+    try:
+        code = main([*_sweep_args(out), *extra])
+    except SystemExit as exc:  # refused by argparse, before the command runs
+        code = exc.code
+    assert code == 2
     assert match in capsys.readouterr().err
     assert not out.exists() or not any(out.iterdir())
 

@@ -82,7 +82,3 @@ class PlantOptions:
     def nominal(self) -> ArmParams:
         """The controller's model: the unedited MJCF under this nominal g."""
         return nominal_params(self.model_path, gravity=self.gravity)
-
-    def as_dict(self) -> dict[str, object]:
-        """The options by name (the keyword arguments of a RunConfig or SweepSettings)."""
-        return dataclasses.asdict(self)

@@ -90,36 +90,25 @@ def build_plant(
         ConfigError: a value is out of range.
     """
     where, stamp = file_version(path)
-    edits = (perturbation or PlantPerturbation(), limits, gravity, timestep, integrator)
+    edits: _Edits = (perturbation or PlantPerturbation(), limits, gravity, timestep, integrator)
     if stamp is None:
-        return _build(where, *edits)
+        return _build(where, edits)
     # The key holds the values' repr too, which tells -0.0 from 0.0 (equal, with equal hashes).
-    return _compiled(repr(edits), where, stamp, *edits)
+    return _compiled(repr(edits), where, stamp, edits)
+
+
+_Edits = tuple[PlantPerturbation, TorqueLimits | None, float | None, float | None, str | None]
+"""A plant's edits: perturbation, torque box, gravity, timestep, integrator."""
 
 
 @lru_cache(maxsize=512)
-def _compiled(
-    exact: str,
-    where: str,
-    stamp: Stamp,
-    perturbation: PlantPerturbation,
-    limits: TorqueLimits | None,
-    gravity: float | None,
-    timestep: float | None,
-    integrator: str | None,
-) -> mujoco.MjModel:
+def _compiled(exact: str, where: str, stamp: Stamp, edits: _Edits) -> mujoco.MjModel:
     del exact, stamp  # parts of the key only
-    return _build(where, perturbation, limits, gravity, timestep, integrator)
+    return _build(where, edits)
 
 
-def _build(
-    where: str,
-    perturbation: PlantPerturbation,
-    limits: TorqueLimits | None,
-    gravity: float | None,
-    timestep: float | None,
-    integrator: str | None,
-) -> mujoco.MjModel:
+def _build(where: str, edits: _Edits) -> mujoco.MjModel:
+    perturbation, limits, gravity, timestep, integrator = edits
     edited = box_spec(model_spec(where), limits)
     if perturbation:
         edited = perturbation.apply(edited)

@@ -20,7 +20,6 @@ import twolink_mj
 from twolink_mj import signals
 from twolink_mj.cli.argv import attach_negative_values
 from twolink_mj.cli.commands import COMMANDS, find
-from twolink_mj.cli.flags import as_flags
 from twolink_mj.errors import Interrupted, SimulationDiverged, TwolinkError, WriteFailed
 
 EXIT_FAILED = 1
@@ -125,6 +124,8 @@ def _main(words: list[str]) -> int:
     except WriteFailed as exc:
         return _fail(name, f"failed: {exc}", EXIT_FAILED)
     except TwolinkError as exc:
+        from twolink_mj.cli.flags import as_flags  # here: --help imports no other cli module
+
         return _fail(name, f"error: {as_flags(sub, exc)}", EXIT_USAGE)
     except KeyboardInterrupt:
         return _fail(name, "interrupted", _interrupted())

@@ -160,7 +160,7 @@ def _keys() -> dict[str, SweepKey]:
             "mpc_r", "s^4/rad^2", 0.0, INF, False, "N-step MPC weight of v", rule=_mpc_rule("r"),
         ),
         SweepKey(
-            "tau_max", "N m", 0.0, INF, True, "torque limit of both joints (not with --limits)",
+            "tau_max", "N m", 0.0, INF, True, "torque limit of both joints (instead of limits)",
             rule=lambda v: TorqueLimits((v, v)),
         ),
     ]  # fmt: skip

@@ -48,14 +48,6 @@ def non_negative_number(text: str) -> float:
     return x
 
 
-def positive_number(text: str) -> float:
-    """A number (or expression of pi) > 0, finite."""
-    x = number(text)
-    if not (math.isfinite(x) and x > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
-    return x
-
-
 def _whole(text: str, low: int) -> int:
     try:
         n = int(text.strip())

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from twolink_mj.cli.converters import (  # number and numbers: re-exported for the subcommands
+from twolink_mj.cli.converters import (  # number, numbers: also imported from here
     count,
     non_negative_number,
     number,
@@ -32,8 +32,6 @@ from twolink_mj.sim.metrics import BAND_REFERENCES
 
 if TYPE_CHECKING:
     from twolink_mj.plant.options import PlantOptions
-
-__all__ = ["number", "numbers"]
 
 
 def plant_edits(text: str) -> str:

@@ -1,4 +1,4 @@
-"""Fault injection: every fault ends in one of the three states of ``runs/folder.py``.
+"""Fault injection: every fault ends in one of the three states of ``runs/staging.py``.
 
 Each case runs the real ``twolink`` command in a subprocess and checks what a user would see:
 the exit code, the one-line message, and what the output folder holds (a previous complete
@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twolink_mj.runs.folder import output_lock
+from twolink_mj.runs.staging import output_lock
 
 ENV = {**os.environ, "RERUN_ANALYTICS": "0", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
 TIMEOUT = 60
@@ -54,10 +54,10 @@ if os.environ.get("NO_OSMESA"):  # a machine without libosmesa6: dlopen finds no
         dlopen(self, name, *args, **kwargs)
     ctypes.CDLL.__init__ = no_osmesa
     ctypes.util.find_library = lambda name: None if "osmesa" in name.lower() else find_library(name)
-import twolink_mj.runs.folder as folder
+import twolink_mj.runs.staging as staging
 
 FAULT = [os.environ.get("FAULT", "")]
-atomic_write, apply = folder.atomic_write, folder._apply
+atomic_write, apply = staging.atomic_write, staging._apply
 
 def faulty(path, write):
     mode, _, target = FAULT[0].partition(":")
@@ -71,16 +71,16 @@ def faulty(path, write):
         time.sleep(30)
     return atomic_write(path, write)
 
-def dying(out, staging):
+def dying(out, stage):
     if not FAULT[0].startswith("kill-commit"):
-        return apply(out, staging)
-    journal = json.loads((staging / folder.JOURNAL).read_text())
-    (out / folder.MANIFEST).unlink(missing_ok=True)
+        return apply(out, stage)
+    journal = json.loads((stage / staging.JOURNAL).read_text())
+    (out / staging.MANIFEST).unlink(missing_ok=True)
     first = journal["files"][0]
-    os.replace(staging / first, out / first)
+    os.replace(stage / first, out / first)
     os.kill(os.getpid(), signal.SIGKILL)
 
-folder.atomic_write, folder._apply = faulty, dying
+staging.atomic_write, staging._apply = faulty, dying
 from twolink_mj.cli.main import main
 
 if os.environ.get("CASES"):
@@ -860,7 +860,7 @@ def test_a_forked_worker_of_a_killed_run_does_not_hold_its_folder(tmp_path, comp
     # A run that forks a worker (a sweep's process pool) and is then SIGKILLed: the worker lives on.
     script = (
         "import os, signal, sys, time\n"
-        "from twolink_mj.runs.folder import output_lock\n"
+        "from twolink_mj.runs.staging import output_lock\n"
         f"with output_lock({str(out)!r}):\n"
         "    pid = os.fork()\n"
         "    if pid == 0:\n"

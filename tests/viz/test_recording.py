@@ -26,7 +26,7 @@ from twolink_mj.cli.main import main
 from twolink_mj.plant.mjcf import DEFAULT_MODEL_PATH
 from twolink_mj.runs.config import RunConfig, execute, paper_joints
 from twolink_mj.runs.folder import load_trajectory, save_trajectory
-from twolink_mj.viz.recording import write_comparison, write_recording
+from twolink_mj.viz.recording import log_trajectory, new_stream, write_recording
 
 # The CLI binary itself (not the venv's Python wrapper), so that a timeout kills what runs.
 RERUN = str(Path(rerun_cli.__file__).with_name("rerun"))
@@ -350,15 +350,20 @@ def test_plots_stand_three_rows_of_two_with_every_legend_shown(rrd):
     assert names == ["τ1 commanded", "τ1 applied", "τ2 commanded", "τ2 applied"]
 
 
-def test_comparison_logs_each_run_under_its_prefix_and_overlays_plots(tmp_path, paper_run):
+def test_runs_logged_under_their_prefixes_keep_their_own_data(tmp_path, paper_run):
+    # Several runs in one stream, as the sweep's worst runs are logged: each under its prefix,
+    # with its label and colour.
     fast = execute(RunConfig(joints=paper_joints(8.0), duration=1.0))
     runs = {"w0-4": paper_run.trajectory, "w0-8": fast.trajectory}
-    path = write_comparison(
-        tmp_path / "compare.rrd",
-        runs,
-        model=paper_run.model,
-        metrics={"w0-4": paper_run.metrics, "w0-8": fast.metrics},
-    )
+    path = tmp_path / "two.rrd"
+    rec = new_stream()
+    rec.save(path)
+    for (name, traj), color in zip(runs.items(), [(31, 119, 180), (214, 39, 40)], strict=True):
+        log_trajectory(
+            rec, traj, prefix=f"runs/{name}", model=paper_run.model, label=name, color=color
+        )
+    rec.flush()
+    rec.disconnect()
     assert verify(path).returncode == 0
     for name, traj in runs.items():
         t_ns, values = scalars(path, f"/runs/{name}/plots/angle/joint1")
@@ -367,14 +372,8 @@ def test_comparison_logs_each_run_under_its_prefix_and_overlays_plots(tmp_path, 
         chain = [f"/runs/{name}/world/link1", f"/runs/{name}/world/link1/link2"]
         pos, _ = world_from_logged(path, chain)
         assert np.max(np.abs(pos[:, [0, 2]] - traj.elbow)) < 1e-6
-    names = static(path, "/runs/w0-8/plots/angle/joint1")["SeriesLines:names"]
-    assert names[0] == "w0-8: θ1"
-    queries = _blueprint_values(path, "ViewContents:query")
-    overlaid = [q for q in queries if any("plots/angle/joint1" in line for line in q)]
-    assert len(overlaid) == 1
-    assert {"/runs/w0-4/plots/angle/joint1", "/runs/w0-8/plots/angle/joint1"} <= {
-        line.lstrip("+ ").strip() for line in overlaid[0]
-    }
+    lines = static(path, "/runs/w0-8/plots/angle/joint1")
+    assert lines["SeriesLines:names"][0] == "w0-8: θ1"
 
 
 # -- the command line ----------------------------------------------------------------------------

@@ -33,13 +33,8 @@ from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.plant.torque_box import limit_label
-from twolink_mj.runs.folder import (
-    MANIFEST,
-    atomic_write,
-    manifest,
-    run_folder,
-    write_json,
-)
+from twolink_mj.runs.folder import run_folder
+from twolink_mj.runs.staging import MANIFEST, atomic_write, manifest, write_json
 from twolink_mj.sim.trajectory import check_rows
 
 COMMAND = "compare"

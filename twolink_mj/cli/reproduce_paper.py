@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     """Reproduce everything into ``--out`` and print where it went and how long it took.
 
     Everything, the video included, is staged and swapped into ``--out`` at the end
-    (``runs/folder.py``): an interrupt or a failed write leaves the previous folder as it was.
+    (``runs/staging.py``): an interrupt or a failed write leaves the previous folder as it was.
     """
     # Imported here: matplotlib and rerun, which `reproduce-paper --help` does not need.
     from twolink_mj.experiments.paper.reproduce import CHOSEN_DIR, reproduce

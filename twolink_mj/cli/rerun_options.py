@@ -31,7 +31,9 @@ if TYPE_CHECKING:  # rerun (through viz) is imported only when a run is streamed
     from numpy.typing import NDArray
 
     from twolink_mj.sim.trajectory import Trajectory
-    from twolink_mj.viz.recording import LiveRecording, RecordingServer, RunContent
+    from twolink_mj.viz.live import LiveRecording
+    from twolink_mj.viz.recording import RunContent
+    from twolink_mj.viz.rerun_server import RecordingServer
     from twolink_mj.viz.scene_log import ArmScene
 
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
@@ -204,7 +206,8 @@ class LiveRun:
         self, targets: RecordingTargets, scene: ArmScene, *, ideal: NDArray[np.float64] | None
     ) -> None:
         from twolink_mj.viz.blueprint import recording_blueprint
-        from twolink_mj.viz.recording import LiveRecording, live_stream, start_server
+        from twolink_mj.viz.live import LiveRecording, live_stream
+        from twolink_mj.viz.rerun_server import start_server
 
         self.targets = targets
         self.server: RecordingServer | None = None

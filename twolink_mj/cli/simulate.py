@@ -187,7 +187,7 @@ def _live_view(args: argparse.Namespace, config: RunConfig, model: mujoco.MjMode
 
 
 def run(args: argparse.Namespace) -> int:
-    """Validate everything, then simulate and write the outputs (see ``runs/folder.py``)."""
+    """Validate everything, then simulate and write the outputs (see ``runs/staging.py``)."""
     with contextlib.ExitStack() as cleanup:  # ends the live stream and --serve's server
         return _simulate(args, cleanup)
 

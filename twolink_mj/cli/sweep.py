@@ -39,13 +39,8 @@ from twolink_mj.experiments.sweep.store import PLAN, RESULTS, check_plan
 from twolink_mj.experiments.sweep.task import SweepSettings
 from twolink_mj.plant.builder import nominal_params
 from twolink_mj.plant.mjcf import load_model
-from twolink_mj.runs.folder import (
-    MANIFEST,
-    check_writable,
-    manifest,
-    run_folder,
-    write_json,
-)
+from twolink_mj.runs.folder import check_writable, run_folder
+from twolink_mj.runs.staging import MANIFEST, manifest, write_json
 from twolink_mj.sim.trajectory import BATCH_ROW_BYTES, check_rows
 
 COMMAND = "sweep"
@@ -271,7 +266,7 @@ def run(args: argparse.Namespace) -> int:
         check_plan(out, spec.plan())
         start = time.perf_counter()
         # The plan and the parts are written as the sweep goes (what a rerun resumes from);
-        # the outputs are staged and swapped in together at the end (runs/folder.py).
+        # the outputs are staged and swapped in together at the end (runs/staging.py).
         with folder.staged(parameters=spec.plan(), keep=(PLAN,)) as stage:
             outcome = run_sweep(
                 spec, out, executor=args.executor, workers=args.workers, scheduler=args.scheduler,

@@ -1,7 +1,7 @@
-"""The default layout of a recording: the 3D arm beside the stacked plots.
+"""The default layout of a run's recording: the 3D arm beside the stacked plots.
 
-One run and a comparison of several use the same layout. In a comparison every plot view lists
-the same plot entity of each run (``runs/<name>/plots/...``), so their series overlay.
+:func:`entity`, :func:`eye_controls` and :func:`trail_ranges` also serve the comparison's
+layout (:mod:`twolink_mj.experiments.compare.recording`), where several runs overlay.
 """
 
 from __future__ import annotations
@@ -55,32 +55,23 @@ def trail_ranges(prefixes: Sequence[str]) -> Mapping[Any, Any]:
     return {entity(p, f"{WORLD}/{TRAIL}"): since_start for p in prefixes}
 
 
-def recording_blueprint(
-    prefixes: Sequence[str] = ("",),
-    *,
-    scene: ArmScene | None = None,
-    labels: Sequence[str] | None = None,
-) -> rrb.Blueprint:
-    """The default blueprint for one run (``prefixes=("",)``) or several overlaid.
+def recording_blueprint(*, scene: ArmScene | None = None) -> rrb.Blueprint:
+    """The default blueprint of one run.
 
     Args:
-        prefixes: the entity prefix of each run, e.g. ``("runs/w0-4", "runs/w0-8")``.
         scene: the model's scene, for the initial camera (the MJCF's first camera).
-        labels: a tab title per run for its metrics and parameters; default: the prefixes.
 
     Returns:
         3D view on the left (with the texts below it), one plot view per quantity on the right,
         :data:`PLOT_COLUMNS` to a row, each with its legend shown in a corner.
     """
-    prefixes = list(prefixes)
-    labels = list(labels) if labels is not None else [p.strip("/") or "run" for p in prefixes]
     spatial = rrb.Spatial3DView(
-        origin="/", name="arm", eye_controls=eye_controls(scene), overrides=trail_ranges(prefixes)
+        origin="/", name="arm", eye_controls=eye_controls(scene), overrides=trail_ranges([""])
     )
     plots = [
         rrb.TimeSeriesView(
             origin="/",
-            contents=[entity(p, path) for p in prefixes],
+            contents=[entity("", path)],
             name=title,
             plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop, visible=True),
         )
@@ -89,12 +80,7 @@ def recording_blueprint(
     rows = [
         rrb.Horizontal(*plots[i : i + PLOT_COLUMNS]) for i in range(0, len(plots), PLOT_COLUMNS)
     ]
-    texts = [
-        rrb.TextDocumentView(
-            origin=entity(p, INFO), name="metrics and parameters" if len(prefixes) == 1 else label
-        )
-        for p, label in zip(prefixes, labels, strict=True)
-    ]
+    texts = [rrb.TextDocumentView(origin=entity("", INFO), name="metrics and parameters")]
     left = rrb.Vertical(spatial, rrb.Tabs(*texts), row_shares=[3, 2])
     return rrb.Blueprint(
         rrb.Horizontal(left, rrb.Vertical(*rows), column_shares=[2, 3]),

@@ -1,33 +1,20 @@
 """A run in rerun: the 3D arm, the plots, the parameters and metrics, on the ``sim_time`` timeline.
 
-Everything time-varying goes in with ``send_columns``, one call per entity for the whole run
-(one ``rr.log`` per step would cost about 200 µs each). Each plot entity holds several series
-(one scalar per series and row) with their names and colours, so a plot view needs one entity.
-
-Entity layout of a run logged under ``prefix`` (empty for a single run):
-
-* ``world/...``: the arm's bodies and geoms (:mod:`twolink_mj.viz.scene_log`), the target ghost
-  ``world/target/...`` and the tip trail ``world/tip_trail``;
-* ``plots/angle/joint1``, ``plots/angle/joint2``: θ, θd and the ideal linear loop's θ [rad];
-* ``plots/error``: θd − θ per joint [rad]; ``plots/v``: v per joint [rad/s²];
-* ``plots/torque``: τ commanded and applied per joint [N m]; ``plots/tip``: tip x and y [m];
-* ``info``: the metrics (a column per joint, one for the units) and the parameters as markdown
-  tables.
+:func:`write_recording` writes one run to an ``.rrd``; :class:`RunLog` logs a run in pieces
+(one ``send_columns`` per entity and chunk: one ``rr.log`` per step would cost about 200 µs).
+The entity layout (``world/...``, ``plots/...``, ``info``) is in ``docs/api.md``, "Writing a
+recording". Streaming while a run runs is :mod:`twolink_mj.viz.live`; the server that hosts it,
+:mod:`twolink_mj.viz.rerun_server`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
-import socket
-import subprocess
-import time
 import uuid
-import webbrowser
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
-from urllib.parse import quote
 
 import mujoco
 import numpy as np
@@ -35,9 +22,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
-from twolink_mj.errors import ConfigError, TwolinkError, WriteFailed
+from twolink_mj.errors import WriteFailed
 from twolink_mj.plant.mjcf import load_model
-from twolink_mj.runs.folder import atomic_write
+from twolink_mj.runs.staging import atomic_write
 from twolink_mj.sim.metrics import RunMetrics
 from twolink_mj.sim.trajectory import Trajectory
 from twolink_mj.viz.blueprint import INFO, entity, recording_blueprint
@@ -58,21 +45,14 @@ from twolink_mj.viz.scene_log import (
 __all__ = [
     "APPLICATION_ID",
     "TIMELINE",
-    "LiveRecording",
-    "RecordingServer",
     "RunContent",
     "RunLog",
     "Series",
     "log_text",
     "log_trajectory",
     "markdown_table",
+    "new_stream",
     "plot_series",
-    "run_prefix",
-    "live_stream",
-    "serve_recording",
-    "start_server",
-    "stream_recording",
-    "write_comparison",
     "write_recording",
 ]
 
@@ -83,19 +63,6 @@ Color = tuple[int, int, int]
 JOINT_COLORS: tuple[Color, Color] = ((31, 119, 180), (255, 127, 14))
 TARGET_COLOR: Color = (150, 150, 150)
 TIP_COLORS: tuple[Color, Color] = ((44, 160, 44), (148, 103, 189))
-# Runs of a comparison, in order (tab10 without the joint colours).
-RUN_COLORS: tuple[Color, ...] = (
-    (31, 119, 180),
-    (214, 39, 40),
-    (44, 160, 44),
-    (148, 103, 189),
-    (255, 127, 14),
-    (140, 86, 75),
-    (227, 119, 194),
-    (23, 190, 207),
-    (188, 189, 34),
-    (127, 127, 127),
-)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -419,67 +386,8 @@ class RunContent:
         log_text(rec, parameters=self.parameters, metrics=self.metrics)
 
 
-class LiveRecording:
-    """A run streamed while it runs: pass :meth:`send` as ``simulate``'s ``chunk`` callback.
-
-    Each chunk of rows goes out as it comes, so a viewer opened mid-run shows the run so far;
-    :meth:`finish` adds what needs the whole run (the metrics, a reference path). What arrives
-    is what :meth:`RunContent.log` writes into the ``.rrd``, in more pieces.
-
-    Args:
-        rec: a stream already connected to its viewer or server (:func:`live_stream`).
-        scene: the plant drawn in 3D.
-        ideal: the ideal loop's angles over the whole planned run [rad], (n, 2), or None; its
-            rows are plotted beside θ as the chunks come.
-    """
-
-    def __init__(self, rec: rr.RecordingStream, scene: ArmScene, *, ideal: Array | None = None):
-        self.rec, self.ideal = rec, ideal
-        self.log = RunLog(rec, scene=scene)
-        self.started = False
-        rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-
-    def _ideal(self, part: Trajectory) -> Array | None:
-        if self.ideal is None or part.n == 0:
-            return None
-        start = round(float(part.t[0]) / part.timestep)
-        return self.ideal[start : start + part.n]
-
-    def send(self, part: Trajectory) -> None:
-        """Stream a chunk of rows (``simulate(chunk=...)``)."""
-        ideal = self._ideal(part)
-        if not self.started:
-            self.log.begin(part, ideal)
-            self.started = True
-        self.log.rows(part, ideal)
-
-    def finish(self, content: RunContent, *, timeout: float = 30.0) -> None:
-        """The rest of the run (``content.traj`` is the whole run the chunks were of), sent.
-
-        Raises:
-            TwolinkError: if the viewer does not take the data in time.
-        """
-        self.log.end(content.traj)
-        log_text(self.rec, parameters=content.parameters, metrics=content.metrics)
-        try:
-            self.rec.flush(timeout_sec=timeout)
-        except RuntimeError as exc:
-            raise TwolinkError(f"could not stream the recording: {exc}") from exc
-
-    def close(self) -> None:
-        """Disconnect from the viewer."""
-        self.rec.disconnect()
-
-
-def live_stream(url: str, blueprint: rrb.Blueprint) -> rr.RecordingStream:
-    """A fresh recording stream connected to the viewer or server at ``url`` (gRPC)."""
-    rec = _stream()
-    rec.connect_grpc(url, default_blueprint=blueprint)
-    return rec
-
-
-def _stream() -> rr.RecordingStream:
-    # A fresh id per stream: rerun's default id is shared by the whole process.
+def new_stream() -> rr.RecordingStream:
+    """A recording stream of its own: rerun's default id is shared by the whole process."""
     return rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
 
 
@@ -498,7 +406,7 @@ def _write(path: Path, blueprint: rrb.Blueprint, log: Callable[[rr.RecordingStre
     # flush() waits for it for ever, in native code that ignores Ctrl-C. So the recording is
     # encoded into memory (which cannot fail that way) under a timeout, and this process writes
     # the bytes itself: a full disk is then an ordinary OSError, reported and cleaned up.
-    rec = _stream()
+    rec = new_stream()
     stream = rr.binary_stream(rec)
     try:
         rec.send_blueprint(blueprint, make_active=False, make_default=True)
@@ -544,204 +452,3 @@ def write_recording(
     """
     content = RunContent.of(traj, model=model, parameters=parameters, metrics=metrics, ideal=ideal)
     return _write(Path(path), content.blueprint(), content.log)
-
-
-def stream_recording(url: str, content: RunContent, *, timeout: float = 30.0) -> None:
-    """Send one run, with its blueprint, to a running viewer.
-
-    Args:
-        url: the viewer's gRPC URL, e.g. ``rerun+http://127.0.0.1:9876/proxy``.
-        content: what to show.
-        timeout: how long to wait for the viewer to take the data [s].
-
-    Raises:
-        TwolinkError: if the viewer does not take the data in time.
-    """
-    rec = _stream()
-    rec.connect_grpc(url, default_blueprint=content.blueprint())
-    try:
-        content.log(rec)
-        rec.flush(timeout_sec=timeout)
-    except RuntimeError as exc:
-        raise TwolinkError(f"could not stream the recording to {url}: {exc}") from exc
-    finally:
-        rec.disconnect()
-
-
-SERVER_START_TIMEOUT = 15.0
-"""How long the rerun server may take to listen [s]."""
-
-
-@dataclasses.dataclass
-class RecordingServer:
-    """A ``rerun --serve-web`` process hosting one run (gRPC and the web viewer).
-
-    Attributes:
-        url: the gRPC URL viewers connect to.
-        web_url: the web viewer's URL, already pointed at ``url``.
-        process: the server; :meth:`stop` ends it.
-    """
-
-    url: str
-    web_url: str
-    process: subprocess.Popen[bytes]
-
-    def stop(self) -> None:
-        """End the server (SIGTERM, then SIGKILL after 5 s)."""
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-
-
-def _rerun_binary() -> str:
-    """The ``rerun`` executable itself, as ``rerun_cli`` finds it (``RERUN_CLI_PATH`` first).
-
-    ``python -m rerun`` is a wrapper whose child would outlive a terminate.
-    """
-    if "RERUN_CLI_PATH" in os.environ:
-        return os.environ["RERUN_CLI_PATH"]
-    import rerun_cli
-
-    bare = Path(rerun_cli.__file__).with_name("rerun")
-    return str(bare) if bare.exists() else "rerun"
-
-
-def _connectable(host: str, port: int) -> bool:
-    try:
-        with socket.create_connection((host, port), timeout=0.5):
-            return True
-    except OSError:
-        return False
-
-
-def serve_recording(
-    content: RunContent,
-    *,
-    grpc_port: int,
-    web_port: int,
-    bind: str = "127.0.0.1",
-    open_browser: bool = False,
-) -> RecordingServer:
-    """Host one finished run on a gRPC server and a web viewer, listening on ``bind`` only.
-
-    Args:
-        content: what to show.
-        grpc_port: port of the gRPC server that viewers connect to.
-        web_port: port of the web viewer.
-        bind: the address both listen on; ``0.0.0.0`` or ``::`` opens them to the network.
-        open_browser: open the web viewer in the default browser.
-
-    Returns:
-        The server; call :meth:`RecordingServer.stop` when done.
-
-    Raises:
-        TwolinkError: the server did not start, or did not take the run.
-    """
-    server = start_server(grpc_port=grpc_port, web_port=web_port, bind=bind)
-    try:
-        stream_recording(server.url, content)
-    except BaseException:
-        server.stop()
-        raise
-    if open_browser:
-        webbrowser.open(server.web_url)
-    return server
-
-
-def start_server(*, grpc_port: int, web_port: int, bind: str = "127.0.0.1") -> RecordingServer:
-    """Start a gRPC server and a web viewer, listening on ``bind`` only, for runs to stream into.
-
-    The rerun SDK's own ``serve_grpc`` always listens on every interface, so the server is the
-    ``rerun`` CLI (``--serve-web --bind``) in a child process. It keeps what it was sent, so a
-    viewer that connects later sees everything from the start.
-
-    Returns:
-        The server, listening; call :meth:`RecordingServer.stop` when done.
-
-    Raises:
-        TwolinkError: the server did not start in time.
-    """
-    host = "127.0.0.1" if bind in ("0.0.0.0", "::", "") else bind  # noqa: S104 - a comparison
-    shown = f"[{host}]" if ":" in host else host
-    process = subprocess.Popen(
-        [
-            _rerun_binary(), "--serve-web", "--bind", bind,
-            "--port", str(grpc_port), "--web-viewer-port", str(web_port),
-        ],
-        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )  # fmt: skip
-    url = f"rerun+http://{shown}:{grpc_port}/proxy"
-    server = RecordingServer(url, f"http://{shown}:{web_port}/?url={quote(url, safe='')}", process)
-    try:
-        deadline = time.monotonic() + SERVER_START_TIMEOUT
-        while not (_connectable(host, grpc_port) and _connectable(host, web_port)):
-            if process.poll() is not None:
-                err = process.stderr.read().decode(errors="replace") if process.stderr else ""
-                last = (err.strip().splitlines() or ["no message"])[-1]
-                raise TwolinkError(f"the rerun server did not start on {bind}: {last}")
-            if time.monotonic() > deadline:
-                raise TwolinkError(
-                    f"the rerun server did not listen on {bind}:{grpc_port} within "
-                    f"{SERVER_START_TIMEOUT:g} s"
-                )
-            time.sleep(0.05)
-    except BaseException:
-        server.stop()
-        raise
-    return server
-
-
-def run_prefix(name: str) -> str:
-    """The entity prefix of a comparison's run called ``name``; ``/`` in a name nests it."""
-    parts = [p for p in str(name).split("/") if p]
-    return "/".join(["runs", *(rr.escape_entity_path_part(p) for p in parts)])
-
-
-def write_comparison(
-    path: str | Path,
-    runs: Mapping[str, Trajectory],
-    *,
-    model: mujoco.MjModel | None = None,
-    parameters: Mapping[str, Mapping[str, Any]] | None = None,
-    metrics: Mapping[str, RunMetrics | Mapping[str, Any]] | None = None,
-    colors: Sequence[Color] = RUN_COLORS,
-) -> Path:
-    """Write several runs into one ``.rrd``: each under ``runs/<name>``, their plots overlaid.
-
-    Args:
-        path: the ``.rrd`` to write, atomically.
-        runs: run name -> trajectory, in legend order.
-        model: the plant drawn for every run; None draws ``models/twolink.xml``.
-        parameters: run name -> its parameters, for a text tab per run.
-        metrics: run name -> its metrics.
-        colors: a colour per run (cycled).
-
-    Raises:
-        ConfigError: if ``runs`` is empty or a name is empty.
-    """
-    if not runs:
-        raise ConfigError("write_comparison needs at least one run")
-    if any(not str(name).strip() for name in runs):
-        raise ConfigError(f"run names must be non-empty; got {list(runs)}")
-    scene = _scene(model)
-    names = list(runs)
-    prefixes = [run_prefix(n) for n in names]
-
-    def log(rec: rr.RecordingStream) -> None:
-        rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        for i, (name, prefix) in enumerate(zip(names, prefixes, strict=True)):
-            color = colors[i % len(colors)]
-            log_trajectory(rec, runs[name], prefix=prefix, model=scene, label=name, color=color)
-            log_text(
-                rec,
-                prefix=prefix,
-                parameters=(parameters or {}).get(name),
-                metrics=(metrics or {}).get(name),
-            )
-
-    blueprint = recording_blueprint(prefixes, scene=scene, labels=names)
-    return _write(Path(path), blueprint, log)

@@ -27,14 +27,8 @@ from numpy.typing import NDArray
 
 from twolink_mj.errors import ConfigError, WriteFailed
 from twolink_mj.plant.mjcf import load_model
-from twolink_mj.runs.folder import (
-    MANIFEST,
-    list_in_manifest,
-    made_dirs,
-    output_lock,
-    read_run,
-    temporary_sibling,
-)
+from twolink_mj.runs.folder import list_in_manifest, made_dirs, read_run
+from twolink_mj.runs.staging import MANIFEST, output_lock, temporary_sibling
 from twolink_mj.sim.trajectory import Trajectory
 from twolink_mj.validate import non_negative, positive
 from twolink_mj.viz.gl_backend import RenderError

@@ -9,11 +9,23 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from twolink_mj.experiments.catalog.controllers import CONTROLLERS
-from twolink_mj.viz.recording import RUN_COLORS
 
 Color = tuple[int, int, int]
-# The comparison's run colours, then two of tab20's light ones: a colour for each of the 12.
-PALETTE: tuple[Color, ...] = (*RUN_COLORS, (255, 187, 120), (152, 223, 138))
+# tab10, reordered, then two of tab20's light ones: a colour for each of the 12.
+PALETTE: tuple[Color, ...] = (
+    (31, 119, 180),
+    (214, 39, 40),
+    (44, 160, 44),
+    (148, 103, 189),
+    (255, 127, 14),
+    (140, 86, 75),
+    (227, 119, 194),
+    (23, 190, 207),
+    (188, 189, 34),
+    (127, 127, 127),
+    (255, 187, 120),
+    (152, 223, 138),
+)
 
 
 def controller_color(name: str) -> Color:

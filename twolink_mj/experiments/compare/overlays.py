@@ -25,7 +25,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from twolink_mj.experiments.compare.colors import controller_color, mpl  # noqa: E402
 from twolink_mj.experiments.compare.runner import CompareRun  # noqa: E402
 from twolink_mj.plant.torque_box import limit_label  # noqa: E402
-from twolink_mj.runs.folder import atomic_write  # noqa: E402
+from twolink_mj.runs.staging import atomic_write  # noqa: E402
 
 
 @dataclasses.dataclass(frozen=True)

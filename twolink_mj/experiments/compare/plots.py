@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from twolink_mj.experiments.compare.runner import RunSummary  # noqa: E402
-from twolink_mj.runs.folder import atomic_write  # noqa: E402
+from twolink_mj.runs.staging import atomic_write  # noqa: E402
 
 Metric = Callable[[RunSummary], float]
 

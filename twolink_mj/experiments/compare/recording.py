@@ -31,7 +31,7 @@ from twolink_mj.experiments.compare.runner import CompareRun
 from twolink_mj.experiments.compare.table import table_markdown
 from twolink_mj.plant.mjcf import load_model
 from twolink_mj.plant.torque_box import limit_label
-from twolink_mj.runs.folder import atomic_write
+from twolink_mj.runs.staging import atomic_write
 from twolink_mj.sim.trajectory import decimated
 from twolink_mj.viz.blueprint import eye_controls, trail_ranges
 from twolink_mj.viz.recording import APPLICATION_ID, TIMELINE

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from twolink_mj.errors import ConfigError
 from twolink_mj.runs.config import PAPER_DURATION
-from twolink_mj.runs.folder import atomic_write
+from twolink_mj.runs.staging import atomic_write
 from twolink_mj.sim.trajectory import Trajectory
 
 Array = NDArray[np.float64]

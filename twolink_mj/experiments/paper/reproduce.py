@@ -50,13 +50,8 @@ from twolink_mj.experiments.paper.table1 import (
     textbook_metrics,
 )
 from twolink_mj.runs.config import PAPER_W0, RunConfig
-from twolink_mj.runs.folder import (
-    MANIFEST,
-    atomic_write,
-    manifest,
-    write_json,
-    write_run,
-)
+from twolink_mj.runs.folder import write_run
+from twolink_mj.runs.staging import MANIFEST, atomic_write, manifest, write_json
 
 if TYPE_CHECKING:
     from twolink_mj.experiments.paper.figures import FigureData

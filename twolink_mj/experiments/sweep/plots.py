@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from twolink_mj.experiments.sweep.space import SWEEP_KEYS
-from twolink_mj.runs.folder import atomic_write
+from twolink_mj.runs.staging import atomic_write
 
 if TYPE_CHECKING:
     from twolink_mj.experiments.sweep.task import SweepSettings

@@ -19,7 +19,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.runs.folder import SWEEP_PLAN, atomic_write
+from twolink_mj.runs.folder import SWEEP_PLAN
+from twolink_mj.runs.staging import atomic_write
 
 PLAN = SWEEP_PLAN
 PARTS = "parts"

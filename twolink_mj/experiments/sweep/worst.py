@@ -26,7 +26,7 @@ from twolink_mj.experiments.sweep.task import nominal_plant as task_plant
 from twolink_mj.plant.perturbation import PLANT_KEYS
 from twolink_mj.plant.torque_box import TorqueLimits, limit_label
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
-from twolink_mj.runs.folder import atomic_write
+from twolink_mj.runs.staging import atomic_write
 from twolink_mj.sim.trajectory import decimated
 from twolink_mj.viz.recording import APPLICATION_ID, log_trajectory
 

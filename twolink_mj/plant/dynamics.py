@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twolink_mj.errors import ConfigError
+from twolink_mj.plant.kinematics import forward, pair
 from twolink_mj.plant.params import ArmParams
 
 CoriolisVariant = Literal["lagrangian", "printed"]
@@ -31,13 +32,6 @@ Array = NDArray[np.float64]
 TermsFn = Callable[[float, float, float, float], tuple[float, float, float, float, float]]
 # (q1, q2, q̇1, q̇2, v1, v2) -> (τ1, τ2): the same type as control.protocol.TorqueFn.
 InverseDynamicsFn = Callable[[float, float, float, float, float, float], tuple[float, float]]
-
-
-def _split(x: ArrayLike) -> tuple[Array, Array]:
-    a = np.asarray(x, dtype=float)
-    if a.shape[-1:] != (2,):
-        raise ConfigError(f"expected a trailing axis of 2 joints; got shape {a.shape}")
-    return a[..., 0], a[..., 1]
 
 
 def mass_matrix(p: ArmParams, q: ArrayLike) -> Array:
@@ -50,7 +44,7 @@ def mass_matrix(p: ArmParams, q: ArrayLike) -> Array:
     Returns:
         M [kg m^2], (..., 2, 2), symmetric positive definite.
     """
-    _, q2 = _split(q)
+    _, q2 = pair(q)
     c2 = np.cos(q2)
     d4 = p.m2 * p.l2**2 * np.ones_like(c2)
     d2 = d4 + p.m2 * p.l1 * p.l2 * c2
@@ -72,8 +66,8 @@ def coriolis(
     Returns:
         C [N m], (..., 2).
     """
-    _, q2 = _split(q)
-    w1, w2 = _split(qdot)
+    _, q2 = pair(q)
+    w1, w2 = pair(qdot)
     h = p.m2 * p.l1 * p.l2 * np.sin(q2)
     if variant == "lagrangian":
         return np.stack([-h * (2.0 * w1 * w2 + w2**2), h * w1**2], -1)
@@ -93,8 +87,8 @@ def coriolis_matrix(p: ArmParams, q: ArrayLike, qdot: ArrayLike) -> Array:
     Returns:
         C matrix [N m s], (..., 2, 2) (Christoffel-symbol form).
     """
-    _, q2 = _split(q)
-    w1, w2 = _split(qdot)
+    _, q2 = pair(q)
+    w1, w2 = pair(qdot)
     h = p.m2 * p.l1 * p.l2 * np.sin(q2)
     zero = np.zeros_like(h * w1)
     row1 = np.stack([-h * w2, -h * (w1 + w2)], -1)
@@ -112,7 +106,7 @@ def gravity(p: ArmParams, q: ArrayLike) -> Array:
     Returns:
         G [N m], (..., 2).
     """
-    q1, q2 = _split(q)
+    q1, q2 = pair(q)
     s1 = np.sin(q1)
     s12 = np.sin(q1 + q2)
     g2 = -p.m2 * p.g * p.l2 * s12
@@ -130,7 +124,7 @@ def gravity_jacobian(p: ArmParams, q: ArrayLike) -> Array:
     Returns:
         ∂G_i/∂q_j [N m/rad], (..., 2, 2), symmetric.
     """
-    q1, q2 = _split(q)
+    q1, q2 = pair(q)
     c12 = -p.m2 * p.g * p.l2 * np.cos(q1 + q2)
     c11 = -(p.m1 + p.m2) * p.g * p.l1 * np.cos(q1) + c12
     return np.stack([np.stack([c11, c12], -1), np.stack([c12, c12], -1)], -2)
@@ -166,17 +160,9 @@ def energy(p: ArmParams, q: ArrayLike, qdot: ArrayLike) -> Array:
     """Total mechanical energy, kinetic plus potential (zero at the shoulder height) [J], (...)."""
     w = np.asarray(qdot, dtype=float)
     kinetic = 0.5 * np.einsum("...i,...ij,...j->...", w, mass_matrix(p, q), w)
-    _, elbow_y, _, tip_y = np.moveaxis(_positions(p, q), -1, 0)
+    elbow, tip = forward((p.l1, p.l2), q)
+    elbow_y, tip_y = elbow[..., 1], tip[..., 1]
     return kinetic + p.g * (p.m1 * elbow_y + p.m2 * tip_y)
-
-
-def _positions(p: ArmParams, q: ArrayLike) -> Array:
-    q1, q2 = _split(q)
-    ex = p.l1 * np.sin(q1)
-    ey = p.l1 * np.cos(q1)
-    tx = ex + p.l2 * np.sin(q1 + q2)
-    ty = ey + p.l2 * np.cos(q1 + q2)
-    return np.stack([ex, ey, tx, ty], -1)
 
 
 def forward_kinematics(p: ArmParams, q: ArrayLike) -> tuple[Array, Array]:
@@ -189,8 +175,7 @@ def forward_kinematics(p: ArmParams, q: ArrayLike) -> tuple[Array, Array]:
     Returns:
         (elbow, tip), each [m], (..., 2) as (x, y). In MuJoCo's world frame this is (x, z).
     """
-    pos = _positions(p, q)
-    return pos[..., 0:2], pos[..., 2:4]
+    return forward((p.l1, p.l2), q)
 
 
 def float_constants(p: ArmParams) -> tuple[float, float, float, float, float]:

@@ -1,21 +1,9 @@
 """Closed-form kinematics of the arm in the paper's plane: tip from angles and angles from tip.
 
-With θ = 0 up (the paper's eq. 1), the tip of links of lengths l1, l2 is
-
-    x = l1 sin θ1 + l2 sin(θ1 + θ2),   y = l1 cos θ1 + l2 cos(θ1 + θ2).
-
-The inverse has two branches (the elbow's two sides): with r² = x² + y²,
-
-    cos θ2 = (r² - l1² - l2²) / (2 l1 l2),   θ2 = ±acos(cos θ2),
-    θ1 = atan2(x, y) - atan2(l2 sin θ2, l1 + l2 cos θ2),
-
-``elbow="positive"`` takes θ2 >= 0, ``"negative"`` θ2 <= 0. The reachable set is the annulus
-|l1 - l2| <= r <= l1 + l2; on its two circles sin θ2 = 0 and the Jacobian
-
-    J = [[l1 cos θ1 + l2 cos θ12, l2 cos θ12], [-l1 sin θ1 - l2 sin θ12, -l2 sin θ12]],
-
-det J = -l1 l2 sin θ2, is singular. Rates and accelerations follow from p' = J θ' and
-p'' = J θ'' + J' θ'. Every function works on batches (trailing axis 2).
+The one forward kinematics (eq. 1, θ = 0 up): x = l1 sin θ1 + l2 sin(θ1 + θ2),
+y = l1 cos θ1 + l2 cos(θ1 + θ2); :mod:`twolink_mj.plant.dynamics` uses it too. The inverse has
+two elbow branches and reaches the annulus |l1 - l2| <= r <= l1 + l2, on whose circles the
+Jacobian (det J = -l1 l2 sin θ2) is singular. Every function works on batches (trailing axis 2).
 """
 
 from __future__ import annotations
@@ -32,26 +20,43 @@ Elbow = Literal["positive", "negative"]
 ELBOWS: tuple[str, ...] = ("positive", "negative")
 
 
-def _split(x: ArrayLike) -> tuple[Array, Array]:
+def pair(x: ArrayLike) -> tuple[Array, Array]:
+    """The two components of ``x``'s trailing axis (joints, or a point's x and y), (...,) each.
+
+    Raises:
+        ConfigError: if the trailing axis is not of length 2.
+    """
     a = np.asarray(x, dtype=float)
     if a.shape[-1:] != (2,):
         raise ConfigError(f"expected a trailing axis of 2; got shape {a.shape}")
     return a[..., 0], a[..., 1]
 
 
+def forward(lengths: tuple[float, float], q: ArrayLike) -> tuple[Array, Array]:
+    """Elbow and tip positions (x, y) [m], (..., 2) each, of angles q [rad], (..., 2).
+
+    Args:
+        lengths: the links (l1, l2) [m].
+        q: joint angles [rad], (..., 2); θ = 0 points the arm up.
+
+    Returns:
+        (elbow, tip), x horizontal and y up; in MuJoCo's world frame this is (x, z).
+    """
+    l1, l2 = lengths
+    q1, q2 = pair(q)
+    elbow = np.stack([l1 * np.sin(q1), l1 * np.cos(q1)], -1)
+    return elbow, elbow + l2 * np.stack([np.sin(q1 + q2), np.cos(q1 + q2)], -1)
+
+
 def tip(lengths: tuple[float, float], q: ArrayLike) -> Array:
     """Tip (x, y) [m], (..., 2), of angles q [rad], (..., 2), for links (l1, l2) [m]."""
-    l1, l2 = lengths
-    q1, q2 = _split(q)
-    return np.stack(
-        [l1 * np.sin(q1) + l2 * np.sin(q1 + q2), l1 * np.cos(q1) + l2 * np.cos(q1 + q2)], -1
-    )
+    return forward(lengths, q)[1]
 
 
 def jacobian(lengths: tuple[float, float], q: ArrayLike) -> Array:
     """∂p/∂θ [m/rad], (..., 2, 2): row i is tip coordinate i, column j joint j."""
     l1, l2 = lengths
-    q1, q2 = _split(q)
+    q1, q2 = pair(q)
     c1, s1 = np.cos(q1), np.sin(q1)
     c12, s12 = np.cos(q1 + q2), np.sin(q1 + q2)
     row_x = np.stack([l1 * c1 + l2 * c12, l2 * c12], -1)
@@ -69,7 +74,7 @@ def inverse(lengths: tuple[float, float], p: ArrayLike, elbow: Elbow = "positive
     if elbow not in ELBOWS:
         raise ConfigError(f"elbow = {elbow!r}; valid: {ELBOWS}")
     l1, l2 = lengths
-    x, y = _split(p)
+    x, y = pair(p)
     r2 = x * x + y * y
     c2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
     # Round-off at the boundary circles puts |cos θ2| a few ulps above 1.
@@ -97,9 +102,9 @@ def joint_motion(
     acceleration pddot [m/s^2]; singular where sin θ2 = 0 (the result is then inf or NaN).
     """
     l1, l2 = lengths
-    q1, q2 = _split(q)
-    vx, vy = _split(pdot)
-    ax, ay = _split(pddot)
+    q1, q2 = pair(q)
+    vx, vy = pair(pdot)
+    ax, ay = pair(pddot)
     c1, s1 = np.cos(q1), np.sin(q1)
     c12, s12 = np.cos(q1 + q2), np.sin(q1 + q2)
     det = -l1 * l2 * np.sin(q2)

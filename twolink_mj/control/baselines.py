@@ -36,6 +36,27 @@ LQ_R = 1.0 / 256.0
 PD_W = 4.0
 PD_ZETA = 1.0
 
+Gain = tuple[float, float, float]
+Gains = tuple[Gain, Gain]
+"""(k1 [1/s^2], k2 [1/s], k3 [1/s^2]) of joint 1 and of joint 2."""
+
+
+def check_gains(gains: Gains) -> Gains:
+    """``gains`` as floats, each k1 and k2 > 0 and k3 finite; ConfigError naming a bad one."""
+    if len(gains) != 2 or any(len(g) != 3 for g in gains):
+        raise ConfigError(f"gains must be ((k1, k2, k3), (k1, k2, k3)); got {gains!r}")
+    g1, g2 = (
+        (positive(f"k1[{i}]", g[0]), positive(f"k2[{i}]", g[1]), finite(f"k3[{i}]", g[2]))
+        for i, g in enumerate(gains)
+    )
+    return g1, g2
+
+
+def design_gains(joints: tuple[JointDesign, JointDesign]) -> Gains:
+    """(k1, k2, k3) of each joint's one-step design (the paper's eq. 15)."""
+    a, b = joints
+    return (a.k1, a.k2, a.k3), (b.k1, b.k2, b.k3)
+
 
 class LinearLawController(LawRows, BoxedController):
     """v = k3 θd - k1 θ - k2 θ̇ per joint, τ = M v + C + G, clipped to the torque box.
@@ -54,18 +75,13 @@ class LinearLawController(LawRows, BoxedController):
     def __init__(
         self,
         params: ArmParams,
-        gains: tuple[tuple[float, float, float], tuple[float, float, float]],
+        gains: Gains,
         q_target: tuple[float, float],
         *,
         tau_max: float | tuple[float, float] | TorqueLimits | None = None,
     ) -> None:
-        if len(gains) != 2 or any(len(g) != 3 for g in gains):
-            raise ConfigError(f"gains must be ((k1, k2, k3), (k1, k2, k3)); got {gains!r}")
         super().__init__(params, q_target, tau_max)
-        self.gains = tuple(
-            (positive(f"k1[{i}]", g[0]), positive(f"k2[{i}]", g[1]), finite(f"k3[{i}]", g[2]))
-            for i, g in enumerate(gains)
-        )
+        self.gains = check_gains(gains)
 
     def control(
         self, t: float, q1: float, q2: float, w1: float, w2: float
@@ -108,11 +124,10 @@ def one_step_clipped(
     tau_max: float | tuple[float, float] | TorqueLimits | None = None,
 ) -> LinearLawController:
     """The paper's one-step MPC (eq. 15 with each joint's design), torque clipped to the box."""
-    gains = tuple((j.k1, j.k2, j.k3) for j in joints)
-    return LinearLawController(params, gains, q_target, tau_max=tau_max)  # type: ignore[arg-type]
+    return LinearLawController(params, design_gains(joints), q_target, tau_max=tau_max)
 
 
-def lq_gains(q_e: float, q_d: float, r: float) -> tuple[float, float, float]:
+def lq_gains(q_e: float, q_d: float, r: float) -> Gain:
     """(k1, k2, k3) of continuous LQ on θ̈ = v with cost ∫ q_e e² + q_d ė² + r v² dt.
 
     Args:
@@ -126,6 +141,18 @@ def lq_gains(q_e: float, q_d: float, r: float) -> tuple[float, float, float]:
     k1 = math.sqrt(q_e / r)
     k2 = math.sqrt(q_d / r + 2.0 * k1)
     return k1, k2, k1
+
+
+def pd_gains(w: float, zeta: float) -> Gain:
+    """(k1, k2, k3) of computed-torque PD: kp = w² [1/s^2], kd = 2 ζ w [1/s], k3 = kp.
+
+    Args:
+        w: natural frequency [rad/s], > 0.
+        zeta: damping ratio, > 0.
+    """
+    w = positive("PD w", w)
+    zeta = positive("PD zeta", zeta)
+    return w * w, 2.0 * zeta * w, w * w
 
 
 def lq_controller(
@@ -155,7 +182,5 @@ def computed_torque_pd(
     tau_max: float | tuple[float, float] | TorqueLimits | None = None,
 ) -> LinearLawController:
     """Computed-torque PD, kp = w² [1/s^2] and kd = 2 ζ w [1/s], torque clipped to the box."""
-    w = positive("PD w", w)
-    zeta = positive("PD zeta", zeta)
-    g = (w * w, 2.0 * zeta * w, w * w)
+    g = pd_gains(w, zeta)
     return LinearLawController(params, (g, g), q_target, tau_max=tau_max)

@@ -27,7 +27,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from twolink_mj.control.baselines import LQ_Q_D, LQ_Q_E, LQ_R, PD_W, PD_ZETA, lq_gains
+from twolink_mj.control.baselines import (
+    LQ_Q_D,
+    LQ_Q_E,
+    LQ_R,
+    PD_W,
+    PD_ZETA,
+    Gains,
+    check_gains,
+    design_gains,
+    lq_gains,
+    pd_gains,
+)
 from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.design import JointDesign
 from twolink_mj.control.mpc_problem import MPCSpec, prediction_matrices
@@ -36,10 +47,8 @@ from twolink_mj.control.reference import Reference
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import TorqueLimits
-from twolink_mj.validate import finite, positive
 
 Array = NDArray[np.float64]
-Gains = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 
 def check_reference(reference: Any) -> Reference:
@@ -80,14 +89,9 @@ class TrackingLaw(BoxedController):
         tau_max: float | tuple[float, float] | TorqueLimits | None = None,
         feedforward: bool = True,
     ) -> None:
-        if len(gains) != 2 or any(len(g) != 3 for g in gains):
-            raise ConfigError(f"gains must be ((k1, k2, k3), (k1, k2, k3)); got {gains!r}")
         self.reference = check_reference(reference)
         super().__init__(params, reference_start(self.reference), tau_max)
-        self.gains = tuple(
-            (positive(f"k1[{i}]", g[0]), positive(f"k2[{i}]", g[1]), finite(f"k3[{i}]", g[2]))
-            for i, g in enumerate(gains)
-        )
+        self.gains = check_gains(gains)
         self.feedforward = bool(feedforward)
         self._at = self.reference.at
         self._ff = 1.0 if self.feedforward else 0.0
@@ -114,8 +118,9 @@ def one_step_tracking(
     feedforward: bool = True,
 ) -> TrackingLaw:
     """The paper's one-step MPC re-derived for a moving θd (``docs/tracking.md``), clipped."""
-    gains = tuple((j.k1, j.k2, j.k3) for j in joints)
-    return TrackingLaw(params, gains, reference, tau_max=tau_max, feedforward=feedforward)  # type: ignore[arg-type]
+    return TrackingLaw(
+        params, design_gains(joints), reference, tau_max=tau_max, feedforward=feedforward
+    )
 
 
 def lq_tracking(
@@ -145,9 +150,7 @@ def ct_pd_tracking(
     tau_max: float | tuple[float, float] | TorqueLimits | None = None,
 ) -> TrackingLaw:
     """Computed-torque PD with feed-forward: v = θ̈d + kd (θ̇d - θ̇) + kp (θd - θ), clipped."""
-    w = positive("PD w", w)
-    zeta = positive("PD zeta", zeta)
-    g = (w * w, 2.0 * zeta * w, w * w)
+    g = pd_gains(w, zeta)
     return TrackingLaw(params, (g, g), reference, tau_max=tau_max)
 
 

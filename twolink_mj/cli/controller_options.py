@@ -1,18 +1,10 @@
 """Controllers named on the command line or in a config file, for simulate, compare and sweep.
 
-``--controller SPEC`` / ``--controllers SPEC,SPEC,...``: a built-in name, an installed entry
-point of ``twolink_mj.controllers``, ``path/to/file.py:FACTORY`` or ``package.module:FACTORY``,
-each optionally ``LABEL=SPEC`` (:mod:`twolink_mj.control.spec`). A ``--config`` file names them
-with a list (``controllers = ["one_step", "mine=my_law.py:make"]``) or with one table per
-controller, whose ``spec`` key is the spec (default: the label) and whose other keys are the
-factory's keyword parameters, recorded in the manifest::
-
-    [controllers.one_step]
-    [controllers.mine]
-    spec = "examples/sliding_mode.py:sliding_mode"
-    gain = 12
-
-A label of such a table can then be named on the command line (``--controllers mine,mpc``).
+``--controller SPEC`` / ``--controllers SPEC,SPEC,...`` take the specs of
+:mod:`twolink_mj.control.spec`; a ``--config`` file names them with a list or with one
+``[controllers.LABEL]`` table per controller (``spec`` and the factory's keyword parameters),
+whose label the command line can then name. The file's form is in ``docs/controllers.md``
+("Controllers in a config file").
 """
 
 from __future__ import annotations

@@ -1,18 +1,11 @@
 """Baseline controllers on the feedback-linearized arm, each with plain torque clipping.
 
-All three are a linear law on each joint's double integrator, v = k3 θd - k1 θ - k2 θ̇, turned
-into torque by τ = M v + C + G and then clipped to the box |τi| <= τmax,i (the plant clamps to
-the same box through its MJCF actuator limits):
-
-* :func:`one_step_clipped`: the paper's one-step MPC (eq. 15) with its (h, ρ) design;
-* :func:`lq_controller`: continuous LQ on each double integrator, as in the journal extension
-  (Guechi et al., Machines 2018): minimize ∫ q_e e² + q_d ė² + r v² dt. The Riccati equation of
-  the double integrator has the closed form k1 = √(q_e/r), k2 = √(q_d/r + 2 k1);
-* :func:`computed_torque_pd`: computed-torque control with PD gains kp = w², kd = 2 ζ w,
-  critically damped (ζ = 1) by default, so it differs from the paper's ζ = √2/2 design.
-
-Clipping τ changes the v that the arm really gets; ``control`` returns that realized v,
-M⁻¹ (τ_clipped - C - G), so that (τ, v) stay consistent in the trajectory.
+All three are the linear law v = k3 θd - k1 θ - k2 θ̇ per joint, τ = M v + C + G clipped to the
+box: :func:`one_step_clipped` (the paper's eq. 15), :func:`lq_controller` (continuous LQ) and
+:func:`computed_torque_pd`. Their gains (:func:`design_gains`, :func:`lq_gains`,
+:func:`pd_gains`) serve their tracking versions too (:mod:`twolink_mj.control.tracking`).
+``control`` returns the v the clipped τ realizes. Derivations: ``docs/controllers.md`` ("The
+baselines").
 """
 
 from __future__ import annotations

@@ -1,21 +1,9 @@
-"""The controller factory: the one signature that builds every controller, ours or a user's.
+"""The controller factory: the one signature of every catalogue entry and every user's controller.
 
-A factory is any callable::
-
-    factory(model, target, limits, run, **params) -> Controller
-
-* ``model``: the controller's nominal :class:`~twolink_mj.plant.params.ArmParams` (never the
-  perturbed plant);
-* ``target``: the set point θd [rad] as a tuple ``(θd1, θd2)``, or a moving
-  :class:`~twolink_mj.control.reference.Reference` on a tracking task;
-* ``limits``: the :class:`~twolink_mj.plant.torque_box.TorqueLimits` box of the plant, or None;
-* ``run``: the run's :class:`RunSettings` (control period and physics timestep [s]);
-* ``params``: keyword parameters, from a config file's ``[controllers.NAME]`` table or the
-  comparison's shared tuning.
-
-It returns an object of the :class:`~twolink_mj.control.protocol.Controller` protocol. A
-factory that cannot follow a moving reference raises
-:class:`~twolink_mj.errors.ConfigError` when given one.
+``factory(model, target, limits, run, **params) -> Controller``: the nominal
+:class:`~twolink_mj.plant.params.ArmParams`, the set point or a moving reference, the torque box
+or None, the run's :class:`RunSettings`, and keyword parameters. Each argument is described in
+``docs/controllers.md`` ("The controller factory").
 """
 
 from __future__ import annotations

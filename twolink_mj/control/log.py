@@ -1,20 +1,9 @@
 """What a controller records about itself, once per control instant.
 
-:func:`twolink_mj.sim.closed_loop.simulate` records the state and the torques but not how the
-controller got them, so every controller of the comparison keeps a :class:`ControlLog`:
-``control()`` appends one entry per call. Call k of a run belongs to trajectory row
-k x ``control_every``. After the run, :meth:`ControlLog.freeze` gives the frozen
-:class:`ControlRecord` that the comparison reads.
-
-Statuses (one per control instant):
-
-* ``"law"``: a closed-form law, no solver (the linear baselines);
-* ``"inactive"``: the MPC's unconstrained optimum met every constraint, so it is the QP's
-  solution and no solver was called;
-* ``"solved"``: the solver returned a solution within its tolerances;
-* ``"solved_inaccurate"``, ``"infeasible"``, ``"max_iter"``, ``"failed"``: the solver did not
-  (``"infeasible"``: the constraints admit no solution); the controller then applied its
-  fallback and says so in ``fallback``.
+Every controller of the comparison keeps a :class:`ControlLog`, one entry per ``control()``
+call (compute time, status, fallback, at-limit flags, iterations); :meth:`ControlLog.freeze`
+gives the frozen :class:`ControlRecord` that the comparison reads. The statuses are listed in
+``docs/controllers.md`` ("The control log").
 """
 
 from __future__ import annotations

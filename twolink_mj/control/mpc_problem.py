@@ -1,25 +1,10 @@
 """The N-step MPC problem on the feedback-linearized arm, condensed to a QP in the moves.
 
-Each joint, once linearized by τ = M v + C + G, is a double integrator. In the error state
-ξ = (θ - θd, θ̇), with v held over prediction steps of δ seconds,
-
-    ξ_{k+1} = A ξ_k + B v_k,   A = [[1, δ], [0, 1]],   B = [δ²/2, δ].
-
-The controller chooses Nu moves v_0 .. v_{Nu-1} per joint (control horizon Nu <= N); the last
-move is held for the rest of the prediction horizon (v_k = v_{Nu-1} for k >= Nu). The cost is
-
-    J = Σ_{k=1}^{N-1} (q_e e_k² + q_d ė_k²) + p_e e_N² + p_d ė_N² + r Σ_{k=0}^{Nu-1} v_k²
-
-with e = θd - θ and ė = -θ̇. With N = Nu = 1, δ = h, p_e = 1, p_d = ρ and r = 0 this is the
-paper's J = e²(t+h) + ρ ė²(t+h) (eqs. 11-14), whose minimizer is eq. 15:
-:meth:`MPCSpec.paper`.
-
-Condensed per joint, the predicted errors are X = S_x ξ_0 + S_u z_j (rows θ_1, θ̇_1, .., θ_N,
-θ̇_N), so J_j = z_jᵀ H z_j + 2 ξ_0ᵀ Gᵀ z_j + const with H = S_uᵀ Q S_u + r I and
-G = S_uᵀ Q S_x. Both joints share the spec; the QP variable interleaves them,
-z = (v1_0, v2_0, v1_1, v2_1, ...), so that a torque constraint at step k touches z[2k:2k+2]
-only. The QP is min ½ zᵀ P z + qᵀ z with P = 2 H ⊗ I₂ and q = 2 (G ξ_j) interleaved:
-exactly J, not J/2.
+Each joint is a double integrator in the error state ξ = (θ - θd, θ̇). :class:`MPCSpec` holds the
+horizon N, the control horizon Nu, the step δ and the weights; :func:`prediction_matrices` the
+condensed prediction X = S_x ξ_0 + S_u z. The QP is min ½ zᵀ P z + qᵀ z with P = 2 H ⊗ I₂:
+exactly J, not J/2. With N = Nu = 1 it is the paper's eq. 15 (:meth:`MPCSpec.paper`). The
+derivation is in ``docs/controllers.md`` ("The N-step MPC problem").
 """
 
 from __future__ import annotations

@@ -1,40 +1,10 @@
 """The constrained multi-step MPC: a QP in the moves at every control instant, by DAQP or OSQP.
 
-The torque box |τi| <= τmax,i becomes linear in v through τ = M(q) v + b(q, q̇), b = C + G:
-
-    -τmax - b(q, q̇) <= M(q) v <= τmax - b(q, q̇).
-
-Over the horizon the (M, b) of each step are predicted one of two ways (``constraints``):
-
-* ``"frozen"`` (default): M and b of the current state for every move. Exact at step 0, which is
-  the move that is applied; the later rows only shape the plan.
-* ``"predicted"``: M and b along the trajectory that the previous plan predicts from the current
-  state (the double integrators driven by the last solution's moves), one pair of rows per
-  prediction step k = 0..N-1. Step 0 is still exact.
-
-Optional rate limits |θ̇i,k| <= θ̇max at k = 1..N are linear in the moves too; with them the QP
-can be infeasible (a joint already faster than θ̇max, say), which is how the failure path is
-exercised.
-
-Why DAQP (``qp_solver="daqp"``, the default): the QP is small and dense (2 Nu = 6 moves, 2 Nu
-or 2 N rows), which is what a dual active-set method is made for. DAQP (Arnström, Bemporad,
-Axehill; on PyPI as a wheel) factors the Hessian once, keeps its workspace across solves
-(``daqp.Model``: no allocation per solve), warm-starts from the last active set, and returns
-the exact solution of the active set it finds (the KKT system solved to round-off, 1e-14 here)
-with its multipliers; it detects infeasibility. Its C solve takes about 1.4 µs on this problem,
-less than its Python wrapper (update and solve, about 10 µs). OSQP (``qp_solver="osqp"``;
-osqp.org, the Stellato et al. ADMM solver) stays available: it updates q, l, u and the values
-of A in place, warm-starts, and polishes to the active set, but its polish solves a regularized
-KKT system with three refinement steps, which leaves it up to 4e-8 rad/s^2 from the exact
-solution on this problem (with ten refinement steps both agree to 1e-13, and are tested to
-agree to 1e-9 with the same active set), and its Python calls cost about 100 µs. When the
-unconstrained optimum already satisfies every row (most of the time once near the target) that
-optimum is the QP's solution and no solver is called (status ``"inactive"``); with the box
-frozen at the current state, that check is made on floats, without building the rows.
-
-Failure handling: any status other than solved (infeasible, max iterations, inaccurate, error)
-is logged, and the torque then comes from the defined fallback: the unconstrained optimum's
-first move, its torque clipped to the box (``fallback=True`` in the log).
+:class:`ConstrainedMPC` turns the torque box into rows linear in v (τ = M v + b), with M and b
+frozen at the current state or predicted along the last plan (``constraints``), and optional
+rate limits. The unconstrained optimum is used when it meets every row (status
+``"inactive"``); a failed solve falls back to that optimum's first move, clipped. Why DAQP is
+the default, and how OSQP compares, is in ``docs/controllers.md`` ("The constrained MPC").
 """
 
 from __future__ import annotations

@@ -1,51 +1,10 @@
 """Nonlinear MPC on the full arm dynamics with the torque box, by CasADi and IPOPT (or FATROP, SQP).
 
-Multiple shooting over N intervals of δ seconds: the states x_k = (θ, θ̇) and torques τ_k are
-all decision variables, tied by x_{k+1} = F(x_k, τ_k), where F integrates the arm's forward
-dynamics θ̈ = M⁻¹ (τ - C - G) (Lagrangian C, parameters read from the MJCF) with RK4 substeps.
-The torques are bounded by the box as simple variable bounds. The cost mirrors the linear MPC's:
-
-    J = Σ_{k=1}^{N-1} (q_e ‖θ_k - θd‖² + q_d ‖θ̇_k‖²) + p_e ‖θ_N - θd‖² + p_d ‖θ̇_N‖²
-        + r Σ_{k=0}^{N-1} ‖τ_k - G(θd)‖².
-
-The torque is weighted about the gravity torque at the target, G(θd), which holds the arm
-there: weighting ‖τ‖² itself would leave a steady offset (about 2e-3 rad on the paper's
-maneuver) where the cost of holding the arm balances the cost of the error.
-
-Why CasADi + IPOPT: both ship in the ``casadi`` wheel (no compiler, no downloads), CasADi builds
-exact sparse derivatives, and IPOPT is the reference interior-point NLP solver; warm-started
-from the previous solution it needs a few iterations per control instant. acados would be
-faster, but it needs its C library built from source and a template renderer binary fetched at
-run time, which this environment cannot do. Two other solvers of the same wheel are offered:
-
-* ``solver="fatrop"``: FATROP, an interior-point method like IPOPT that factors the KKT system
-  stage by stage (Riccati) instead of with a general sparse solver. It needs the variables and
-  constraints in stage order (x_0, τ_0, x_1, ..; the gaps likewise), which the builder keeps,
-  and CasADi's ``structure_detection="auto"``. It solves the same NLP as IPOPT (tested: the
-  first moves agree to 1e-6 N m at every call of a run when both are solved to 1e-12), and its
-  median call takes 0.6-0.9x IPOPT's (measured), but no less: the KKT solve is a small
-  part of a call, and most of the time goes to CasADi's evaluation of the exact Hessian of the
-  Lagrangian (about 164k SX instructions for N = 20, run by CasADi's virtual machine), which
-  every solver pays per iteration. FATROP in this wheel has no option to warm-start its
-  multipliers (IPOPT's ``warm_start_init_point``) and takes a few more iterations than IPOPT;
-  its worst calls vary more (p99 0.8-2.6x IPOPT's across runs).
-* ``solver="sqp"``: CasADi's SQP method (exact Hessian, its active-set QP solver qrqp): from a
-  warm start it needs one or two QPs per instant and is about 3x faster than IPOPT here, but
-  has no globalization as robust as IPOPT's filter line search, so IPOPT stays the default. Its
-  QP is about 5% of a call (the Hessian and Jacobian are the rest), so a structure-exploiting
-  QP solver (HPIPM, also in the wheel) could save at most that.
-
-The NMPC is slower than the control period of the linear laws, so it runs at its own period
-(``NMPCSpec.period``, 20 ms by default: the simulation's ``control_every`` = period / timestep),
-the torque held in between. Failure handling: a solve that the solver does not report as
-successful is logged with its status, and the torque then comes from the fallback: the first
-torque of the solver's last iterate, which stays inside the bounds (an interior-point property;
-SQP's iterates satisfy the simple bounds too), clipped to the box.
-
-A Ctrl-C during a call always ends as ``KeyboardInterrupt``: the solver may turn it into a failed
-solve or a ``RuntimeError``, and one that lands while CasADi's results are converted to numpy
-comes back as a ``SystemError`` (``DM.__array__ returned a result with an exception set``);
-both are raised again as the interrupt that they are (see :mod:`twolink_mj.signals`).
+Multiple shooting over N intervals with RK4 substeps, the torque box as variable bounds, and the
+linear MPC's cost with the torque weighted about G(θd). It runs at its own period
+(``NMPCSpec.period``), falls back to the last iterate's first torque (clipped) when a solve
+fails, and a Ctrl-C during a call always ends as ``KeyboardInterrupt``. The cost, the choice of
+solvers and their measured speeds are in ``docs/controllers.md`` ("The nonlinear MPC").
 """
 
 from __future__ import annotations

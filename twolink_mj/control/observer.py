@@ -1,47 +1,10 @@
 """A disturbance observer on the feedback-linearized arm: (θ, θ̇, d) from the measured angles.
 
-Once linearized by τ = M̂ v + Ĉ + Ĝ on the controller's nominal model, each joint obeys
-
-    θ̈ = v + d,
-
-where the lumped disturbance d collects whatever the nominal model gets wrong (a mass, a
-payload, g, friction, a torque the arm did not get). At rest, θ̈ = 0 and M(θ) θ̈ + G(θ) =
-M̂(θ) v + Ĝ(θ) give v = M̂⁻¹ (G - Ĝ), so
-
-    d = M̂(θ)⁻¹ (Ĝ(θ) - G(θ))                       (G of the plant, Ĝ of the nominal model).
-
-The observer treats d as constant and each joint on its own. With v held over the interval
-T = t_k - t_(k-1) between two control calls, the state x = (θ, θ̇, d) [rad, rad/s, rad/s^2]
-evolves exactly as
-
-    x_k = A x_(k-1) + B v_(k-1),   A = [[1, T, T²/2], [0, 1, T], [0, 0, 1]],   B = (T²/2, T, 0),
-
-and the measurement is the angle, y_k = C x_k, C = (1, 0, 0). The observer is the *current*
-(filtered) estimator, which uses y_k in the estimate that the control at t_k reads:
-
-    x̄_k = A x̂_(k-1) + B v_(k-1)                       (predict)
-    x̂_k = x̄_k + L (y_k - C x̄_k)                       (correct)
-
-so the estimation error e = x̂ - x obeys e_k = (I - L C) A e_(k-1) =: F e_(k-1). The gain
-L (3,) is designed one of two ways (:class:`ObserverDesign`):
-
-* **poles**: the eigenvalues of F are placed at z_i = exp(s_i T) for three continuous-time
-  poles s_i [rad/s] (Re s_i < 0), by Ackermann's formula on the pair (A, C A):
-  L = φ(A) O⁻¹ (0, 0, 1)ᵀ, φ(z) = Π (z - z_i), O = [C A; C A²; C A³];
-* **kalman**: the steady-state Kalman gain for an acceleration noise held over the interval
-  (std σ_a [rad/s^2]), a random walk of d (intensity σ_δ [rad/s^2/√s]) and angle noise
-  (std σ_y [rad]): Q = σ_a² b bᵀ + σ_δ² T e₃ e₃ᵀ with b = (T²/2, T, 0), R = σ_y²; P solves
-  the filter's Riccati equation P = A P Aᵀ - A P Cᵀ (C P Cᵀ + R)⁻¹ C P Aᵀ + Q and
-  L = P Cᵀ (C P Cᵀ + R)⁻¹.
-
-At a steady state (y constant, θ̇ = 0), the prediction must equal the measurement, so
-d̂ = -v: the estimate is the lumped disturbance that holds the arm where it is, without any
-closed-form knowledge of the plant. The v the observer is fed is the one the arm really got
-(after the torque box, :func:`~twolink_mj.control.saturation.realized_v`), so a saturated
-torque does not wind d̂ up.
-
-The interval T is measured from the times of successive calls (the controller does not know its
-period); gains are computed for each distinct T (to 1 ns) and cached.
+Each joint on its own is θ̈ = v + d, with a lumped disturbance d taken as constant. A current
+(filtered) estimator of x = (θ, θ̇, d), v held over the measured interval T between calls, with
+its gain placed by poles or by a steady-state Kalman design (:class:`ObserverDesign`) and cached
+per T; at a steady state d̂ = -v. The derivation is in ``docs/controllers.md`` ("The disturbance
+observer"); its use for offset-free control, in ``docs/robustness.md``.
 """
 
 from __future__ import annotations

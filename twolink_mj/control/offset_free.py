@@ -1,30 +1,10 @@
 """Offset-free control of the feedback-linearized arm: a disturbance estimate or an integral.
 
-Under model error, feedback linearization leaves each joint at θ̈ = v + d with a lumped
-disturbance d (:mod:`twolink_mj.control.observer`), and a law designed for θ̈ = v stops where
-its v balances d: the steady offset of the plain laws. Three cures, each a
-:class:`~twolink_mj.control.boxed.BoxedController` that respects the torque box:
-
-* :class:`OffsetFreeOneStep` (``one_step_of``): the paper's one-step law (eq. 15) minus the
-  observer's estimate, v = k3 θd - k1 θ - k2 θ̇ - d̂. At a steady state d̂ = d exactly, so
-  θ = θd. Anti-windup: the observer is fed the v the clipped torque realizes.
-* :class:`OffsetFreeMPC` (``mpc_of``): the N-step constrained MPC of
-  :mod:`~twolink_mj.control.mpc_qp` on the model θ̈ = v + d̂. Its target is the steady state of
-  that model at θd, (θs, θ̇s, vs) = (θd, 0, -d̂), so the moves are u = v - vs = v + d̂: the
-  prediction and cost are the plain MPC's in u, and the torque box is shifted by M d̂
-  (:meth:`ConstrainedMPC._step`). Anti-windup: the box is in the QP, and the observer gets the
-  realized v.
-* :class:`LQIController` (``lqi``): LQ with integral action on each double integrator, state
-  (σ, e, ė) with e = θ - θd and σ̇ = e, minimizing ∫ q_i σ² + q_e e² + q_d ė² + r v² dt:
-  v = -k_i σ - k1 e - k2 ė (:func:`lqi_gains`, SciPy's Riccati solver). At rest, k_i σ = d,
-  so ``disturbance_estimate`` = k_i σ. Anti-windup by conditional integration: a joint's σ is
-  not integrated while the box has clipped its v and the increment would push it further.
-
-Each law feeds back either the measured (θ, θ̇) (``feedback="measured"``) or the observer's
-(θ̂, θ̇̂) (``feedback="observer"``: angles only, the measured rate is never read).
-
-Integral action against Coulomb friction can hunt (a stick-slip limit cycle inside the band):
-:func:`twolink_mj.sim.metrics.hunting` detects it, and such a run is not reported as settled.
+Three :class:`~twolink_mj.control.boxed.BoxedController` laws remove the steady offset that a
+model error leaves: :class:`OffsetFreeOneStep` (eq. 15 minus the observer's d̂),
+:class:`OffsetFreeMPC` (the constrained MPC on θ̈ = v + d̂) and :class:`LQIController` (LQ with
+integral action and conditional integration). Their laws and anti-windup are in
+``docs/controllers.md`` ("Offset-free control") and ``docs/robustness.md``.
 """
 
 from __future__ import annotations

@@ -1,34 +1,10 @@
 """The controller protocol: what the closed loop asks of every controller, ours or a user's.
 
-A controller is any object with two methods::
-
-    reset(t0, q, qdot)                 # once, before the first control call of a run
-    control(t, q1, q2, w1, w2)         # once per control instant (w = q̇)
-
-``control`` gets the time t [s] and the *measured* state on plain floats (angles [rad], rates
-[rad/s]) and returns the torques to command, ``(τ1, τ2)`` [N m], or ``(τ1, τ2, v1, v2)`` when
-the controller also has a synthetic acceleration v [rad/s^2] to report (the feedback-linearized
-laws do). A run's controller returns the same length at every call. Floats in, a tuple out:
-a numpy round-trip per call would cost as much as the physics step itself.
-
-Optionally a controller keeps a per-call log (:class:`Logged`): ``control_record()`` returns
-the :class:`~twolink_mj.control.log.ControlRecord` of compute time, status and at-limit flags
-that the comparison reads after each run.
-
-The controller never sees the plant: it carries its own (nominal) model, built by whoever
-builds the controller.
-
-The batch protocol (:class:`BatchController`), for the batch engine
-(:func:`twolink_mj.sim.batch.simulate_batch`): the same controller on N arms at once, on
-(N, 2) arrays::
-
-    reset_batch(t0, q, qdot)           # once, before the first control call; q, qdot (N, 2)
-    control_batch(t, q, qdot) -> out   # (N, 2) torques [N m], or (N, 4) with v [rad/s^2]
-
-Row i of ``out`` must be, bit for bit, what ``control`` returns on arm i's floats (the engine's
-runs then equal the scalar loop's). Distinct controller objects, one per arm, may share one
-batch if their class has ``stack(controllers) -> BatchController | None`` (the closed-form
-laws: :mod:`~twolink_mj.control.vector_law`); without it each object runs its own arms.
+A controller has ``reset(t0, q, qdot)`` and ``control(t, q1, q2, w1, w2)``, which returns
+``(τ1, τ2)`` or ``(τ1, τ2, v1, v2)`` on plain floats; optionally a per-call log
+(:class:`Logged`); and, for the batch engine, ``reset_batch`` / ``control_batch`` on (N, 2)
+arrays (:class:`BatchController`), row i bit for bit what ``control`` returns on arm i. The
+full contract is in ``docs/controllers.md`` ("The controller protocol").
 """
 
 from __future__ import annotations

@@ -1,26 +1,10 @@
 """Joint references θd(t), θ̇d(t), θ̈d(t) for tracking, with analytic derivatives.
 
-A :class:`Reference` answers two questions:
-
-* ``at(t)``: (θd1, θd2, θ̇d1, θ̇d2, θ̈d1, θ̈d2) on floats, for a controller's call;
-* ``sample(t)``: the three (n, 2) arrays at many times, for recording and prediction.
-
-Shapes (``KINDS``):
-
-* :class:`StepReference` (``step``): a constant θd, today's set point;
-* :class:`QuinticReference` (``quintic``): the minimum-jerk move q0 -> q1 in ``move_time``
-  seconds, s(τ) = 10τ³ - 15τ⁴ + 6τ⁵, at rest at both ends, held after;
-* :class:`SineReference` (``sine``): θd = offset + amplitude sin(2π f t + phase) per joint;
-  :meth:`SineReference.classic` is θd = (π/6 (1 - cos 2πt), π/4 (1 - cos 2πt));
-* :class:`WaypointReference` (``waypoints``): timed joint waypoints (a CSV file), joined by a
-  C² cubic spline with zero rates at the first and last waypoint, held outside them;
-* :class:`TipLine` (``line``) and :class:`TipCircle` (``circle``): a tip path in the arm's
-  plane, turned into joint angles by the closed-form inverse kinematics of
-  :mod:`twolink_mj.plant.kinematics` on one elbow branch, rates and accelerations through the
-  Jacobian. A path is checked when it is made: a point out of reach is refused naming the
-  first such time and point; a path whose joint rates or accelerations pass ``max_rate`` /
-  ``max_accel`` (near a singularity, sin θ2 -> 0) is refused naming where, and the slower
-  period or move time that would keep it within both.
+A :class:`Reference` gives ``at(t)`` on floats (a controller's call) and ``sample(t)`` as (n, 2)
+arrays. The shapes (:data:`KINDS`): :class:`StepReference`, :class:`QuinticReference`,
+:class:`SineReference`, :class:`WaypointReference`, and the tip paths :class:`TipLine` and
+:class:`TipCircle`, checked for reach and joint rates when made. Each is described in
+``docs/tracking.md`` ("Reference shapes").
 """
 
 from __future__ import annotations

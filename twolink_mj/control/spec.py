@@ -1,20 +1,10 @@
 """A controller named from outside the package: a spec, its factory, its source's hash.
 
-Wherever a controller is named (``simulate --controller``, ``compare --controllers``,
-``sweep --controllers``, a config file) the text is one of:
-
-* ``NAME``: a built-in controller (the catalogue's), or else an installed package's entry point
-  of the group ``twolink_mj.controllers`` (:data:`ENTRY_POINT_GROUP`);
-* ``path/to/file.py:FACTORY``: the callable ``FACTORY`` of that file;
-* ``package.module:FACTORY``: the callable ``FACTORY`` of an importable module;
-* ``LABEL=SPEC``: any of these under the name ``LABEL`` in tables, plots and result rows.
-
-The factory has the one signature of :mod:`twolink_mj.control.factory`. :func:`resolve` finds
-it and records a :class:`ControllerSpec`: the text, how it was found, the keyword parameters
-and the sha256 of the factory's source file, which a manifest keeps so that a replay can
-refuse a source that changed (:meth:`ControllerSpec.check_source`). :func:`build` calls the
-factory and :func:`probe` makes the first control call of a run before the run, so that a
-controller that returns the wrong length or a NaN is refused before anything is written.
+A spec is ``NAME`` (built in, or an entry point of :data:`ENTRY_POINT_GROUP`),
+``path/to/file.py:FACTORY``, ``package.module:FACTORY``, or ``LABEL=SPEC``. :func:`resolve` finds
+the factory and records a :class:`ControllerSpec` (with its source's sha256, so that a replay can
+refuse a changed source); :func:`build` calls it and :func:`probe` makes a run's first control
+call before the run. Details: ``docs/controllers.md`` ("Controller specs").
 """
 
 from __future__ import annotations

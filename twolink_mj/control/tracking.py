@@ -1,22 +1,10 @@
 """Tracking versions of the controllers: a moving reference θd(t) instead of a set point.
 
-Each takes a :class:`~twolink_mj.control.reference.Reference` and respects the torque box as
-its set-point version does:
-
-* :class:`TrackingLaw` (:func:`one_step_tracking`, :func:`lq_tracking`,
-  :func:`ct_pd_tracking`): the linear law on the error with the feed-forward θ̈d,
-
-      v = θ̈d + k2 θ̇d + k3 θd - k1 θ - k2 θ̇,    τ = M̂ v + Ĉ + Ĝ, clipped to the box.
-
-  For the paper's design (k3 = k1) this is eq. 15 derived again with θd(t + h) predicted
-  from the reference to second order (``docs/tracking.md``): the error e = θd - θ obeys
-  ë + k2 ė + k1 e = 0 on the linearized arm, whatever θd(t) does. ``feedforward=False``
-  drops the θ̈d term (and keeps θ̇d), the ablation that shows what it is worth.
-* :class:`PreviewMPC`: the N-step MPC of :mod:`twolink_mj.control.mpc_qp` with the reference
-  previewed over its horizon: the cost is on θ_k - θd(t + kδ) and θ̇_k - θ̇d(t + kδ), the move
-  weight on v_k - θ̈d(t + kδ), the torque box its QP constraints.
-* :class:`~twolink_mj.control.tracking_nmpc.TrackingNMPC` (its own module, since CasADi is
-  a heavy import): the nonlinear MPC with the reference in its cost.
+:class:`TrackingLaw` (:func:`one_step_tracking`, :func:`lq_tracking`, :func:`ct_pd_tracking`,
+with the gains of :mod:`twolink_mj.control.baselines`) is the linear law on the error with the
+feed-forward θ̈d; :class:`PreviewMPC` is the N-step MPC with the reference previewed over its
+horizon; the NMPC's is :mod:`twolink_mj.control.tracking_nmpc`. Each respects the torque box as
+its set-point version does. The derivations are in ``docs/tracking.md``.
 """
 
 from __future__ import annotations

@@ -1,22 +1,11 @@
-"""The closed-form controllers over N arms at once: one numpy evaluation per control instant.
+"""The closed-form set-point laws over N arms at once: one numpy evaluation per control instant.
 
-Every closed-form controller of the project is the same law (:mod:`~twolink_mj.control.baselines`,
-:mod:`~twolink_mj.control.paper_mpc`):
-
-    v = k3 θd - k1 θ - k2 θ̇           (per joint)
-    τ = M̂(θ) v + Ĉ(θ, θ̇) + Ĝ(θ)       (on each controller's nominal model)
-
-then, for a :class:`~twolink_mj.control.baselines.LinearLawController` with a torque box, τ
-clipped to the box and v replaced by the v the clipped τ realizes, M̂⁻¹ (τ_clipped - Ĉ - Ĝ).
-:class:`VectorLaw` holds each arm's gains, target, box and nominal constants as (N,) arrays and
-does the float code's operations in the float code's order
-(:func:`twolink_mj.plant.dynamics.float_inverse_dynamics`, :mod:`~twolink_mj.control.saturation`),
-so it agrees with the scalar controllers bit for bit where numpy's sin and cos are ``math``'s
-(they are on this project's machines; ``tests/sim/test_batch.py`` checks it).
-
-Each closed-form controller says what its row of the law is (``law_row()``) and implements the
-batch protocol (:class:`~twolink_mj.control.protocol.BatchController`) through :func:`stack`,
-which makes one :class:`LawBatch` of many of them: no list of classes here.
+:class:`~twolink_mj.control.baselines.LinearLawController` and
+:class:`~twolink_mj.control.paper_mpc.FeedbackLinearizedMPC` are one law (v = k3 θd - k1 θ - k2 θ̇
+per joint, τ = M̂ v + Ĉ + Ĝ, clipped to a box). Each says its row (``law_row()``), :func:`stack`
+makes one :class:`LawBatch` of many, and :class:`VectorLaw` does the float code's operations in
+its order, bit for bit with the scalar controllers where numpy's sin and cos are ``math``'s
+(``tests/sim/test_batch.py``). Details: ``docs/controllers.md`` ("One law, vectorized").
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
 """The plant of a run and the nominal model its controller believes, from one MJCF.
 
-:func:`build_plant` is the one path from the MJCF to the MjModel that a run steps: the file's
-spec, the torque box in its actuators (:func:`~twolink_mj.plant.torque_box.box_spec`), the
-perturbations (:class:`~twolink_mj.plant.perturbation.PlantPerturbation`), then the run's
-option overrides. :func:`nominal_params` reads the same file without the perturbations: what
-the controller believes.
+:func:`build_plant` compiles the MjModel that a run steps: the file's spec, the torque box in its
+actuators (:func:`~twolink_mj.plant.torque_box.box_spec`), the perturbations
+(:class:`~twolink_mj.plant.perturbation.PlantPerturbation`), then the run's option overrides.
+:func:`nominal_params` reads the same file without the perturbations: what the controller
+believes.
 """
 
 from __future__ import annotations

@@ -1,25 +1,9 @@
 """Plant perturbations: the MJCF edited through :class:`mujoco.MjSpec`, the controller unchanged.
 
-A :class:`PlantPerturbation` is a set of ``KEY=value`` edits of the plant. The MJCF stays the one
-source of the plant: every edit is made on its spec, and the controller keeps the nominal model
-it read from the unedited file. The keys (``PLANT_KEYS``), with their units and valid ranges:
-
-* ``mass1``, ``mass2`` [kg]: the point mass at the elbow, at the tip;
-* ``payload`` [kg]: a point mass added at the tip (on link 2's point mass, so the arm stays the
-  point-mass arm: ``payload=0.5`` is the same plant as ``mass2=1.5``);
-* ``length1``, ``length2`` [m]: link lengths; the elbow, the point masses, the geoms and the
-  sites along each link move with it;
-* ``damping1/2`` [N m s/rad], ``friction1/2`` (Coulomb, MuJoCo's ``frictionloss``) [N m],
-  ``armature1/2`` [kg m^2]: per joint;
-* ``gain1/2``: relative actuator gain error: the motor's gear is scaled by (1 + gain), so the
-  joint gets (1 + gain) × the command, and × the motor's limits (``ctrlrange``, ``forcerange``
-  are in the motor's own units, before the gear);
-* ``gravity`` [m/s^2]: the plant's g (down), whatever the controller believes;
-* ``friction_impedance`` [-]: how hard the Coulomb friction holds, both joints. MuJoCo solves
-  ``frictionloss`` as a soft (regularised) constraint: inside the dead band the joint does not
-  stop but creeps, at a rate ∝ (1 − d)/d for the constraint's impedance d (``solimp_friction``
-  d0 = dwidth = d; MuJoCo's default is 0.9, which lets the paper's arm creep at a few mrad/s).
-  0.9999, MuJoCo's largest, holds it to about 1e-5 rad/s.
+A :class:`PlantPerturbation` is a set of ``KEY=value`` edits (:data:`PLANT_KEYS`: masses, a
+payload, lengths, damping, friction, armature, actuator gain, gravity, friction impedance),
+each made on the MJCF's spec; the controller keeps the nominal model of the unedited file. The
+keys' units, ranges and meaning are in ``docs/simulation.md`` ("Plant perturbations").
 """
 
 from __future__ import annotations

@@ -4,8 +4,9 @@ A :class:`RunConfig` carries every parameter of a run; :func:`execute` builds th
 MJCF with the run's perturbations, :func:`~twolink_mj.plant.builder.build_plant`), builds the
 controller on the *nominal* model (the unperturbed MJCF,
 :func:`~twolink_mj.plant.builder.nominal_params`) and simulates with the run's disturbances.
-The command line, the paper reproduction and the sweeps all go through here, so a run's
-manifest always means the same.
+``twolink simulate`` and the paper's reproduction run through here, so a run folder's manifest
+always means the same. The comparison and the sweep build their runs from the catalogue
+(:mod:`twolink_mj.experiments.catalog`) instead.
 """
 
 from __future__ import annotations

@@ -1,21 +1,10 @@
 """The batch engine: controllers of the batch protocol on N perturbed plants at once.
 
-:func:`simulate_batch` runs what :func:`twolink_mj.sim.closed_loop.simulate` runs, sample by
-sample, but steps all the samples together: their plants sit side by side in one MuJoCo model
-(:mod:`~twolink_mj.sim.arm_bank`), and their controllers are one batch controller
-(:func:`~twolink_mj.control.batch.batch_of`: any controller with ``reset_batch`` and
-``control_batch``, :mod:`~twolink_mj.control.protocol`; the closed-form laws are one numpy
-:class:`~twolink_mj.control.vector_law.VectorLaw`). Each sample's :class:`Trajectory` equals
-the scalar loop's on the same compiled plant, controller, initial state and
-:class:`~twolink_mj.sim.disturbance.Disturbances` (row k = the plant's state at t_k = k dt, read
-from MuJoCo's readout sensors, and the control applied from there; tested to round-off).
-
-A sample diverges when MuJoCo flags its state or control, or when its rate |θ̇| exceeds
-:data:`DIVERGENCE_RATE`; its trajectory then holds the rows before that one, with
-``complete=False``, as the scalar loop's :class:`~twolink_mj.errors.SimulationDiverged` does.
-MuJoCo resets a whole model when one arm goes bad, so the engine keeps a copy of the state
-before every step: when MuJoCo warns, it restores the copy, freezes the arm MuJoCo named (zero
-rate, zero torque, out of the record) and redoes the step. The other samples go on unchanged.
+:func:`simulate_batch` runs what :func:`twolink_mj.sim.closed_loop.simulate` runs, for N samples
+stepped together in one MuJoCo model (:mod:`~twolink_mj.sim.arm_bank`) with one batch controller
+(:func:`~twolink_mj.control.batch.batch_of`); each sample's :class:`Trajectory` equals the scalar
+loop's (tested to round-off). How a diverging sample is isolated from the others is in
+``docs/simulation.md`` ("The batch engine").
 """
 
 from __future__ import annotations

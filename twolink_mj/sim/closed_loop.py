@@ -1,32 +1,11 @@
 """Closed-loop runs in MuJoCo: a controller on the measured state at every control instant.
 
-This module is the only one that steps MjData. Row k of a :class:`Trajectory` is the plant's
-state at t_k = k dt and the control computed there; the control is held (zero-order hold) until
-the next control instant, ``control_every`` physics steps later. The controller is any object
-of the :class:`~twolink_mj.control.protocol.Controller` protocol: it gets ``reset(0, q0, q̇0)``
-once, then ``control(t, q1, q2, q̇1, q̇2)`` at every instant.
-
-Two holds:
-
-* ``hold="torque"`` (default): τ is computed at the control instant and held, as a digital
-  controller with a DAC would. The arm is then only approximately linear between instants.
-* ``hold="synthetic"``: v is held and ``linearizing_torque(q, q̇, v)`` = M v + C + G is
-  recomputed at every integrator stage (through ``mjcb_control``). With a perfect model the
-  plant is then an exact double integrator between instants; slower, and meant for
-  cross-checks. The controller must report v.
-
-What lies between the plant and the controller (measurement noise, quantization, a delay of
-whole control periods, an external torque) is a :class:`~twolink_mj.sim.disturbance.Disturbances`,
-with the semantics of :mod:`twolink_mj.sim.disturbance`; each is a wrapper of the control
-function installed only when it is present, so a plain run pays nothing for them. A run is
-diverged (:class:`~twolink_mj.errors.SimulationDiverged`) when MuJoCo warns or when the
-plant's true rate of a joint leaves ±``DIVERGENCE_RATE`` (NaN included).
-
-Every recorded row is MuJoCo's own reading of the plant: the readout sensors that
-:func:`twolink_mj.plant.mjcf.load_model` adds (q, q̇, the actuator force, and the elbow and
-the tip by ``framepos``), which ``mj_step`` evaluates at the state the step starts from, so
-they cost nothing extra and a row is one read. A model compiled without them gets q, q̇ and
-the force from MjData and the elbow and tip from ``mj_kinematics`` after the run.
+:func:`simulate` steps one plant's MjData (the batch engine, :mod:`twolink_mj.sim.batch`, steps
+many with the same semantics). Row k of a :class:`Trajectory` is the plant's state at t_k = k dt,
+MuJoCo's own reading of it, and the control computed there, held for ``control_every``
+physics steps: the torque (``hold="torque"``) or the synthetic v (``hold="synthetic"``). What
+lies between plant and controller is a :class:`~twolink_mj.sim.disturbance.Disturbances`. The
+holds, the readout and divergence are in ``docs/simulation.md`` ("The closed loop").
 """
 
 from __future__ import annotations

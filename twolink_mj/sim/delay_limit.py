@@ -1,24 +1,9 @@
 """The largest delay the paper's loop tolerates, from the sampled loop's characteristic roots.
 
-With a perfect model, the law of each joint is v_j = k3 θd − k1 θ_j − k2 θ̇_j at control
-instant j, and a delay of d periods of length T applies instant j's output from j + d. How the
-arm sees that output depends on the hold (:data:`twolink_mj.sim.closed_loop.HOLDS`):
-
-* ``hold="synthetic"``: the delayed v is held and turned into torque at the arm's *current*
-  state, so each joint is exactly θ̈ = v_(k−d): a double integrator, the joints apart.
-* ``hold="torque"`` (the default): the delayed *torque* τ_j = M̂(θ_j) v_j + Ĉ + Ĝ(θ_j) is held,
-  so the gravity compensation is d periods old too. Linearised about the target θd (at rest,
-  v = 0, Ĉ = 0 to first order), with x = θ − θd and A_g = M(θd)⁻¹ ∂G/∂θ(θd),
-
-      ẍ(t) = u_(k−d) − A_g x(t),   u_j = δv_j + A_g x_j,   for t in [kT, (k+1)T),
-
-  which couples the joints wherever ∂G/∂θ does (at the paper's θd = (−π/2, π/2) it is
-  −g m2 l2 [[1, 1], [1, 1]]: link 2 upright).
-
-Either way the state (x, ẋ) is carried over one period exactly (``scipy.linalg.expm`` of the
-continuous system, u held), the delay line holds u_(k−1), …, u_(k−d), and d* is the largest d
-whose loop matrix has every eigenvalue inside the unit circle. The derivation and the values
-are in ``docs/robustness.md``.
+The loop with a delay of d control periods, under either hold, is carried over one period
+exactly (``scipy.linalg.expm``), and d* is the largest d whose loop matrix has every eigenvalue
+inside the unit circle. The derivation and the values are in ``docs/robustness.md`` ("How much
+delay the design tolerates").
 """
 
 from __future__ import annotations

@@ -1,36 +1,10 @@
 """What happens between the plant and the controller: noise, quantization, delay, a push.
 
-A :class:`Disturbances` holds everything of a run that is neither the plant (the MJCF, see
-:mod:`twolink_mj.plant.perturbation`) nor the controller. The semantics, which the scalar loop
-(:func:`twolink_mj.sim.closed_loop.simulate`) and the batch engine share to the bit:
-
-* **Measurement** at control instant k (physics step k × ``control_every``):
-  θ_meas = quantize(θ + n_θ[s]), θ̇_meas = θ̇ + n_θ̇[s], s the physics step. n_θ is row s of
-  ``rng.normal(0, q_noise, (n_steps + 1, 2))`` and n_θ̇ row s of a second draw
-  ``rng.normal(0, qdot_noise, (n_steps + 1, 2))`` from the same ``rng =
-  np.random.default_rng(seed)``, each drawn only when its std is > 0. ``quantize(x) = Δ ·
-  round(x / Δ)`` (an encoder of resolution Δ = ``quantization``), identity for Δ = 0.
-* **Delay** of d = ``delay`` whole control periods: the output the controller computes at
-  instant k is applied from instant k + d; before instant d, the first output is applied (the
-  arm was held by it before t = 0). The trajectory's ``tau`` and ``v`` are what is applied.
-* **External torque** (:class:`TorqueDisturbance`): ``qfrc_applied`` = τ_ext on the physics
-  steps whose start time t lies in [start, start + duration) (a step: duration = ∞), 0
-  elsewhere. t is the float ``k * timestep`` of step k (``Trajectory.t``), compared as is.
-* **Divergence**: a run is diverged at the first row k whose *true* rate (the plant's, before
-  noise) has |q̇i| > ``DIVERGENCE_RATE`` or NaN for a joint i, and the rows before k are kept
-  (the controller is not called at row k); or when MuJoCo warns during the step from row k,
-  and then too the rows before k are kept. The final row is checked like the others.
-
-Choices where the above could be read two ways (the batch engine follows them):
-
-* θ is quantized after the noise is added; θ̇ is never quantized. A std of 0 adds nothing
-  (not even 0.0), so a measured rate without noise is the plant's to the bit.
-* The noise rows are drawn for every physics step (n_steps + 1 rows) even when the
-  controller runs every N steps; the controller sees rows 0, N, 2N, ... .
-* The delay counts control instants, not physics steps, so d periods are d × ``control_every``
-  steps; the final row's instant (t = duration) counts as an instant when n_steps is a
-  multiple of ``control_every``, as the controller is then called there.
-* With ``hold="synthetic"`` the delayed v is what is held and linearized at each stage.
+A :class:`Disturbances` holds everything of a run that is neither the plant (the MJCF,
+:mod:`twolink_mj.plant.perturbation`) nor the controller; :class:`TorqueDisturbance` is an
+external joint torque, and :data:`DIVERGENCE_RATE` the rate past which a run is diverged. The
+exact semantics, which the scalar loop and the batch engine share to the bit, are in
+``docs/simulation.md`` ("Disturbances").
 """
 
 from __future__ import annotations

@@ -1,20 +1,9 @@
 """Per-joint metrics of a run: settling, offset, overshoot, drift, torque use, errors.
 
-Every error is θd(t) − θ(t), row by row: against the set point for a step, against the moving
-reference for a tracking run (``final_error`` = θd(T) − θ(T), ``offset`` the mean of
-θd(t) − θ(t) over the last 10 %). Settling time and overshoot are step-response quantities:
-for a reference that moves they are NaN (``None`` in JSON, with :data:`MOVING_REASON`).
-
-The ±band settling test needs a reference size. Two are common and they differ by 2x on the
-paper's maneuver (θd = ∓π/2, a step of π), so the reference is always stated:
-
-* ``"step"``: half-width = band x |θd - θ(0)|, the step size (control-textbook definition);
-* ``"final"``: half-width = band x |θd|, the final value (what "5 % of the final value" means).
-
-A band wide enough can hide a steady-state error: ±5 % of the paper's step π is 0.157 rad, so a
-run that stops 0.15 rad short "settles". The steady-state ``offset`` is reported beside the
-settling time for that reason, and the torque a run spends to get there (``peak_tau``,
-``time_at_limit``) beside both.
+Every error is θd(t) − θ(t), against the set point or the moving reference; settling time and
+overshoot are step-response quantities, NaN for a moving reference. The settling band's
+reference (``"step"`` or ``"final"``) is always stated; why, and why the offset and the torque
+use are reported beside it, is in ``docs/simulation.md`` ("Metrics").
 """
 
 from __future__ import annotations

@@ -1,29 +1,10 @@
 """The built-in controllers by name, and the tuning shared by the runs of a comparison or sweep.
 
-Each entry is a factory of the one signature (:mod:`twolink_mj.control.factory`) with a name;
-a user's controller, named by a spec, becomes an entry the same way.
-
-Controllers (``CONTROLLERS``):
-
-* ``one_step``: the paper's one-step MPC (w0 = 4 rad/s, ζ = √2/2), torque clipped;
-* ``mpc_n1``: the same one-step problem as a QP with the torque box as constraints;
-* ``mpc``: the N-step MPC with control horizon Nu, box frozen at the current state;
-* ``mpc_pred``: the same, box predicted along the previous plan;
-* ``lq``: LQ on the linearized arm, clipped;
-* ``ct_pd``: computed-torque PD (critically damped), clipped;
-* ``nmpc``: nonlinear MPC on the full dynamics (CasADi + IPOPT, or FATROP with
-  ``CompareSettings.nmpc.solver``), at its own period;
-* ``nmpc_sqp``: the same problem solved by CasADi's SQP method with qrqp;
-* ``one_step_of``: the paper's one-step law minus a disturbance observer's d̂ (offset-free);
-* ``one_step_of_ao``: the same, angles only: θ and θ̇ from the observer;
-* ``mpc_of``: the N-step MPC on θ̈ = v + d̂, its target shifted to v = -d̂ (offset-free);
-* ``lqi``: LQ with integral action, conditional integration.
-
-Given a moving reference (a tracking task), each of the first eight builds its tracking
-version (:mod:`twolink_mj.control.tracking`): the one-step law and the clipped baselines
-with the feed-forward θ̈d, the MPCs with the reference previewed over the horizon, the NMPC
-with the reference in its cost. The offset-free controllers have none (``tracks=False``) and
-skip such tasks.
+Each entry of :data:`CONTROLLERS` is a factory of the one signature
+(:mod:`twolink_mj.control.factory`) with a name; a user's controller, named by a spec, becomes
+an entry the same way. Given a moving reference, the first eight build their tracking versions;
+the offset-free ones (``tracks=False``) skip such tasks. The list is in ``docs/controllers.md``
+("The catalogue").
 """
 
 from __future__ import annotations

@@ -1,19 +1,8 @@
 """The comparison's recording: every run under ``runs/<maneuver>/tau_<limit>/<controller>/``.
 
-The recording carries its blueprint: one tab per maneuver and limit, in which the runs overlay
-in every plot and in the 3D view, each controller in its colour
-(:mod:`twolink_mj.experiments.compare.colors`), the same in the plots, the arm and its trail.
-Each tab has the table of its runs (with units) under the 3D view.
-
-Entity layout, ``R = runs/<maneuver>/tau_<limit>``:
-
-* ``R/<controller>/plots/angle/joint1``, ``.../joint2``: θ [rad], one series named after the
-  controller; ``R/target/joint1``, ``.../joint2``: θd [rad], once per tab;
-* ``R/<controller>/plots/tau_applied/joint1``, ``.../joint2``: applied τ [N m];
-  ``R/limit/joint1``, ``.../joint2``: ±τmax [N m] (not logged without a limit);
-* ``R/<controller>/plots/compute_us``, ``at_limit``, ``fallback``: per control call;
-* ``R/<controller>/world/...``: the arm, tinted, and its tip trail; ``R/world/target``: the
-  ghost at θd; ``R/table``: the runs' rows of the comparison table (markdown).
+One tab per maneuver and limit, in which the runs overlay in every plot and in the 3D view, each
+controller in its colour (:mod:`twolink_mj.experiments.compare.colors`), with the table of its
+runs under the 3D view. The entity layout is in ``docs/compare.md`` ("The recording").
 """
 
 from __future__ import annotations

@@ -1,35 +1,10 @@
 """What a sweep varies: its keys, their axes (grids and distributions), and the sample table.
 
-A sweep varies any of ``SWEEP_KEYS``:
-
-* every plant key of :data:`twolink_mj.plant.perturbation.PLANT_KEYS` (``mass2``, ``payload``,
-  ``friction1``, ``gravity``, ...);
-* the disturbances ``delay`` [control periods], ``q_noise`` [rad], ``qdot_noise`` [rad/s],
-  ``quantization`` [rad];
-* the maneuver: ``q0_1``, ``q0_2`` (initial angles) and ``qd_1``, ``qd_2`` (targets) [rad];
-* the design: ``w0`` [rad/s] and ``zeta`` of the paper's one-step design; ``mpc_q_e``,
-  ``mpc_q_d``, ``mpc_r`` of the N-step MPC's weights;
-* ``tau_max`` [N m], the torque limit of both joints (plant and controller).
-
-An axis is ``KEY=a:b:n`` (a grid of n values from a to b), ``KEY=uniform(a,b)``,
-``KEY=normal(mu,sigma)`` or ``KEY=truncnormal(mu,sigma,lo,hi)`` (Monte Carlo, ``samples`` draws
-with ``seed``), or ``KEY=v1,v2,...`` (listed values).
-
-One validity rule per key: a key's range is the one the run applies (``simulate`` and the
-sweep's samples alike), and its ``rule`` is the very check the run makes (the plant's
-``PlantPerturbation``, ``Disturbances``, the design's ``design_from_spec``, ``TorqueLimits``).
-An axis is checked when it is parsed, so a sweep refuses a value ``simulate`` would refuse
-before it runs anything: every grid value, both ends of a uniform, both bounds of a
-truncnormal. A normal distribution has unbounded support, so it is refused on a key with a
-bound (a mass, a noise level); ``truncnormal`` draws from it restricted to [lo, hi] instead
-(scipy's ``truncnorm`` on the sweep's generator), so every draw is a value the run accepts,
-never a value clipped to the edge of the valid range.
-
-The sample table is the product of the grid axes, times the Monte Carlo draws when there are
-any: G grid points × N draws, the same N draws at every grid point (common random numbers: a
-difference between grid points is the grid keys' effect, not sampling noise). ``delay`` is a
-whole number: a uniform draw of it is an integer in [a, b], a truncnormal one is rounded (to a
-whole number in [lo, hi], as lo and hi are whole).
+An axis (``KEY=a:b:n``, ``KEY=v1,v2``, ``uniform``, ``normal``, ``truncnormal``) of any of
+:data:`SWEEP_KEYS` is checked when it is parsed, by the very rule the run applies; the sample
+table is the grid's product times the Monte Carlo draws, the same draws at every grid point. The
+keys, the validity rule and the table are in ``docs/robustness.md`` ("Axes and the sample
+table").
 """
 
 from __future__ import annotations

@@ -9,12 +9,17 @@ import-linter builds on.
 
 from __future__ import annotations
 
+import ast
+import copy
+import re
 import shutil
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import grimp
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -114,3 +119,82 @@ def test_a_lazy_import_in_a_circle_is_a_cycle(tmp_path, monkeypatch):
         monkeypatch.delitem(sys.modules, name)
     cycles = import_cycles("twolink_mj")
     assert ["twolink_mj.experiments.sweep.batched", "twolink_mj.experiments.sweep.task"] in cycles
+
+
+# -- no twins: one function serves where two places share logic ------------------------------------
+
+# The pairs that once held the same logic twice: forward kinematics (and its trailing-axis split),
+# and the set-point and tracking gain designs.
+TWIN_PAIRS = [
+    ("plant/dynamics.py", "plant/kinematics.py"),
+    ("control/baselines.py", "control/tracking.py"),
+]
+RUN = 3  # consecutive statements
+
+
+def _runs(source: str) -> dict[str, str]:
+    """Every run of RUN consecutive statements of every block, constants blanked -> a name."""
+    tree = ast.parse(source)
+
+    class Blank(ast.NodeTransformer):
+        def visit_Constant(self, node: ast.Constant) -> ast.AST:
+            return ast.copy_location(ast.Constant(value="?"), node)
+
+    found: dict[str, str] = {}
+    for node in ast.walk(tree):
+        for field in ("body", "orelse", "finalbody"):
+            block = getattr(node, field, None)
+            if not isinstance(block, list) or not block or not isinstance(block[0], ast.stmt):
+                continue
+            if isinstance(node, ast.Module):
+                continue  # imports and constants, not logic
+            stmts = [
+                s
+                for s in block
+                if not (isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant))
+            ]
+            for i in range(len(stmts) - RUN + 1):
+                key = "\n".join(
+                    ast.dump(Blank().visit(copy.deepcopy(s))) for s in stmts[i : i + RUN]
+                )
+                found.setdefault(key, f"line {stmts[i].lineno}")
+    return found
+
+
+def shared_runs(a: str, b: str) -> list[tuple[str, str]]:
+    """(where in a, where in b) of each run of statements that both sources hold."""
+    ra, rb = _runs(a), _runs(b)
+    return [(ra[k], rb[k]) for k in ra.keys() & rb.keys()]
+
+
+@pytest.mark.parametrize(("first", "second"), TWIN_PAIRS)
+def test_no_pair_of_twins_is_left(first, second):
+    a, b = ((ROOT / "twolink_mj" / f).read_text() for f in (first, second))
+    assert shared_runs(a, b) == [], (first, second)
+
+
+def test_a_twin_pasted_back_is_found():
+    kinematics = (ROOT / "twolink_mj" / "plant" / "kinematics.py").read_text()
+    dynamics = (ROOT / "twolink_mj" / "plant" / "dynamics.py").read_text()
+    # The trailing-axis split that dynamics.py held before, its message reworded.
+    twin = textwrap.dedent(
+        """
+        def _split(x):
+            a = np.asarray(x, dtype=float)
+            if a.shape[-1:] != (2,):
+                raise ConfigError(f"expected a trailing axis of 2 joints; got shape {a.shape}")
+            return a[..., 0], a[..., 1]
+        """
+    )
+    assert shared_runs(dynamics + twin, kinematics) != []
+
+
+def test_one_module_writes_the_forward_kinematics():
+    # The elbow's x = l1 sin θ1 (eq. 1), as numpy code: dynamics.py wrote it too before.
+    elbow_x = re.compile(r"\bl1\s*\*\s*np\.sin\(\s*q1\s*\)")
+    writers = sorted(
+        str(path.relative_to(ROOT))
+        for path in (ROOT / "twolink_mj").rglob("*.py")
+        if elbow_x.search(path.read_text())
+    )
+    assert writers == ["twolink_mj/plant/kinematics.py"]

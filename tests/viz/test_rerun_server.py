@@ -6,23 +6,10 @@ import socket
 from urllib.parse import quote
 
 import pytest
+from rerun_io import free_port, listening
 
 from twolink_mj.errors import TwolinkError
 from twolink_mj.viz.rerun_server import start_server
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def listening(port: int) -> bool:
-    try:
-        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-            return True
-    except OSError:
-        return False
 
 
 def test_the_server_listens_on_both_ports_until_stopped():

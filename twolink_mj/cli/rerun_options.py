@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 from urllib.parse import urlparse
 
 from twolink_mj.errors import ConfigError
+from twolink_mj.viz.rerun_server import listening
 
 if TYPE_CHECKING:  # rerun (through viz) is imported only when a run is streamed
     import numpy as np
@@ -112,14 +113,6 @@ class RecordingTargets:
     bind: str = DEFAULT_BIND
 
 
-def _listening(host: str, port: int) -> bool:
-    try:
-        with socket.create_connection((host, port), timeout=1.0):
-            return True
-    except OSError:
-        return False
-
-
 def _free(port: int, bind: str) -> bool:
     family = socket.AF_INET6 if ":" in bind else socket.AF_INET
     with socket.socket(family) as s:
@@ -153,7 +146,7 @@ def recording_targets(args: argparse.Namespace, default: Path) -> RecordingTarge
                 f"--url {args.url!r} is not a rerun viewer URL; expected e.g. {DEFAULT_URL}"
             )
         port = url.port or DEFAULT_GRPC_PORT
-        if not _listening(url.hostname or "127.0.0.1", port):
+        if not listening(url.hostname or "127.0.0.1", port, timeout=1.0):
             raise ConfigError(
                 f"no rerun viewer is listening at {args.url}; start one with `rerun` "
                 "(or give --url), or drop --connect"

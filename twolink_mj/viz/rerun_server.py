@@ -16,7 +16,7 @@ from urllib.parse import quote
 
 from twolink_mj.errors import TwolinkError
 
-__all__ = ["SERVER_START_TIMEOUT", "RecordingServer", "start_server"]
+__all__ = ["SERVER_START_TIMEOUT", "RecordingServer", "listening", "start_server"]
 
 
 SERVER_START_TIMEOUT = 15.0
@@ -61,9 +61,10 @@ def _rerun_binary() -> str:
     return str(bare) if bare.exists() else "rerun"
 
 
-def _connectable(host: str, port: int) -> bool:
+def listening(host: str, port: int, *, timeout: float = 0.5) -> bool:
+    """Whether something accepts a TCP connection at ``host:port`` within ``timeout`` [s]."""
     try:
-        with socket.create_connection((host, port), timeout=0.5):
+        with socket.create_connection((host, port), timeout=timeout):
             return True
     except OSError:
         return False
@@ -95,7 +96,7 @@ def start_server(*, grpc_port: int, web_port: int, bind: str = "127.0.0.1") -> R
     server = RecordingServer(url, f"http://{shown}:{web_port}/?url={quote(url, safe='')}", process)
     try:
         deadline = time.monotonic() + SERVER_START_TIMEOUT
-        while not (_connectable(host, grpc_port) and _connectable(host, web_port)):
+        while not (listening(host, grpc_port) and listening(host, web_port)):
             if process.poll() is not None:
                 err = process.stderr.read().decode(errors="replace") if process.stderr else ""
                 last = (err.strip().splitlines() or ["no message"])[-1]

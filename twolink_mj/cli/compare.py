@@ -32,13 +32,8 @@ from twolink_mj.experiments.compare.runner import CompareRun, run_comparison
 from twolink_mj.experiments.compare.table import table_csv, table_markdown
 from twolink_mj.plant.perturbation import PlantPerturbation
 from twolink_mj.plant.torque_box import limit_label
-from twolink_mj.runs.folder import (
-    MANIFEST,
-    atomic_write,
-    manifest,
-    run_folder,
-    write_json,
-)
+from twolink_mj.runs.folder import run_folder
+from twolink_mj.runs.staging import MANIFEST, atomic_write, manifest, write_json
 from twolink_mj.sim.trajectory import check_rows
 
 COMMAND = "compare"

@@ -153,3 +153,21 @@ def test_a_missing_file_is_not_cached(tmp_path):
         build_plant(path)
     shutil.copy(DEFAULT_MODEL_PATH, path)
     assert build_plant(path).body_mass[2] == 1.0
+
+
+def test_the_plant_is_built_and_cached_in_plant_alone():
+    # One way to build a plant (build_plant, through PlantOptions) and one cache of plants:
+    # above plant/, nothing parses or compiles an MJCF, and nothing keeps a cache of its own,
+    # but the batch engine, which compiles one bank of N arms from the spec its plants came from.
+    root = Path(builder.__file__).resolve().parents[1]
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        where = path.relative_to(root).as_posix()
+        if where.startswith("plant/"):
+            continue
+        for line in path.read_text().splitlines():
+            if re.search(r"\b(compile_plant|plant_spec|limited_model|base_spec)\(|lru_cache", line):
+                found.append(f"{where}: {line.strip()}")
+    assert found == [
+        "sim/arm_bank.py: model = _compile_bank(n, plant_spec() if spec is None else spec)"
+    ], found

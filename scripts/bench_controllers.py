@@ -87,8 +87,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="runs per case; all calls pooled")
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
     args = parser.parse_args()
-    ConstrainedMPC._solve_daqp = staticmethod(_timed(ConstrainedMPC._solve_daqp))  # type: ignore[method-assign]
-    ConstrainedMPC._solve_osqp = _timed(ConstrainedMPC._solve_osqp)  # type: ignore[method-assign]
+    ConstrainedMPC._solve_qp = _timed(ConstrainedMPC._solve_qp)  # type: ignore[method-assign]
     base = load_model()
     settings = CompareSettings(duration=args.duration)
     print(

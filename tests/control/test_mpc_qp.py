@@ -251,14 +251,13 @@ def test_daqp_equals_osqps_polished_solution_on_1000_random_states(params, confi
     kw = dict(CONFIGS[config])
     mpc = ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw)
     posed: list[np.ndarray] = []  # q, A, l, u of the last QP posed
-    solve = mpc._solve
+    solve = mpc._solve_qp
 
-    def spy(a, lo, hi, xi1, xi2, z_free, *, gradient=None):
-        q = mpc.problem.gradient(xi1, xi2) if gradient is None else gradient
-        posed[:] = [q, a.copy(), lo, hi]
-        return solve(a, lo, hi, xi1, xi2, z_free, gradient=gradient)
+    def spy(a, lo, hi, z_free, linear_term):
+        posed[:] = [linear_term(), a.copy(), lo, hi]
+        return solve(a, lo, hi, z_free, linear_term)
 
-    mpc._solve = spy
+    mpc._solve_qp = spy
     rng = np.random.default_rng(1000)
     solved = active_rows = infeasible = 0
     while solved < 1000:

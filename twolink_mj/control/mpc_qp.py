@@ -42,6 +42,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from typing import Literal
 
 import daqp
@@ -51,8 +52,10 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from twolink_mj import signals
+from twolink_mj.control.active_set import ActiveSet, solve_on_active_set
 from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.mpc_problem import CondensedProblem, MPCSpec
+from twolink_mj.control.predicted_box import PredictedBox
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.dynamics import float_terms
 from twolink_mj.plant.params import ArmParams
@@ -76,8 +79,9 @@ _STATUS = {
 # DAQP's exit flags (darnstrom.github.io/daqp/parameters): 1 optimal, -1 infeasible,
 # -4 iteration limit; the others (cycling, unbounded, non-convex, ...) are failures.
 _DAQP_STATUS = {1: "solved", -1: "infeasible", -4: "max_iter"}
-# Columns of (M11, M12, M22, b1, b2) that give M row by row: M11, M12, M21 = M12, M22.
-_MASS_ENTRIES = np.array([0, 1, 1, 2])
+# A row counts as violated beyond this [N m or rad/s], by DAQP and by the active-set guess.
+_PRIMAL_TOL = 1e-9
+Duals = tuple[tuple[int, ...], list[float]]  # the rows with a nonzero multiplier, and theirs
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,6 +154,13 @@ class ConstrainedMPC(BoxedController):
 
     Implements :class:`~twolink_mj.control.protocol.Controller` and ``Logged``.
 
+    A call costs about as much as a physics step because most of it is on floats: the
+    unconstrained optimum comes from the gain, the frozen box is checked on floats (the
+    predicted one first by :meth:`PredictedBox.certainly_inside`), and with DAQP the previous
+    call's active set is tried first (:func:`~twolink_mj.control.active_set.solve_on_active_set`:
+    accepted only if it meets the KKT conditions, so the solution is the QP's exact one); DAQP
+    runs when that guess fails, about one solve in a hundred on the paper's maneuver.
+
     Attributes:
         params: the controller's nominal arm model.
         problem: the condensed problem (spec, prediction and cost matrices).
@@ -191,22 +202,23 @@ class ConstrainedMPC(BoxedController):
         self._n_moves = 2 * nu
         self._n_tau = 0 if self.limits is None else 2 * (nu if constraints == "frozen" else n)
         self._n_rows = self._n_tau + (0 if self.qdot_max is None else 2 * n)
-        self._last: tuple[Array, Array, Array, Array, Array, Array, str, int] | None = None
-        self._plan = np.zeros(self._n_moves)
+        self._last: _Last | None = None
+        self._plan: list[float] = [0.0] * self._n_moves
+        self._active: ActiveSet = ()
+        self._active_rows: tuple[int, ...] = ()
+        self._frozen_mass: tuple[float, float, float] | None = None  # A = I ⊗ M: its M
         self._float_terms = float_terms(params)
-        # z_free = -K4 (e1, w1, e2, w2): both joints' gains in one interleaved matrix.
-        gain = self.problem.gain
-        self._neg_gain4 = np.zeros((self._n_moves, 4))
-        self._neg_gain4[0::2, 0:2] = -gain
-        self._neg_gain4[1::2, 2:4] = -gain
-        # The QP's linear term 2 G ξ_j, interleaved, likewise (CondensedProblem.gradient).
+        # z_free = -K ξ_j per joint, move by move: (k_e, k_w) of each move.
+        self._gains = [(float(ke), float(kw)) for ke, kw in self.problem.gain]
+        self._half_h_inv = (0.5 * np.linalg.inv(self.problem.hessian)).tolist()
+        # The QP's linear term 2 G ξ_j, interleaved (CondensedProblem.gradient).
         self._cross4 = np.zeros((self._n_moves, 4))
         self._cross4[0::2, 0:2] = 2.0 * self.problem.cross
         self._cross4[1::2, 2:4] = 2.0 * self.problem.cross
-        # With the torque box alone (no rate rows), the rows of block k bound the torque of
-        # move min(k, Nu-1) by M_k and b_k (the current state's when frozen): the check of the
-        # unconstrained optimum needs no matrices.
+        # With the torque box alone (no rate rows), the unconstrained optimum is checked
+        # without building the rows: on floats when frozen, by a certificate when predicted.
         self._float_check = self.limits is not None and self.qdot_max is None
+        self._box = PredictedBox(params, self.problem, self.q_target)
         self._solver: osqp.OSQP | None = None
         self._daqp: daqp.Model | None = None
         if self._n_rows:
@@ -218,20 +230,19 @@ class ConstrainedMPC(BoxedController):
     def _setup_rows(self) -> None:
         """Constant parts of A, the sparsity pattern, and where M's entries go."""
         n, nu = self.problem.spec.horizon, self.problem.spec.control_horizon
-        a = np.zeros((self._n_rows, self._n_moves))
+        nm = self._n_moves
+        a = np.zeros((self._n_rows, nm))
         pattern = np.zeros_like(a, dtype=bool)
         n_blocks = self._n_tau // 2
-        # Torque block k acts on move min(k, Nu-1) of both joints.
-        self._block_move = np.minimum(np.arange(n_blocks), nu - 1)
-        rows, cols = [], []
-        for k, mv in enumerate(self._block_move):
-            for i in range(2):
-                for j in range(2):
-                    rows.append(2 * k + i)
-                    cols.append(2 * mv + j)
-        self._m_rows = np.asarray(rows, dtype=int)
-        self._m_cols = np.asarray(cols, dtype=int)
-        pattern[self._m_rows, self._m_cols] = True
+        # Torque block k acts on move min(k, Nu-1) of both joints; M22 is a constant.
+        block_move = np.minimum(np.arange(n_blocks), nu - 1)
+        self._row_move = np.repeat(block_move, 2).tolist()
+        k, col = 2 * np.arange(n_blocks), 2 * block_move
+        # Flat indices of (M11 of every block, M12 of row 0, M12 of row 1), PredictedBox's order.
+        self._m_idx = np.concatenate((k * nm + col, k * nm + col + 1, (k + 1) * nm + col))
+        a.reshape(-1)[(k + 1) * nm + col + 1] = self._float_terms(0.0, 0.0, 0.0, 0.0)[2]
+        pattern.reshape(-1)[self._m_idx] = True
+        pattern.reshape(-1)[(k + 1) * nm + col + 1] = True
         if self.qdot_max is not None:
             rate = self.problem.rate_rows()
             for j in range(2):
@@ -241,12 +252,12 @@ class ConstrainedMPC(BoxedController):
             # θ̇_k = θ̇_0 + (moves): the free response of the rate is the current rate.
             self._rate_free = self.problem.sx[1::2]
         self._a = a
+        self._a_flat = a.reshape(-1)
         self._pattern_t = pattern.T.copy()
-        # Buffers of the rows' per-call values: no allocation but the returned l and u.
-        self._m_buf = np.empty((n_blocks, 4))
-        self._bias_buf = np.empty((n_blocks, 2))
+        self._m_vals = np.empty(3 * n_blocks)
         tmax = (0.0, 0.0) if self.limits is None else self.limits.tau_max
         self._tmax_rows = np.tile(tmax, n_blocks)
+        self._shift_cols = np.zeros(nm)
 
     def _rows(
         self,
@@ -258,70 +269,55 @@ class ConstrainedMPC(BoxedController):
         xi2: Array,
         shift: tuple[float, float] | None = None,
         terms: Terms | None = None,
-        steps: list[Terms] | None = None,
     ) -> tuple[Array, Array, Array, Terms]:
         """(A, l, u) at the current state, and M, b there (moves u = v + shift, if given).
 
-        ``terms`` (M and b at the state) and ``steps`` (:meth:`_predicted_steps`) if the
-        caller has them already.
+        ``terms`` (M and b at the state) if the caller has them already. A is a buffer that
+        the next call overwrites; l and u are new arrays.
         """
         if terms is None:
-            terms = self._terms(q1, q2, w1, w2)
-        m11, m12, m22, b1, b2 = terms
+            terms = self._float_terms(q1, q2, w1, w2)
         a = self._a
         lo = np.empty(self._n_rows)
         hi = np.empty(self._n_rows)
         if self.limits is not None:
+            nt = self._n_tau
             if self.constraints == "frozen":
-                self._m_buf[:] = (m11, m12, m12, m22)
-                self._bias_buf[:] = (b1, b2)
-                m = self._m_buf.reshape(-1)
-                bias = self._bias_buf.reshape(-1)
+                m11, m12, _, b1, b2 = terms
+                nb = nt // 2
+                m = self._m_vals
+                m[:nb] = m11
+                m[nb:] = m12
+                bias = np.array((b1, b2) * nb)
+                if self._float_check:
+                    self._frozen_mass = (m11, m12, terms[2])
             else:
-                m_k, bias = self._predicted_terms(xi1, xi2, steps)
-                m = m_k.reshape(-1)
-                bias = bias.reshape(-1)
+                d1, d2 = self.q_target
+                m, bias = self._box.mass_and_bias(q1 - d1, w1, q2 - d2, w2, self._plan)
+            self._a_flat[self._m_idx] = m
             if shift is not None:
                 # Moves u = v + d̂: M v + b = M u + (b - M d̂).
-                bias = bias - (m.reshape(-1, 2, 2) @ np.asarray(shift)).reshape(-1)
-            a[self._m_rows, self._m_cols] = m
-            tmax = self._tmax_rows
-            lo[: self._n_tau] = -tmax - bias
-            hi[: self._n_tau] = tmax - bias
+                self._shift_cols[0::2] = shift[0]
+                self._shift_cols[1::2] = shift[1]
+                bias = bias - a[:nt].dot(self._shift_cols)
+            np.subtract(-self._tmax_rows, bias, out=lo[:nt])
+            np.subtract(self._tmax_rows, bias, out=hi[:nt])
         if self.qdot_max is not None:
             free = np.concatenate((self._rate_free @ xi1, self._rate_free @ xi2))
             lo[self._n_tau :] = -self.qdot_max - free
             hi[self._n_tau :] = self.qdot_max - free
         return a, lo, hi, terms
 
-    def _predicted_terms(
-        self, xi1: Array, xi2: Array, steps: list[Terms] | None = None
-    ) -> tuple[Array, Array]:
-        """M (N, 2, 2) and b (N, 2) at steps k = 0..N-1 of the previous plan's prediction.
-
-        ``steps`` are :meth:`_predicted_steps` if the caller has them already.
-        """
-        t = np.array(self._predicted_steps(xi1, xi2) if steps is None else steps)
-        return t[:, _MASS_ENTRIES].reshape(-1, 2, 2), t[:, 3:5]
-
-    def _predicted_steps(self, xi1: Array, xi2: Array) -> list[Terms]:
-        """(M11, M12, M22, b1, b2) at steps k = 0..N-1 of the previous plan's prediction.
-
-        On floats, step by step (:class:`~twolink_mj.control.linearization.ArmTerms`): for
-        N = 20 states that is a few times faster than the batched dynamics' array calls.
-        """
-        p = self.problem
-        x1 = p.predict(xi1, self._plan[0::2]).tolist()
-        x2 = p.predict(xi2, self._plan[1::2]).tolist()
-        d1, d2 = self.q_target
-        terms = self._float_terms  # the closure itself: 21 calls a control call
-        e1, w1 = xi1.tolist()
-        e2, w2 = xi2.tolist()
-        steps = [terms(e1 + d1, e2 + d2, w1, w2)]
-        steps += [
-            terms(a[0] + d1, b[0] + d2, a[1], b[1]) for a, b in zip(x1[:-1], x2[:-1], strict=True)
-        ]
-        return steps
+    def _predicted_terms(self, xi1: Array, xi2: Array) -> tuple[Array, Array]:
+        """M (N, 2, 2) and b (N, 2) at steps k = 0..N-1 of the previous plan's prediction."""
+        n = self._box.horizon
+        mass, bias = self._box.mass_and_bias(
+            float(xi1[0]), float(xi1[1]), float(xi2[0]), float(xi2[1]), list(self._plan)
+        )
+        m = np.empty((n, 2, 2))
+        m[:, 0, 0], m[:, 0, 1], m[:, 1, 0] = mass.reshape(3, n)
+        m[:, 1, 1] = self._float_terms(0.0, 0.0, 0.0, 0.0)[2]
+        return m, bias.reshape(n, 2)
 
     def _setup_solver(self, *, max_iter: int) -> None:
         if self.qp_solver == "daqp":
@@ -336,7 +332,7 @@ class ConstrainedMPC(BoxedController):
             # P is positive definite (CondensedProblem.build checks): no proximal term, so the
             # solution is the exact one of its active set. A row counts as violated beyond
             # 1e-9 (N m or rad/s), where OSQP's polished solution would hold it active.
-            model.settings = {"eps_prox": 0.0, "primal_tol": 1e-9, "iter_limit": max_iter}
+            model.settings = {"eps_prox": 0.0, "primal_tol": _PRIMAL_TOL, "iter_limit": max_iter}
             self._daqp = model
             return
         p_upper = sp.triu(sp.csc_matrix(self.problem.qp_hessian)).tocsc()
@@ -364,7 +360,8 @@ class ConstrainedMPC(BoxedController):
     def _reset_state(self) -> None:
         """Forget the last plan and the warm start."""
         self._last = None
-        self._plan = np.zeros(self._n_moves)
+        self._plan = [0.0] * self._n_moves
+        self._active = ()
         if self._solver is not None:
             self._solver.warm_start(x=np.zeros(self._n_moves), y=np.zeros(self._n_rows))
         if self._daqp is not None:
@@ -395,37 +392,21 @@ class ConstrainedMPC(BoxedController):
         """
         d1, d2 = self.q_target
         e1, e2 = q1 - d1, q2 - d2
-        x4 = np.array((e1, w1, e2, w2))
-        z_free = self._neg_gain4 @ x4
+        terms = self._float_terms(q1, q2, w1, w2)
+        z = [-(ke * e + kw * w) for ke, kw in self._gains for e, w in ((e1, w1), (e2, w2))]
         status, iterations, fallback = "inactive", 0, False
-        if not self._n_rows:
-            z = z_free
-            terms = self._terms(q1, q2, w1, w2)
-        else:
-            terms = self._terms(q1, q2, w1, w2)
+        self._last = None
+        if self._n_rows and not self._free_inside(terms, z, w1, w2, shift):
             xi1 = np.array((e1, w1))
             xi2 = np.array((e2, w2))
-            steps = None
-            if self._float_check and self.constraints == "predicted":
-                steps = self._predicted_steps(xi1, xi2)
-            if self._float_check and self._inside_box(steps or [terms], z_free, shift):
-                z = z_free
-                self._last = None
-            else:
-                a, lo, hi, terms = self._rows(q1, q2, w1, w2, xi1, xi2, shift, terms, steps)
-                az = a @ z_free
-                # (The float check has found a row violated already.)
-                if not self._float_check and (az <= hi).all() and (az >= lo).all():
-                    z = z_free
-                    self._last = None
-                else:
-                    z, status, iterations, fallback = self._solve(
-                        a, lo, hi, xi1, xi2, z_free, gradient=self._cross4 @ x4
-                    )
-        if np.isfinite(z).all():
+            a, lo, hi, terms = self._rows(q1, q2, w1, w2, xi1, xi2, shift, terms)
+            # (The float check of a frozen box is exact: a row is violated.)
+            if self._float_check and self.constraints == "frozen" or not _inside(a, lo, hi, z):
+                z, status, iterations, fallback = self._solve_moves(a, lo, hi, xi1, xi2, z)
+        if math.isfinite(sum(z)):
             self._plan = z
         m11, m12, m22, b1, b2 = terms
-        v1, v2 = float(z[0]), float(z[1])
+        v1, v2 = z[0], z[1]
         if shift is not None:
             v1, v2 = v1 - shift[0], v2 - shift[1]
         tau1 = m11 * v1 + m12 * v2 + b1
@@ -434,25 +415,34 @@ class ConstrainedMPC(BoxedController):
             start, terms, tau1, tau2, v1, v2, status, fallback=fallback, iterations=iterations
         )
 
-    def _inside_box(self, steps: list[Terms], z: Array, shift: tuple[float, float] | None) -> bool:
-        """Whether every move of z keeps the torque inside the box: the rows, on floats.
+    def _free_inside(
+        self,
+        terms: Terms,
+        z: list[float],
+        w1: float,
+        w2: float,
+        shift: tuple[float, float] | None,
+    ) -> bool:
+        """Whether z surely keeps the torque in the box, without building the rows.
 
-        ``steps`` holds M and b of each torque block ([the current state's] when frozen: one
-        for all); block k bounds move min(k, Nu-1). The same comparisons as ``l <= A z <= u``
-        of :meth:`_rows` (M_k z against ±τmax - b_k), without building A.
+        Frozen: every block's rows, on floats (exact: False means a row is violated).
+        Predicted: :meth:`PredictedBox.certainly_inside` (False: it cannot tell).
+        With rate rows: False (the rows decide).
         """
+        if not self._float_check:
+            return False
         assert self.limits is not None
+        if self.constraints == "predicted":
+            return self._box.certainly_inside(
+                terms, z, w1, w2, self._plan, self.limits.tau_max, shift
+            )
         t1, t2 = self.limits.tau_max
-        moves = z.tolist()
-        last = len(moves) - 2
-        n_blocks = self._n_tau // 2
-        for k in range(n_blocks):
-            m11, m12, m22, b1, b2 = steps[k] if len(steps) > 1 else steps[0]
-            if shift is not None:
-                b1 = b1 - (m11 * shift[0] + m12 * shift[1])
-                b2 = b2 - (m12 * shift[0] + m22 * shift[1])
-            j = min(2 * k, last)
-            u1, u2 = moves[j], moves[j + 1]
+        m11, m12, m22, b1, b2 = terms
+        if shift is not None:
+            b1 = b1 - (m11 * shift[0] + m12 * shift[1])
+            b2 = b2 - (m12 * shift[0] + m22 * shift[1])
+        for j in range(0, self._n_moves, 2):
+            u1, u2 = z[j], z[j + 1]
             r1 = m11 * u1 + m12 * u2
             r2 = m12 * u1 + m22 * u2
             if not (-t1 - b1 <= r1 <= t1 - b1 and -t2 - b2 <= r2 <= t2 - b2):
@@ -470,41 +460,103 @@ class ConstrainedMPC(BoxedController):
         *,
         gradient: Array | None = None,
     ) -> tuple[Array, str, int, bool]:
-        """One QP solve; (moves, status, iterations, fallback used).
+        """One QP solve; (moves [rad/s^2], (2Nu,), status, iterations, fallback used).
 
         ``gradient`` replaces the QP's linear term 2 G ξ (the tracking MPC's hook,
         :class:`~twolink_mj.control.tracking.PreviewMPC`); None keeps it.
         """
-        q = self.problem.gradient(xi1, xi2) if gradient is None else gradient
-        if self._daqp is not None:
-            x, y, status, iterations = self._solve_daqp(self._daqp, a, lo, hi, q)
-        else:
-            x, y, status, iterations = self._solve_osqp(a, lo, hi, q)
-        if status == "solved" and x is not None and y is not None and np.isfinite(x).all():
-            self._last = (q, a.copy(), lo, hi, x, y, status, iterations)
+        x, status, iterations, fallback = self._solve_moves(
+            a, lo, hi, xi1, xi2, z_free.tolist(), gradient=gradient
+        )
+        return np.array(x), status, iterations, fallback
+
+    def _solve_moves(
+        self,
+        a: Array,
+        lo: Array,
+        hi: Array,
+        xi1: Array,
+        xi2: Array,
+        free: list[float],
+        *,
+        gradient: Array | None = None,
+    ) -> tuple[list[float], str, int, bool]:
+        """:meth:`_solve` on floats: the moves as a list."""
+
+        def linear_term() -> Array:
+            return self.problem.gradient(xi1, xi2) if gradient is None else gradient
+
+        x, duals, status, iterations = self._solve_qp(a, lo, hi, free, linear_term)
+        if status == "solved" and x is not None and math.isfinite(sum(x)):
+            self._last = _Last(linear_term, a.copy(), lo, hi, x, duals, status, iterations)
             return x, status, iterations, False
         if status == "solved":
             status = "failed"
         self._last = None
+        self._active = ()
         # The next solve must not start from a diverged iterate or a wrong active set.
         if self._daqp is not None:
             self._daqp.update(sense=np.zeros(self._n_rows, dtype=np.int32))
         else:
             assert self._solver is not None
-            start = z_free if np.all(np.isfinite(z_free)) else np.zeros(self._n_moves)
+            start = np.array(free) if math.isfinite(sum(free)) else np.zeros(self._n_moves)
             self._solver.warm_start(x=start, y=np.zeros(self._n_rows))
-        return z_free, status, iterations, True
+        return free, status, iterations, True
+
+    def _solve_qp(
+        self,
+        a: Array,
+        lo: Array,
+        hi: Array,
+        z_free: list[float],
+        linear_term: Callable[[], Array],
+    ) -> tuple[list[float] | None, Duals, str, int]:
+        """(x, nonzero multipliers, status, iterations) of the QP: the solver's own call.
+
+        DAQP: the previous active set first, accepted by its KKT conditions
+        (:func:`~twolink_mj.control.active_set.solve_on_active_set`, 0 iterations), then DAQP.
+        OSQP: OSQP, warm-started (no guess: it stays the reference it is tested as).
+        """
+        if self._daqp is not None and self._active:
+            guess = solve_on_active_set(
+                a,
+                lo,
+                hi,
+                z_free,
+                self._active,
+                half_h_inv=self._half_h_inv,
+                row_move=self._row_move,
+                primal_tol=_PRIMAL_TOL,
+                frozen_mass=self._frozen_mass,
+            )
+            if guess is not None:
+                x, y = guess
+                return x, (self._active_rows, y), "solved", 0
+        self._active = ()
+        q = linear_term()
+        # DAQP takes NaN without complaint, and OSQP's factorization keeps a NaN of A. A comes
+        # from the same M(q) as the bounds' bias b(q, q̇) (and the rate rows' bounds from the
+        # state), so a NaN or inf anywhere in the data shows in these two products. (The
+        # guess refuses NaN itself.)
+        if not math.isfinite(float(lo @ hi) + float(q @ q)):
+            return None, ((), []), "failed", 0
+        if self._daqp is None:
+            return self._solve_osqp(a, lo, hi, q)
+        x_arr, y_arr, status, iterations = self._solve_daqp(self._daqp, a, lo, hi, q)
+        if status != "solved":
+            return None, ((), []), status, iterations
+        rows = tuple(np.flatnonzero(y_arr).tolist())
+        values = y_arr[list(rows)].tolist()
+        sides = [1 if y_r > 0.0 else -1 for y_r in values]
+        self._active = tuple(zip(rows, sides, strict=True))
+        self._active_rows = rows
+        return x_arr.tolist(), (rows, values), status, iterations
 
     @staticmethod
     def _solve_daqp(
         model: daqp.Model, a: Array, lo: Array, hi: Array, q: Array
-    ) -> tuple[Array | None, Array | None, str, int]:
-        """(x, y, status, iterations) of DAQP from its last active set."""
-        # DAQP takes NaN without complaint. A comes from the same M(q) as the bounds' bias
-        # b(q, q̇) (and the rate rows' bounds from the state), so a NaN or inf anywhere in
-        # the data shows in these two products.
-        if not math.isfinite(float(lo @ hi) + float(q @ q)):
-            return None, None, "failed", 0
+    ) -> tuple[Array, Array, str, int]:
+        """(x, y, status, iterations) of DAQP from its last active set; finite data only."""
         model.update(f=q, A=a, bupper=hi, blower=lo)
         x, _, flag, info = model.solve()
         signals.check()  # a Ctrl-C that arrived during the native solve
@@ -518,8 +570,8 @@ class ConstrainedMPC(BoxedController):
 
     def _solve_osqp(
         self, a: Array, lo: Array, hi: Array, q: Array
-    ) -> tuple[Array | None, Array | None, str, int]:
-        """(x, y, status, iterations) of OSQP, warm-started from its last solution."""
+    ) -> tuple[list[float] | None, Duals, str, int]:
+        """(x, nonzero multipliers, status, iterations) of OSQP, warm-started."""
         solver = self._solver
         assert solver is not None
         try:
@@ -530,24 +582,50 @@ class ConstrainedMPC(BoxedController):
             status = _STATUS.get(result.info.status_val, "failed")
             iterations = int(result.info.iter)
         except (ValueError, osqp.OSQPException):
-            return None, None, "failed", 0
-        x = None if result.x is None else np.asarray(result.x, dtype=float).copy()
-        y = None if result.y is None else np.asarray(result.y, dtype=float).copy()
-        return x, y, status, iterations
+            return None, ((), []), "failed", 0
+        if result.x is None or result.y is None:
+            return None, ((), []), status, iterations
+        y = np.asarray(result.y, dtype=float)
+        rows = tuple(np.flatnonzero(y).tolist())
+        duals = (rows, y[list(rows)].tolist())
+        return np.asarray(result.x, dtype=float).tolist(), duals, status, iterations
 
     def last_solution(self) -> QPSolution | None:
         """The last QP that the solver solved (None if the last call needed no solve or failed)."""
-        if self._last is None:
+        last = self._last
+        if last is None:
             return None
-        q, a, lo, hi, x, y, status, iterations = self._last
+        y = np.zeros(self._n_rows)
+        rows, values = last.duals
+        y[list(rows)] = values
         return QPSolution(
             P=self.problem.qp_hessian,
-            q=q,
-            A=a,
-            l=lo,
-            u=hi,
-            x=x,
+            q=np.array(last.linear_term(), dtype=float),
+            A=last.a,
+            l=last.lo,
+            u=last.hi,
+            x=np.array(last.x),
             y=y,
-            status=status,
-            iterations=iterations,
+            status=last.status,
+            iterations=last.iterations,
         )
+
+
+def _inside(a: Array, lo: Array, hi: Array, z: list[float]) -> bool:
+    """Whether l <= A z <= u, row by row."""
+    az = a.dot(np.array(z))
+    return bool((hi - az).min() >= 0.0 and (az - lo).min() >= 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Last:
+    """What :meth:`ConstrainedMPC.last_solution` rebuilds its :class:`QPSolution` from."""
+
+    linear_term: Callable[[], Array]
+    a: Array
+    lo: Array
+    hi: Array
+    x: list[float]
+    duals: Duals
+    status: str
+    iterations: int

@@ -39,6 +39,7 @@ def solve_on_active_set(
     row_move: Sequence[int],
     primal_tol: float,
     frozen_mass: tuple[float, float, float] | None = None,
+    stacked: tuple[Array, Array] | None = None,
 ) -> tuple[list[float], list[float]] | None:
     """The QP's solution and the multipliers of ``active`` if ``active`` is its active set.
 
@@ -53,6 +54,7 @@ def solve_on_active_set(
         primal_tol: how far a row may lie past its bound [N m or rad/s].
         frozen_mass: (M11, M12, M22) [kg m^2] if A is I ⊗ M (the frozen box alone, no rate
             rows): the rows are then checked on floats, without a product with A.
+        stacked: ([A; -A], [u; -l]) if the caller has them (else they are built here).
 
     Returns:
         (z [rad/s^2], (2Nu,); the multipliers of ``active``'s rows in its order), or None if
@@ -107,11 +109,10 @@ def solve_on_active_set(
         for k in range(len(h1)):
             g1, g2 = h1[k], h2[k]
             z += (z0[2 * k] - g1 * p1 - g2 * p2, z0[2 * k + 1] - g1 * q1 - g2 * q2)
-        # Row by row on floats: for a few dozen rows cheaper than numpy's reductions.
-        rows = zip(a.dot(np.array(z)).tolist(), low, high, strict=True)
-        for v, lb, ub in rows:
-            if not lb - primal_tol <= v <= ub + primal_tol:  # (NaN fails)
-                return None
+        # Every row at once: [A; -A] z <= [u; -l] (+ tol). A NaN makes the max NaN: refused.
+        a2, b2 = stacked if stacked is not None else (np.vstack((a, -a)), np.r_[hi, -lo])
+        if not (a2.dot(np.array(z)) - b2).max() <= primal_tol:
+            return None
         return z, y
     # A = I ⊗ M: the rows of move k are M z_k, checked as z is built.
     for k in range(len(h1)):

@@ -203,7 +203,7 @@ class ConstrainedMPC(BoxedController):
         self._n_tau = 0 if self.limits is None else 2 * (nu if constraints == "frozen" else n)
         self._n_rows = self._n_tau + (0 if self.qdot_max is None else 2 * n)
         self._last: _Last | None = None
-        self._plan: list[float] = [0.0] * self._n_moves
+        self._plan: list[float] | Array = [0.0] * self._n_moves  # (a subclass keeps an array)
         self._active: ActiveSet = ()
         self._active_rows: tuple[int, ...] = ()
         self._frozen_mass: tuple[float, float, float] | None = None  # A = I ⊗ M: its M
@@ -231,7 +231,9 @@ class ConstrainedMPC(BoxedController):
         """Constant parts of A, the sparsity pattern, and where M's entries go."""
         n, nu = self.problem.spec.horizon, self.problem.spec.control_horizon
         nm = self._n_moves
-        a = np.zeros((self._n_rows, nm))
+        # A is the top half of [A; -A], the rows of the active-set guess's check.
+        self._a2 = np.zeros((2 * self._n_rows, nm))
+        a = self._a2[: self._n_rows]
         pattern = np.zeros_like(a, dtype=bool)
         n_blocks = self._n_tau // 2
         # Torque block k acts on move min(k, Nu-1) of both joints; M22 is a constant.
@@ -253,6 +255,7 @@ class ConstrainedMPC(BoxedController):
             self._rate_free = self.problem.sx[1::2]
         self._a = a
         self._a_flat = a.reshape(-1)
+        self._b2 = np.zeros(2 * self._n_rows)  # [u; -l] of the rows last built
         self._pattern_t = pattern.T.copy()
         self._m_vals = np.empty(3 * n_blocks)
         tmax = (0.0, 0.0) if self.limits is None else self.limits.tau_max
@@ -306,6 +309,9 @@ class ConstrainedMPC(BoxedController):
             free = np.concatenate((self._rate_free @ xi1, self._rate_free @ xi2))
             lo[self._n_tau :] = -self.qdot_max - free
             hi[self._n_tau :] = self.qdot_max - free
+        if self._frozen_mass is None:
+            np.negative(a, out=self._a2[self._n_rows :])
+            self._b2 = np.concatenate((hi, -lo))
         return a, lo, hi, terms
 
     def _predicted_terms(self, xi1: Array, xi2: Array) -> tuple[Array, Array]:
@@ -528,6 +534,7 @@ class ConstrainedMPC(BoxedController):
                 row_move=self._row_move,
                 primal_tol=_PRIMAL_TOL,
                 frozen_mass=self._frozen_mass,
+                stacked=None if self._frozen_mass is not None else (self._a2, self._b2),
             )
             if guess is not None:
                 x, y = guess

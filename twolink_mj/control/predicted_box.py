@@ -98,7 +98,7 @@ class PredictedBox:
         self._s[-1] = 1.0
 
     def mass_and_bias(
-        self, e1: float, w1: float, e2: float, w2: float, plan: Sequence[float]
+        self, e1: float, w1: float, e2: float, w2: float, plan: Sequence[float] | Array
     ) -> tuple[Array, Array]:
         """The entries (M11, M12 of row 0, M12 of row 1) and the bias of every block.
 
@@ -128,7 +128,7 @@ class PredictedBox:
         z: Sequence[float],
         w1: float,
         w2: float,
-        plan: Sequence[float],
+        plan: Sequence[float] | Array,
         tau_max: tuple[float, float],
         shift: tuple[float, float] | None = None,
     ) -> bool:

@@ -9,6 +9,7 @@ import osqp
 import pytest
 import scipy.sparse as sp
 
+from twolink_mj.control.active_set import solve_on_active_set
 from twolink_mj.control.baselines import one_step_clipped
 from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.control.mpc_qp import ConstrainedMPC, QPSolution
@@ -310,3 +311,56 @@ def test_the_predicted_box_uses_m_and_b_of_the_batched_dynamics_along_the_plan(p
         np.testing.assert_allclose(m, dynamics.mass_matrix(params, q), rtol=1e-13, atol=1e-13)
         bias = dynamics.coriolis(params, q, w) + dynamics.gravity(params, q)
         np.testing.assert_allclose(b, bias, rtol=1e-12, atol=1e-12)
+
+
+def _guess(sol: QPSolution, mpc: ConstrainedMPC, active, *, frozen: bool):
+    """solve_on_active_set on a logged QP, its z0 = -P⁻¹ q solved here (not the controller's)."""
+    z0 = -np.linalg.solve(sol.P, sol.q)
+    return solve_on_active_set(
+        sol.A, sol.l, sol.u, z0.tolist(), active,
+        half_h_inv=(0.5 * np.linalg.inv(mpc.problem.hessian)).tolist(),
+        row_move=mpc._row_move, primal_tol=1e-9,
+        frozen_mass=(sol.A[0, 0], sol.A[0, 1], sol.A[1, 1]) if frozen else None,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("config", ["mpc", "mpc_pred"])
+def test_the_active_set_guess_is_osqps_solution_or_refused(params, config):
+    kw = dict(CONFIGS[config])
+    mpc = ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw)
+    rng = np.random.default_rng(21)
+    checked = refused = 0
+    while checked < 300:
+        q, w = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-4.0, 4.0, 2)
+        mpc.reset(0.0, (0.0, 0.0), (0.0, 0.0))  # a fresh plan and no guess: DAQP solves
+        mpc.control(0.0, q[0], q[1], w[0], w[1])
+        sol = mpc.last_solution()
+        if sol is None or np.count_nonzero(sol.y) > 2:
+            continue
+        x_ref, y_ref = _osqp_polished(sol)
+        rows = np.flatnonzero(y_ref)
+        right = tuple((int(r), 1 if y_ref[r] > 0 else -1) for r in rows)
+        for frozen in (True, False) if config == "mpc" else (False,):
+            found = _guess(sol, mpc, right, frozen=frozen)
+            assert found is not None  # the true active set is accepted ...
+            np.testing.assert_array_less(np.abs(np.array(found[0]) - x_ref), 1e-9)
+            np.testing.assert_allclose(found[1], y_ref[rows], rtol=1e-6, atol=1e-9)
+            # ... and a wrong one (a side flipped, a row dropped, another row added) is not.
+            wrong = [((right[0][0], -right[0][1]),) + right[1:], right[1:]]
+            other = int(rng.choice(np.setdiff1d(np.arange(len(mpc._row_move)), rows)))
+            wrong.append(right[:1] + ((other, int(rng.choice([-1, 1]))),))
+            for guess in wrong:
+                refused += _guess(sol, mpc, guess, frozen=frozen) is None
+            checked += 1
+    assert refused == 3 * checked
+
+
+@pytest.mark.parametrize("config", ["mpc", "mpc_pred"])
+def test_along_a_run_the_previous_active_set_solves_most_qps(model, params, config):
+    kw = dict(CONFIGS[config])
+    mpc = ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw)
+    _run(model, mpc, duration=1.5)
+    solved = np.array([s == "solved" for s in mpc.log.status])
+    by_guess = solved & (np.asarray(mpc.log.iterations) == 0)
+    # (Each of these calls' solutions is checked against OSQP in the run test above.)
+    assert solved.sum() > 100 and by_guess.sum() >= 0.9 * solved.sum()

@@ -5,8 +5,10 @@ default, where the constraints are active for about an eighth of the calls) and 
 each controller times its own ``control()`` calls. The constrained MPCs run once per QP solver
 (OSQP, DAQP) and the NMPC once per NLP solver (IPOPT, FATROP), so that each pair is side by
 side. Printed per case: the median and 99th percentile of the calls, the median of the calls
-that needed a solver, and for the QP MPCs the median of the solver's own call (update and
-solve), each as µs and as a ratio to one bare ``mj_step`` of the same model: the median of
+that needed a solver, and for the QP MPCs the median of the solver's own call
+(``ConstrainedMPC._solve_qp``: with DAQP the previous active set's KKT check and, where that
+fails, DAQP's update and solve; with OSQP its update and solve), each as µs and as a ratio to
+one bare ``mj_step`` of the same model: the median of
 3000 steps timed one by one, right before and after the case (their mean: the machine's load
 drifts). Then the goals
 of issue 21: constrained MPC median <= 2x mj_step with its solver call <= 1x; NMPC on FATROP
@@ -153,11 +155,13 @@ def main() -> None:
                 f"{(b[0] / b[4]) / (a[0] / a[4]):.2f}"
             )
     print()
-    mpc = results.get(("mpc", "daqp", lim))
-    if mpc is not None:
-        med, _, s_med, qp_med, step, _ = mpc
+    for name in ("mpc", "mpc_pred", "mpc_of"):
+        case = results.get((name, "daqp", lim))
+        if case is None:
+            continue
+        med, _, s_med, qp_med, step, _ = case
         print(
-            f"goal: constrained MPC (mpc, DAQP, τmax {lim}) median {med / step:.2f}x mj_step "
+            f"goal: constrained MPC ({name}, DAQP, τmax {lim}) median {med / step:.2f}x mj_step "
             f"<= 2: {'met' if med <= 2 * step else 'NOT met'}; QP solve {qp_med / step:.2f}x "
             f"<= 1: {'met' if qp_med <= step else 'NOT met'} (the whole call when a solve is "
             f"needed: {s_med / step:.2f}x)"

@@ -318,7 +318,7 @@ def _guess(sol: QPSolution, mpc: ConstrainedMPC, active, *, frozen: bool):
     z0 = -np.linalg.solve(sol.P, sol.q)
     return solve_on_active_set(
         sol.A, sol.l, sol.u, z0.tolist(), active,
-        half_h_inv=(0.5 * np.linalg.inv(mpc.problem.hessian)).tolist(),
+        spread_h_inv=np.repeat(0.5 * np.linalg.inv(mpc.problem.hessian), 2, axis=1).tolist(),
         row_move=mpc._row_move, primal_tol=1e-9,
         frozen_mass=(sol.A[0, 0], sol.A[0, 1], sol.A[1, 1]) if frozen else None,
     )  # fmt: skip

@@ -210,7 +210,7 @@ class ConstrainedMPC(BoxedController):
         self._float_terms = float_terms(params)
         # z_free = -K ξ_j per joint, move by move: (k_e, k_w) of each move.
         self._gains = [(float(ke), float(kw)) for ke, kw in self.problem.gain]
-        self._half_h_inv = (0.5 * np.linalg.inv(self.problem.hessian)).tolist()
+        self._spread_h_inv = np.repeat(0.5 * np.linalg.inv(self.problem.hessian), 2, 1).tolist()
         # The QP's linear term 2 G ξ_j, interleaved (CondensedProblem.gradient).
         self._cross4 = np.zeros((self._n_moves, 4))
         self._cross4[0::2, 0:2] = 2.0 * self.problem.cross
@@ -231,9 +231,9 @@ class ConstrainedMPC(BoxedController):
         """Constant parts of A, the sparsity pattern, and where M's entries go."""
         n, nu = self.problem.spec.horizon, self.problem.spec.control_horizon
         nm = self._n_moves
-        # A is the top half of [A; -A], the rows of the active-set guess's check.
-        self._a2 = np.zeros((2 * self._n_rows, nm))
-        a = self._a2[: self._n_rows]
+        # A is a block of [[A, -u], [-A, l]], the rows of the active-set guess's check.
+        self._stacked = np.zeros((2 * self._n_rows, nm + 1))
+        a = np.zeros((self._n_rows, nm))
         pattern = np.zeros_like(a, dtype=bool)
         n_blocks = self._n_tau // 2
         # Torque block k acts on move min(k, Nu-1) of both joints; M22 is a constant.
@@ -255,7 +255,6 @@ class ConstrainedMPC(BoxedController):
             self._rate_free = self.problem.sx[1::2]
         self._a = a
         self._a_flat = a.reshape(-1)
-        self._b2 = np.zeros(2 * self._n_rows)  # [u; -l] of the rows last built
         self._pattern_t = pattern.T.copy()
         self._m_vals = np.empty(3 * n_blocks)
         tmax = (0.0, 0.0) if self.limits is None else self.limits.tau_max
@@ -310,8 +309,11 @@ class ConstrainedMPC(BoxedController):
             lo[self._n_tau :] = -self.qdot_max - free
             hi[self._n_tau :] = self.qdot_max - free
         if self._frozen_mass is None:
-            np.negative(a, out=self._a2[self._n_rows :])
-            self._b2 = np.concatenate((hi, -lo))
+            rows, st = self._n_rows, self._stacked
+            st[:rows, :-1] = a
+            np.negative(a, out=st[rows:, :-1])
+            np.negative(hi, out=st[:rows, -1])
+            st[rows:, -1] = lo
         return a, lo, hi, terms
 
     def _predicted_terms(self, xi1: Array, xi2: Array) -> tuple[Array, Array]:
@@ -407,7 +409,7 @@ class ConstrainedMPC(BoxedController):
             xi2 = np.array((e2, w2))
             a, lo, hi, terms = self._rows(q1, q2, w1, w2, xi1, xi2, shift, terms)
             # (The float check of a frozen box is exact: a row is violated.)
-            if self._float_check and self.constraints == "frozen" or not _inside(a, lo, hi, z):
+            if self._frozen_mass is not None or not self._inside(z):
                 z, status, iterations, fallback = self._solve_moves(a, lo, hi, xi1, xi2, z)
         if math.isfinite(sum(z)):
             self._plan = z
@@ -454,6 +456,10 @@ class ConstrainedMPC(BoxedController):
             if not (-t1 - b1 <= r1 <= t1 - b1 and -t2 - b2 <= r2 <= t2 - b2):
                 return False
         return True
+
+    def _inside(self, z: list[float]) -> bool:
+        """Whether l <= A z <= u for the rows last built: [A, -u; -A, l] (z, 1) <= 0."""
+        return bool(np.maximum.reduce(self._stacked.dot(np.array([*z, 1.0]))) <= 0.0)
 
     def _solve(
         self,
@@ -530,11 +536,11 @@ class ConstrainedMPC(BoxedController):
                 hi,
                 z_free,
                 self._active,
-                half_h_inv=self._half_h_inv,
+                spread_h_inv=self._spread_h_inv,
                 row_move=self._row_move,
                 primal_tol=_PRIMAL_TOL,
                 frozen_mass=self._frozen_mass,
-                stacked=None if self._frozen_mass is not None else (self._a2, self._b2),
+                stacked=None if self._frozen_mass is not None else self._stacked,
             )
             if guess is not None:
                 x, y = guess
@@ -616,12 +622,6 @@ class ConstrainedMPC(BoxedController):
             status=last.status,
             iterations=last.iterations,
         )
-
-
-def _inside(a: Array, lo: Array, hi: Array, z: list[float]) -> bool:
-    """Whether l <= A z <= u, row by row."""
-    az = a.dot(np.array(z))
-    return bool((hi - az).min() >= 0.0 and (az - lo).min() >= 0.0)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -108,9 +108,9 @@ def solve_on_active_set(
         return None
     # z = z0 - P⁻¹ A_Wᵀ y: (P⁻¹ a_r) at move k is ½ H⁻¹[k, j_r] (p_r, q_r).
     nu = len(h1) // 2
-    c1, c2 = (y1 * p1, y1 * q1) * nu, (y2 * p2, y2 * q2) * nu
-    z = [u - g1 * f1 - g2 * f2 for u, g1, g2, f1, f2 in zip(z0, h1, h2, c1, c2, strict=True)]
     if frozen_mass is None:
+        c1, c2 = (y1 * p1, y1 * q1) * nu, (y2 * p2, y2 * q2) * nu
+        z = [u - g1 * f1 - g2 * f2 for u, g1, g2, f1, f2 in zip(z0, h1, h2, c1, c2, strict=True)]
         # Every row at once: [A -u; -A l] (z, 1) <= tol. A NaN makes the max NaN: refused.
         if stacked is None:
             stacked = np.block([[a, -hi[:, None]], [-a, lo[:, None]]])
@@ -118,9 +118,14 @@ def solve_on_active_set(
         if not _max(stacked.dot(np.array(z))) <= primal_tol:
             return None
         return z[:-1], y
-    # A = I ⊗ M: the rows of move k are M z_k.
+    # A = I ⊗ M: the rows of move k are M z_k, checked as z is built.
+    p1, q1, p2, q2 = y1 * p1, y1 * q1, y2 * p2, y2 * q2
+    z = []
     for i in range(0, 2 * nu, 2):
-        u1, u2 = z[i], z[i + 1]
+        g1, g2 = h1[i], h2[i]
+        u1 = z0[i] - g1 * p1 - g2 * p2
+        u2 = z0[i + 1] - g1 * q1 - g2 * q2
+        z += (u1, u2)
         v1, v2 = m11 * u1 + m12 * u2, m12 * u1 + m22 * u2
         if not (
             low[i] - primal_tol <= v1 <= high[i] + primal_tol

@@ -299,18 +299,26 @@ def test_daqp_equals_osqps_polished_solution_at_every_call_of_a_run(model, param
 
 def test_the_predicted_box_uses_m_and_b_of_the_batched_dynamics_along_the_plan(params, rng):
     mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints="predicted")
+    nu = DEFAULT_MPC.control_horizon
     for _ in range(20):
-        mpc._plan = rng.uniform(-30.0, 30.0, mpc._n_moves)
+        mpc._plan = rng.uniform(-30.0, 30.0, mpc._n_moves).tolist()
         xi1, xi2 = rng.uniform(-2.0, 2.0, 2), rng.uniform(-2.0, 2.0, 2)
-        m, b = mpc._predicted_terms(xi1, xi2)
+        q0 = (xi1[0] + PAPER_QD[0], xi2[0] + PAPER_QD[1])
+        a, lo, hi, _ = mpc._rows(q0[0], q0[1], xi1[1], xi2[1], xi1, xi2)
         # The states of steps 0..N-1: now, then the plan's prediction (independently here).
-        x1 = mpc.problem.sx @ xi1 + mpc.problem.su @ mpc._plan[0::2]
-        x2 = mpc.problem.sx @ xi2 + mpc.problem.su @ mpc._plan[1::2]
+        plan = np.array(mpc._plan)
+        x1 = mpc.problem.sx @ xi1 + mpc.problem.su @ plan[0::2]
+        x2 = mpc.problem.sx @ xi2 + mpc.problem.su @ plan[1::2]
         q = np.column_stack((np.r_[xi1[0], x1[0:-2:2]], np.r_[xi2[0], x2[0:-2:2]])) + PAPER_QD
         w = np.column_stack((np.r_[xi1[1], x1[1:-2:2]], np.r_[xi2[1], x2[1:-2:2]]))
-        np.testing.assert_allclose(m, dynamics.mass_matrix(params, q), rtol=1e-13, atol=1e-13)
-        bias = dynamics.coriolis(params, q, w) + dynamics.gravity(params, q)
-        np.testing.assert_allclose(b, bias, rtol=1e-12, atol=1e-12)
+        m = dynamics.mass_matrix(params, q)
+        bias = (dynamics.coriolis(params, q, w) + dynamics.gravity(params, q)).reshape(-1)
+        for k in range(DEFAULT_MPC.horizon):  # block k bounds M_k times move min(k, Nu-1)
+            j = min(k, nu - 1)
+            np.testing.assert_allclose(a[2 * k : 2 * k + 2, 2 * j : 2 * j + 2], m[k], rtol=1e-13)
+            assert np.count_nonzero(a[2 * k : 2 * k + 2]) == 4
+        np.testing.assert_allclose(hi, TIGHT - bias, rtol=1e-12, atol=1e-11)
+        np.testing.assert_allclose(lo, -TIGHT - bias, rtol=1e-12, atol=1e-11)
 
 
 def _guess(sol: QPSolution, mpc: ConstrainedMPC, active, *, frozen: bool):

@@ -36,7 +36,7 @@ def _affine_rows(params, problem, e, w, plan, direction, shift):
 
 def test_the_certificate_never_passes_moves_that_leave_the_box(params):
     problem = CondensedProblem.build(DEFAULT_MPC)
-    box = PredictedBox(params, problem, PAPER_QD)
+    box = PredictedBox(params, problem)
     terms = dynamics.float_terms(params)
     limit = np.array(TAU_MAX)
     rng = np.random.default_rng(7)
@@ -68,12 +68,12 @@ def test_the_certificate_never_passes_moves_that_leave_the_box(params):
 
 def test_mass_and_bias_are_the_batched_dynamics_along_the_plan(params):
     problem = CondensedProblem.build(DEFAULT_MPC)
-    box = PredictedBox(params, problem, PAPER_QD)
+    box = PredictedBox(params, problem)
     rng = np.random.default_rng(8)
     n = DEFAULT_MPC.horizon
     for _ in range(50):
         e, w, plan = rng.uniform(-2, 2, 2), rng.uniform(-3, 3, 2), rng.uniform(-30, 30, 6)
-        mass, bias = box.mass_and_bias(e[0], w[0], e[1], w[1], plan)
+        mass, bias = box.mass_and_bias(e[0] + PAPER_QD[0], w[0], e[1] + PAPER_QD[1], w[1], plan)
         q, qdot = _states(problem, e, w, plan)
         m = dynamics.mass_matrix(params, q)
         np.testing.assert_allclose(mass[:n], m[:, 0, 0], rtol=1e-13)

@@ -40,6 +40,7 @@ first move, its torque clipped to the box (``fallback=True`` in the log).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -218,7 +219,7 @@ class ConstrainedMPC(BoxedController):
         # With the torque box alone (no rate rows), the unconstrained optimum is checked
         # without building the rows: on floats when frozen, by a certificate when predicted.
         self._float_check = self.limits is not None and self.qdot_max is None
-        self._box = PredictedBox(params, self.problem, self.q_target)
+        self._box = PredictedBox(params, self.problem)
         self._solver: osqp.OSQP | None = None
         self._daqp: daqp.Model | None = None
         if self._n_rows:
@@ -294,8 +295,7 @@ class ConstrainedMPC(BoxedController):
                 if self._float_check:
                     self._frozen_mass = (m11, m12, terms[2])
             else:
-                d1, d2 = self.q_target
-                m, bias = self._box.mass_and_bias(q1 - d1, w1, q2 - d2, w2, self._plan)
+                m, bias = self._box.mass_and_bias(q1, w1, q2, w2, self._plan)
             self._a_flat[self._m_idx] = m
             if shift is not None:
                 # Moves u = v + d̂: M v + b = M u + (b - M d̂).
@@ -315,17 +315,6 @@ class ConstrainedMPC(BoxedController):
             np.negative(hi, out=st[:rows, -1])
             st[rows:, -1] = lo
         return a, lo, hi, terms
-
-    def _predicted_terms(self, xi1: Array, xi2: Array) -> tuple[Array, Array]:
-        """M (N, 2, 2) and b (N, 2) at steps k = 0..N-1 of the previous plan's prediction."""
-        n = self._box.horizon
-        mass, bias = self._box.mass_and_bias(
-            float(xi1[0]), float(xi1[1]), float(xi2[0]), float(xi2[1]), list(self._plan)
-        )
-        m = np.empty((n, 2, 2))
-        m[:, 0, 0], m[:, 0, 1], m[:, 1, 0] = mass.reshape(3, n)
-        m[:, 1, 1] = self._float_terms(0.0, 0.0, 0.0, 0.0)[2]
-        return m, bias.reshape(n, 2)
 
     def _setup_solver(self, *, max_iter: int) -> None:
         if self.qp_solver == "daqp":
@@ -410,7 +399,8 @@ class ConstrainedMPC(BoxedController):
             a, lo, hi, terms = self._rows(q1, q2, w1, w2, xi1, xi2, shift, terms)
             # (The float check of a frozen box is exact: a row is violated.)
             if self._frozen_mass is not None or not self._inside(z):
-                z, status, iterations, fallback = self._solve_moves(a, lo, hi, xi1, xi2, z)
+                q = functools.partial(self.problem.gradient, xi1, xi2)
+                z, status, iterations, fallback = self._solve_moves(a, lo, hi, z, q)
         if math.isfinite(sum(z)):
             self._plan = z
         m11, m12, m22, b1, b2 = terms
@@ -477,9 +467,11 @@ class ConstrainedMPC(BoxedController):
         ``gradient`` replaces the QP's linear term 2 G ξ (the tracking MPC's hook,
         :class:`~twolink_mj.control.tracking.PreviewMPC`); None keeps it.
         """
-        x, status, iterations, fallback = self._solve_moves(
-            a, lo, hi, xi1, xi2, z_free.tolist(), gradient=gradient
-        )
+
+        def linear_term() -> Array:
+            return self.problem.gradient(xi1, xi2) if gradient is None else gradient
+
+        x, status, iterations, fallback = self._solve_moves(a, lo, hi, z_free.tolist(), linear_term)
         return np.array(x), status, iterations, fallback
 
     def _solve_moves(
@@ -487,17 +479,10 @@ class ConstrainedMPC(BoxedController):
         a: Array,
         lo: Array,
         hi: Array,
-        xi1: Array,
-        xi2: Array,
         free: list[float],
-        *,
-        gradient: Array | None = None,
+        linear_term: Callable[[], Array],
     ) -> tuple[list[float], str, int, bool]:
-        """:meth:`_solve` on floats: the moves as a list."""
-
-        def linear_term() -> Array:
-            return self.problem.gradient(xi1, xi2) if gradient is None else gradient
-
+        """:meth:`_solve` on floats, the QP's linear term q computed only if needed."""
         x, duals, status, iterations = self._solve_qp(a, lo, hi, free, linear_term)
         if status == "solved" and x is not None and math.isfinite(sum(x)):
             self._last = _Last(linear_term, a.copy(), lo, hi, x, duals, status, iterations)

@@ -4,8 +4,9 @@ With ``constraints="predicted"`` (:mod:`~twolink_mj.control.mpc_qp`) torque bloc
 M_k u + b_k, M_k and b_k taken at step k = 0..N-1 of the trajectory that the previous plan
 predicts from the current state. :class:`PredictedBox` computes the N pairs at once: every
 angle and rate that enters M(q) and b(q, q̇) = C + G is linear in
-s = (e1, θ̇1, e2, θ̇2, the plan's 2Nu moves, 1), so one product with a constant matrix gives all
-of them, and the mass entries and the bias follow from one ``cos`` and one ``sin`` over arrays.
+s = (θ1, θ̇1, θ2, θ̇2, the plan's 2Nu moves) (the prediction moves θ as it moves θ - θd), so
+one product with a constant matrix gives all of them, and the mass entries and the bias follow
+from one ``cos`` and one ``sin`` over arrays.
 
 :meth:`PredictedBox.certainly_inside` is a sufficient condition, on floats, that moves z keep
 every block inside the box without computing the N states. Over the horizon each joint's rate
@@ -40,9 +41,7 @@ class PredictedBox:
         horizon: N, the number of torque blocks.
     """
 
-    def __init__(
-        self, params: ArmParams, problem: CondensedProblem, q_target: tuple[float, float]
-    ) -> None:
+    def __init__(self, params: ArmParams, problem: CondensedProblem) -> None:
         spec = problem.spec
         n, nu = spec.horizon, spec.control_horizon
         self.horizon = n
@@ -50,7 +49,7 @@ class PredictedBox:
         self._step = spec.step
         self._consts = float_constants(params)
         a, b, d4, g1, g2 = self._consts
-        ns = 5 + 2 * nu  # s = (e1, w1, e2, w2, z_0 .. z_{2Nu-1}, 1)
+        ns = 4 + 2 * nu  # s = (q1, w1, q2, w2, z_0 .. z_{2Nu-1})
         # State rows of each joint j at steps k = 0..N-1: now, then prediction row k - 1.
         angle = np.zeros((2, n, ns))
         rate = np.zeros((2, n, ns))
@@ -61,7 +60,6 @@ class PredictedBox:
             rate[j, 1:, 2 * j : 2 * j + 2] = problem.sx[1 : 2 * n - 2 : 2]
             angle[j, 1:, 4 + j : 4 + 2 * nu : 2] = problem.su[0 : 2 * n - 2 : 2]
             rate[j, 1:, 4 + j : 4 + 2 * nu : 2] = problem.su[1 : 2 * n - 2 : 2]
-            angle[j, :, -1] = q_target[j]
         q1, q2 = angle
         w1, w2 = rate
 
@@ -95,17 +93,16 @@ class PredictedBox:
         grav[2 * k + 1, n + k] = -g2
         self._grav = grav
         self._s = np.zeros(ns)
-        self._s[-1] = 1.0
 
     def mass_and_bias(
-        self, e1: float, w1: float, e2: float, w2: float, plan: Sequence[float] | Array
+        self, q1: float, w1: float, q2: float, w2: float, plan: Sequence[float] | Array
     ) -> tuple[Array, Array]:
         """The entries (M11, M12 of row 0, M12 of row 1) and the bias of every block.
 
         Args:
-            e1: joint 1's angle error θ1 - θd1 now [rad]; likewise w1 [rad/s], e2, w2.
+            q1: joint 1's angle now [rad].
             w1: joint 1's rate now [rad/s].
-            e2: joint 2's angle error now [rad].
+            q2: joint 2's angle now [rad].
             w2: joint 2's rate now [rad/s].
             plan: the previous plan's moves, interleaved [rad/s^2], (2Nu,).
 
@@ -114,8 +111,8 @@ class PredictedBox:
         """
         n = self.horizon
         s = self._s
-        s[0:4] = (e1, w1, e2, w2)
-        s[4:-1] = plan
+        s[0:4] = (q1, w1, q2, w2)
+        s[4:] = plan
         y = self._t.dot(s)
         mass = np.cos(y[: 3 * n]) * self._m_coef + self._m_base
         sn = np.sin(y[3 * n : 7 * n])

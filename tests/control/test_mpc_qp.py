@@ -13,6 +13,7 @@ from twolink_mj.control.active_set import solve_on_active_set
 from twolink_mj.control.baselines import one_step_clipped
 from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.control.mpc_qp import ConstrainedMPC, QPSolution
+from twolink_mj.control.offset_free import OffsetFreeMPC
 from twolink_mj.errors import ConfigError
 from twolink_mj.experiments.catalog.controllers import DEFAULT_MPC
 from twolink_mj.plant import dynamics
@@ -287,10 +288,14 @@ def test_daqp_equals_osqps_polished_solution_on_1000_random_states(params, confi
     assert infeasible == 0 or config in ("mpc_pred", "mpc_rate")
 
 
-@pytest.mark.parametrize("config", ["mpc_n1", "mpc", "mpc_pred"])
+@pytest.mark.parametrize("config", ["mpc_n1", "mpc", "mpc_pred", "mpc_of"])
 def test_daqp_equals_osqps_polished_solution_at_every_call_of_a_run(model, params, config):
-    kw = dict(CONFIGS[config])
-    rec = Recorder(ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw))
+    if config == "mpc_of":  # the box shifted by the observer's d̂ at every call
+        mpc: ConstrainedMPC = OffsetFreeMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT)
+    else:
+        kw = dict(CONFIGS[config])
+        mpc = ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw)
+    rec = Recorder(mpc)
     _run(model, rec, duration=1.5)
     assert len(rec.solutions) > 100
     for sol in rec.solutions:

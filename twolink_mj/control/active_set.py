@@ -107,10 +107,12 @@ def solve_on_active_set(
     if not side1 * y1 > 0.0:
         return None
     # z = z0 - P⁻¹ A_Wᵀ y: (P⁻¹ a_r) at move k is ½ H⁻¹[k, j_r] (p_r, q_r).
-    nu = len(h1) // 2
+    p1, q1, p2, q2 = y1 * p1, y1 * q1, y2 * p2, y2 * q2
+    z: list[float] = []
     if frozen_mass is None:
-        c1, c2 = (y1 * p1, y1 * q1) * nu, (y2 * p2, y2 * q2) * nu
-        z = [u - g1 * f1 - g2 * f2 for u, g1, g2, f1, f2 in zip(z0, h1, h2, c1, c2, strict=True)]
+        for i in range(0, len(h1), 2):
+            g1, g2 = h1[i], h2[i]
+            z += (z0[i] - g1 * p1 - g2 * p2, z0[i + 1] - g1 * q1 - g2 * q2)
         # Every row at once: [A -u; -A l] (z, 1) <= tol. A NaN makes the max NaN: refused.
         if stacked is None:
             stacked = np.block([[a, -hi[:, None]], [-a, lo[:, None]]])
@@ -119,9 +121,7 @@ def solve_on_active_set(
             return None
         return z[:-1], y
     # A = I ⊗ M: the rows of move k are M z_k, checked as z is built.
-    p1, q1, p2, q2 = y1 * p1, y1 * q1, y2 * p2, y2 * q2
-    z = []
-    for i in range(0, 2 * nu, 2):
+    for i in range(0, len(h1), 2):
         g1, g2 = h1[i], h2[i]
         u1 = z0[i] - g1 * p1 - g2 * p2
         u2 = z0[i + 1] - g1 * q1 - g2 * q2

@@ -155,12 +155,14 @@ class ConstrainedMPC(BoxedController):
 
     Implements :class:`~twolink_mj.control.protocol.Controller` and ``Logged``.
 
-    A call costs about as much as a physics step because most of it is on floats: the
-    unconstrained optimum comes from the gain, the frozen box is checked on floats (the
-    predicted one first by :meth:`PredictedBox.certainly_inside`), and with DAQP the previous
-    call's active set is tried first (:func:`~twolink_mj.control.active_set.solve_on_active_set`:
-    accepted only if it meets the KKT conditions, so the solution is the QP's exact one); DAQP
-    runs when that guess fails, about one solve in a hundred on the paper's maneuver.
+    Most of a call is on floats, so that its median is about a bare ``mj_step``'s
+    (``scripts/bench_controllers.py``): the unconstrained optimum comes from the gain, the
+    frozen box is checked on floats (the predicted one first by
+    :meth:`~twolink_mj.control.predicted_box.PredictedBox.certainly_inside`), and with DAQP the
+    previous call's active set is tried first
+    (:func:`~twolink_mj.control.active_set.solve_on_active_set`: accepted only if it meets the
+    KKT conditions, so the solution is the QP's exact one); DAQP runs when that guess fails,
+    about one solve in a hundred on the paper's maneuver.
 
     Attributes:
         params: the controller's nominal arm model.

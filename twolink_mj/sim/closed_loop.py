@@ -614,14 +614,29 @@ def plant_points(model: mujoco.MjModel, q: ArrayLike) -> tuple[Array, Array]:
     The elbow is the origin of the arm's second body (``xpos``), the tip its point mass
     (``xipos``): what the ``framepos`` sensors of :func:`twolink_mj.plant.mjcf.load_model` read.
     """
+    b2 = int(model.jnt_bodyid[1])
+    xpos, xipos = body_positions(model, q)
+    return xpos[:, b2][:, [0, 2]], xipos[:, b2][:, [0, 2]]
+
+
+def body_positions(model: mujoco.MjModel, q: ArrayLike) -> tuple[Array, Array]:
+    """Every body's frame origin and centre of mass at each row of ``q``, by ``mj_kinematics``.
+
+    Args:
+        model: the arm.
+        q: joint angles [rad], (n, nq) or (nq,).
+
+    Returns:
+        ``(xpos, xipos)`` in world coordinates [m], each (n, nbody, 3): MjData's own values,
+        copied row by row.
+    """
     q = np.atleast_2d(np.asarray(q, dtype=float))
     data = mujoco.MjData(model)
-    b2 = int(model.jnt_bodyid[1])
-    elbow = np.empty((q.shape[0], 2))
-    tip = np.empty((q.shape[0], 2))
+    xpos = np.empty((q.shape[0], model.nbody, 3))
+    xipos = np.empty((q.shape[0], model.nbody, 3))
     for i, qi in enumerate(q):
         data.qpos[:] = qi
         mujoco.mj_kinematics(model, data)
-        elbow[i] = data.xpos[b2, [0, 2]]
-        tip[i] = data.xipos[b2, [0, 2]]
-    return elbow, tip
+        xpos[i] = data.xpos
+        xipos[i] = data.xipos
+    return xpos, xipos

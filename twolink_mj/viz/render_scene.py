@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twolink_mj.errors import ConfigError
+from twolink_mj.sim.closed_loop import body_positions
 from twolink_mj.validate import finite, positive
 from twolink_mj.viz.gl_backend import open_context
 
@@ -379,14 +380,7 @@ def tip_positions(model: mujoco.MjModel, q: Array) -> Array:
         model: the arm.
         q: joint angles [rad], (n, 2).
     """
-    data = mujoco.MjData(model)
-    tip_body = int(model.jnt_bodyid[-1])
-    out = np.empty((len(q), 3))
-    for i, qi in enumerate(q):
-        data.qpos[:] = qi
-        mujoco.mj_kinematics(model, data)
-        out[i] = data.xipos[tip_body]
-    return out
+    return body_positions(model, q)[1][:, int(model.jnt_bodyid[-1])]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -79,4 +79,9 @@ def test_each_png_exists_and_is_not_blank(figs, tmp_path):
         # A blank canvas has one colour; a plot has axes, text and coloured curves.
         assert len(np.unique(packed)) > 50
         assert rgb.std() > 10
+        # The file holds exactly the pixels matplotlib draws (PNG is lossless at any level).
+        canvas = draw(data).canvas
+        canvas.draw()
+        drawn = np.asarray(canvas.buffer_rgba())
+        np.testing.assert_array_equal(np.round(255 * img).astype(np.uint8), drawn)
     assert sorted(p.name for p in tmp_path.iterdir()) == [f"fig{i}.png" for i in range(4, 10)]

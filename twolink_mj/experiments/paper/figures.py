@@ -188,4 +188,8 @@ def save(data: FigureData, folder: str | Path) -> Path:
     """Draw ``data`` and write ``folder / <name>.png`` atomically."""
     folder = Path(folder)
     fig = draw(data)
-    return atomic_write(folder / f"{data.name}.png", lambda tmp: fig.savefig(tmp, format="png"))
+    # zlib's fastest level: the pixels of the default level 6, sooner; files ~18 % larger.
+    return atomic_write(
+        folder / f"{data.name}.png",
+        lambda tmp: fig.savefig(tmp, format="png", pil_kwargs={"compress_level": 1}),
+    )

@@ -13,6 +13,7 @@ import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from twolink_mj.experiments.paper.runs import DesignRun, Runner, paper_config
 from twolink_mj.experiments.paper.table1 import (
@@ -93,10 +94,19 @@ def _times(traj: Trajectory, band: Band) -> tuple[float, float]:
     return out[0], out[1]
 
 
-def _closed_form(run: DesignRun, band: Band) -> tuple[float, float]:
+def _closed_form_response(run: DesignRun) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The ideal linear loop of ``run``'s design: times [s], (n,), and θ [rad], (n, 2)."""
     cfg = run.result.config
     t = np.arange(round(cfg.duration / _CLOSED_FORM_DT) + 1, dtype=np.float64) * _CLOSED_FORM_DT
     q, _ = continuous_response(cfg.joints, cfg.q_target, cfg.q0, cfg.qdot0, t)
+    return t, q
+
+
+def _closed_form(
+    run: DesignRun, response: tuple[NDArray[np.float64], NDArray[np.float64]], band: Band
+) -> tuple[float, float]:
+    cfg = run.result.config
+    t, q = response
     out = []
     for j in range(2):
         target = cfg.q_target[j]
@@ -168,10 +178,12 @@ def settling_candidates(
         variants: :func:`variant_runs` for the same designs and g.
     """
     printed = tuple(published.row(r.w0).settle1 for r in runs)
+    # One closed-form response per design, read by each of its bands.
+    closed = {id(r): _closed_form_response(r) for r in runs}
 
     def times(kind: str, run: DesignRun, band: Band) -> tuple[float, float]:
         if kind == CLOSED_FORM:
-            return _closed_form(run, band)
+            return _closed_form(run, closed[id(run)], band)
         return _times(run.result.trajectory, band)
 
     sims = {BASE_RUN: tuple(runs), CLOSED_FORM: tuple(runs), **variants}

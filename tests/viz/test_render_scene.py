@@ -1,13 +1,14 @@
-"""The geometry the renderer draws from: MuJoCo's kinematics, one loop for the plant's points
-(``sim/closed_loop.py``) and the video's tip (``viz/render_scene.py``)."""
+"""The renderer's inputs and text: MuJoCo's kinematics, one loop for the plant's points
+(``sim/closed_loop.py``) and the video's tip; overlay text stamped as mjr_overlay draws it."""
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
+import pytest
 
 from twolink_mj.sim.closed_loop import body_positions, plant_points
-from twolink_mj.viz.render_scene import tip_positions
+from twolink_mj.viz.render_scene import OffscreenRenderer, TextOverlay, tip_positions
 
 
 def test_tip_positions_are_the_plant_points_tip_and_the_closed_form(model, rng):
@@ -33,3 +34,41 @@ def test_body_positions_of_one_pose_are_mujocos_own(model, rng):
     assert xpos.shape == xipos.shape == (1, model.nbody, 3)
     np.testing.assert_array_equal(xpos[0], data.xpos)
     np.testing.assert_array_equal(xipos[0], data.xipos)
+
+
+GRID = mujoco.mjtGridPos
+TEXTS = [
+    TextOverlay("t [s]\ntheta [rad]\ntau [N m]", "0.123\n+1.000, -0.500\n+12.3, -4.5"),
+    TextOverlay("settling [s] (5 % step)\noffset", "n/a, 1.2\n-", int(GRID.mjGRID_BOTTOMLEFT)),
+    TextOverlay("AbcXYZ_{}|~", "!@#$^&*()", int(GRID.mjGRID_TOPRIGHT)),
+    TextOverlay("one column\nending in a newline\n", "", int(GRID.mjGRID_BOTTOMRIGHT)),
+]
+
+
+@pytest.mark.parametrize("size", [(640, 480), (322, 240), (1280, 722)])
+def test_stamped_text_has_the_pixels_of_mjr_overlay(model, require_system, size):
+    """Letters copied from read-back glyphs give MuJoCo's own overlay, pixel for pixel."""
+    require_system("egl")
+    data = mujoco.MjData(model)
+    data.qpos[:] = [0.4, -0.9]
+    mujoco.mj_forward(model, data)
+    frames = {}
+    for stamp in (True, False):
+        with OffscreenRenderer(model, *size, stamp_text=stamp) as renderer:
+            frames[stamp] = [renderer.render(data, text=[t]) for t in TEXTS]
+            frames[stamp].append(renderer.render(data, text=TEXTS))
+            if stamp:  # each overlay was stamped, not handed to mjr_overlay
+                assert all(renderer._stamped_columns([t]) is not None for t in TEXTS)
+    bare = OffscreenRenderer(model, *size)
+    with bare:
+        plain = bare.render(data)
+    for stamped, drawn in zip(frames[True], frames[False], strict=True):
+        np.testing.assert_array_equal(stamped, drawn)
+        assert (drawn != plain).any(axis=2).sum() > 50  # the letters are there
+
+
+def test_text_outside_the_font_goes_to_mjr_overlay(model, require_system):
+    require_system("egl")
+    with OffscreenRenderer(model, 320, 240) as renderer:
+        assert renderer._stamped_columns([TextOverlay("θ [rad]", "1")]) is None
+        assert renderer._stamped_columns([TextOverlay("q [rad]", "1")]) is not None

@@ -406,6 +406,95 @@ def font_scale(height: int) -> int:
     return int(min(300, max(100, 50 * round(height / 480 * 100 / 50))))
 
 
+_PAD = 5  # mjr_overlay's padding [px] (MuJoCo's render_gl2.c, draw_overlay)
+_MAX_OVERLAY = 500  # the longest text mjr_overlay draws (mjMAXOVERLAY)
+_LEFT_CORNERS = (int(mujoco.mjtGridPos.mjGRID_TOPLEFT), int(mujoco.mjtGridPos.mjGRID_BOTTOMLEFT))
+_TOP_CORNERS = (int(mujoco.mjtGridPos.mjGRID_TOPLEFT), int(mujoco.mjtGridPos.mjGRID_TOPRIGHT))
+_WHITE, _GREY = 1.0, 0.7  # mjr_overlay's colours of the values and of the labels
+
+
+@dataclasses.dataclass(frozen=True)
+class OverlayColumn:
+    """One column of ``mjr_overlay`` as it draws it: a half-black box, then lines of text.
+
+    Attributes:
+        box: the box as a GL viewport (left, bottom, width, height) [px], rows from the bottom.
+        lines: each line's text and its raster position (x, y) [px], rows from the bottom.
+        grey: the labels' grey (0.7) rather than white.
+    """
+
+    box: tuple[int, int, int, int]
+    lines: tuple[tuple[str, int, int], ...]
+    grey: bool
+
+
+def overlay_columns(
+    overlay: TextOverlay, width: int, height: int, char_width: Sequence[int], char_height: int
+) -> list[OverlayColumn]:
+    """Where ``mjr_overlay`` draws ``overlay`` (``mjFONT_NORMAL``) in a frame of that size [px].
+
+    The arithmetic of MuJoCo's ``draw_overlay`` (render_gl2.c): labels in grey and values in
+    white side by side from the corner, each column a box of ``_PAD`` + text + 8 px whose lines
+    are ``_PAD`` px apart; a line is drawn at each newline and at the last character.
+    """
+    pair = [(overlay.labels, True), (overlay.values, False)]
+    if not overlay.values:
+        columns = [(overlay.labels, False)]
+    else:
+        columns = pair if overlay.corner in _LEFT_CORNERS else pair[::-1]
+    out = []
+    skip = 0
+    for text, grey in columns:
+        text = text[:_MAX_OVERLAY]
+        segments = text.split("\n")
+        rows = char_height + (len(segments) - 1) * (_PAD + char_height)
+        nc = max(sum(int(char_width[ord(c)]) for c in segment) for segment in segments)
+        w, h = _PAD + nc + 8, _PAD + rows
+        left = skip + _PAD if overlay.corner in _LEFT_CORNERS else width - skip - 1 - _PAD - w
+        bottom = height - 1 - _PAD - h if overlay.corner in _TOP_CORNERS else _PAD
+        drawn = segments if text and not text.endswith("\n") else segments[:-1]
+        lines = tuple(
+            (line, left + 3, bottom + h - char_height - k * (_PAD + char_height))
+            for k, line in enumerate(drawn)
+        )
+        out.append(OverlayColumn((left, bottom, w, h), lines, grey))
+        skip = w - 2
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class _Glyph:
+    """A character of MuJoCo's normal font as ``mjr_overlay`` draws it.
+
+    Attributes:
+        dx: columns of the pixels it sets, right of the raster position [px], (n,).
+        dy: their rows, up from the raster position [px], (n,).
+    """
+
+    dx: NDArray[np.int64]
+    dy: NDArray[np.int64]
+
+
+@dataclasses.dataclass(frozen=True)
+class _LinePixels:
+    """The pixels a line of text sets, from its raster position.
+
+    Attributes:
+        dx: columns to the right [px], (n,).
+        dy: rows up [px], (n,).
+        box: their bounding box (left, bottom, width, height) [px]; None for no pixel.
+    """
+
+    dx: NDArray[np.int64]
+    dy: NDArray[np.int64]
+    box: tuple[int, int, int, int] | None
+
+
+def _overlaps(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
+    """Whether two rectangles (left, bottom, width, height) share a pixel."""
+    return a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3]
+
+
 class OffscreenRenderer:
     """Renders frames of one model offscreen: the scene at ``data`` plus extra geoms and text.
 
@@ -420,6 +509,9 @@ class OffscreenRenderer:
         quality: a rendering preset.
         camera: which camera to render from.
         max_extra_geoms: room in the scene for geoms added per frame.
+        stamp_text: draw text as ``mjr_overlay`` does, its boxes in GL and its letters copied
+            from bitmaps read back once: the same pixels, at a fraction of the cost on a
+            software renderer. False calls ``mjr_overlay`` for every frame.
 
     Raises:
         ConfigError: for a size out of range or an unknown camera.
@@ -435,6 +527,7 @@ class OffscreenRenderer:
         quality: Quality = QUALITY_PRESETS[DEFAULT_QUALITY],
         camera: CameraSpec | None = None,
         max_extra_geoms: int = 1000,
+        stamp_text: bool = True,
     ) -> None:
         for name, value in (("width", width), ("height", height)):
             if int(value) != value or not 1 <= value <= MAX_SIZE:
@@ -444,8 +537,8 @@ class OffscreenRenderer:
         self.width, self.height = int(width), int(height)
         self.model = copy.copy(model)
         vis = self.model.vis
-        vis.global_.offwidth = max(int(vis.global_.offwidth), self.width)
-        vis.global_.offheight = max(int(vis.global_.offheight), self.height)
+        # The frame's size, not the MJCF's (1920x1080): a smaller buffer to allocate and clear.
+        vis.global_.offwidth, vis.global_.offheight = self.width, self.height
         vis.quality.offsamples = quality.multisamples
         self.quality = quality
         self.camera = make_camera(self.model, camera if camera is not None else CameraSpec())
@@ -458,6 +551,10 @@ class OffscreenRenderer:
         self._gl, self._mjr = open_context(
             self.model, self.width, self.height, font_scale(self.height)
         )
+        self.stamp_text = stamp_text
+        self._glyphs: dict[str, _Glyph] = {}
+        self._colours: dict[bool, NDArray[np.uint8]] = {}
+        self._lines: dict[str, _LinePixels] = {}
 
     def render(
         self,
@@ -495,14 +592,144 @@ class OffscreenRenderer:
             add_polyline(scene, points, width=PATH_WIDTH * width, rgba=rgba)
         if trail is not None and len(trail) >= 2:
             add_polyline(scene, trail, width=width, rgba=trail_rgba)
+        columns = self._stamped_columns(text)
         mujoco.mjr_render(self.rect, scene, self._mjr)
-        for t in text:
-            mujoco.mjr_overlay(
-                mujoco.mjtFont.mjFONT_NORMAL, t.corner, self.rect, t.labels, t.values, self._mjr
-            )
+        if columns is None:
+            for t in text:
+                mujoco.mjr_overlay(
+                    mujoco.mjtFont.mjFONT_NORMAL, t.corner, self.rect, t.labels, t.values, self._mjr
+                )
+        else:
+            for column in columns:
+                mujoco.mjr_rectangle(mujoco.MjrRect(*column.box), 0.0, 0.0, 0.0, 0.5)
         mujoco.mjr_readPixels(self._pixels, None, self.rect, self._mjr)
         # OpenGL's rows start at the bottom.
-        return self._pixels[::-1].copy()
+        frame = self._pixels[::-1].copy()
+        for column in columns or ():
+            self._stamp(frame, column)
+        return frame
+
+    def _stamped_columns(self, text: Sequence[TextOverlay]) -> list[OverlayColumn] | None:
+        """The columns of ``text`` if their letters can be stamped; None to call mjr_overlay.
+
+        Stamping gives mjr_overlay's pixels when every character is in the font and no box
+        covers letters drawn before it (the boxes are drawn first, the letters after the
+        read-back).
+        """
+        if not text or not self.stamp_text:
+            return None
+        mjr = self._mjr
+        chars = set("".join(t.labels + t.values for t in text)) - {"\n"}
+        if any(not 32 <= ord(c) < 127 for c in chars):
+            return None
+        columns = [
+            column
+            for t in text
+            for column in overlay_columns(t, self.width, self.height, mjr.charWidth, mjr.charHeight)
+        ]
+        if not self._calibrate(chars):
+            return None
+        for i, column in enumerate(columns):
+            boxes = [self._letter_box(line) for line in column.lines]
+            for later in columns[i + 1 :]:
+                if any(box is not None and _overlaps(box, later.box) for box in boxes):
+                    return None
+        return columns
+
+    def _line_pixels(self, text: str) -> _LinePixels:
+        """The pixels a line's letters set, from its raster position (cached by text)."""
+        pixels = self._lines.get(text)
+        if pixels is None:
+            xs, ys = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
+            x = 0
+            for c in text:
+                glyph = self._glyphs[c]
+                xs.append(glyph.dx + x)
+                ys.append(glyph.dy)
+                x += int(self._mjr.charWidth[ord(c)])
+            dx, dy = np.concatenate(xs), np.concatenate(ys)
+            box = None
+            if dx.size:
+                box = (int(dx.min()), int(dy.min()), int(np.ptp(dx)) + 1, int(np.ptp(dy)) + 1)
+            if len(self._lines) > 256:  # the values change from frame to frame
+                self._lines.clear()
+            pixels = self._lines[text] = _LinePixels(dx, dy, box)
+        return pixels
+
+    def _letter_box(self, line: tuple[str, int, int]) -> tuple[int, int, int, int] | None:
+        """The pixels a line's letters set, (left, bottom, width, height) [px]; None if none."""
+        text, x, y = line
+        box = self._line_pixels(text).box
+        return None if box is None else (x + box[0], y + box[1], box[2], box[3])
+
+    def _line_box(self, line: tuple[str, int, int]) -> tuple[int, int, int, int]:
+        """Where a line's letters may fall, (left, bottom, width, height) [px], with margin."""
+        text, x, y = line
+        h = int(self._mjr.charHeight)
+        width = sum(int(self._mjr.charWidth[ord(c)]) for c in text)
+        return x - 2, y - 2, width + 4, h + 4
+
+    def _calibrate(self, chars: set[str]) -> bool:
+        """Read back the glyphs of ``chars`` not yet known; False if the frame is too small.
+
+        mjr_overlay itself draws them on black, one per line in both columns of a top-left
+        overlay, and each one's pixels are kept relative to its raster position. The colours
+        of the two columns are read off a first overlay of "0" and "0".
+        """
+        mjr = self._mjr
+        missing = sorted(chars - set(self._glyphs))
+        if not missing and self._colours:
+            return True
+        per_column = (self.height - 1 - 3 * _PAD) // (_PAD + int(mjr.charHeight))
+        if per_column < 1 or self.width < 100:
+            return False
+        probes = [TextOverlay("0", "0")] if not self._colours else []
+        while missing:
+            batch, missing = missing[: 2 * per_column], missing[2 * per_column :]
+            probes.append(TextOverlay("\n".join(batch[:per_column]), "\n".join(batch[per_column:])))
+        pixels = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        for probe in probes:
+            mujoco.mjr_rectangle(self.rect, 0.0, 0.0, 0.0, 1.0)
+            mujoco.mjr_overlay(
+                mujoco.mjtFont.mjFONT_NORMAL, probe.corner, self.rect, probe.labels,
+                probe.values, mjr,
+            )  # fmt: skip
+            mujoco.mjr_readPixels(pixels, None, self.rect, mjr)
+            for column in overlay_columns(
+                probe, self.width, self.height, mjr.charWidth, mjr.charHeight
+            ):
+                for line in column.lines:
+                    self._read_glyph(pixels, line, column.grey)
+        return True
+
+    def _read_glyph(
+        self, pixels: NDArray[np.uint8], line: tuple[str, int, int], grey: bool
+    ) -> None:
+        """Keep the glyph of a one-character ``line`` drawn in ``pixels`` (rows from the bottom)."""
+        char, x, y = line
+        left, bottom, w, h = self._line_box(line)
+        x0, y0 = max(left, 0), max(bottom, 0)
+        cell = pixels[y0 : bottom + h, x0 : min(left + w, self.width)]
+        lit = cell.any(axis=2)
+        dy, dx = np.nonzero(lit)
+        self._glyphs.setdefault(char, _Glyph(dx + (x0 - x), dy + (y0 - y)))
+        if dx.size:
+            self._colours.setdefault(grey, cell[dy[0], dx[0]].copy())
+
+    def _stamp(self, frame: NDArray[np.uint8], column: OverlayColumn) -> None:
+        """Set ``column``'s letters in ``frame`` (rows from the top), as glBitmap sets them."""
+        colour = self._colours[column.grey]
+        for line in column.lines:
+            box = self._letter_box(line)
+            if box is None:
+                continue
+            pixels = self._line_pixels(line[0])
+            cols, rows = line[1] + pixels.dx, self.height - 1 - (line[2] + pixels.dy)
+            left, bottom, w, h = box
+            if left < 0 or bottom < 0 or left + w > self.width or bottom + h > self.height:
+                keep = (cols >= 0) & (cols < self.width) & (rows >= 0) & (rows < self.height)
+                cols, rows = cols[keep], rows[keep]
+            frame[rows, cols] = colour
 
     def line_width(self, width: float | None = None) -> float:
         """``width`` [px], or 3 px per 480 px of frame height (at least 2) for None."""

@@ -14,6 +14,7 @@ import dataclasses
 import math
 import os
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -55,6 +56,7 @@ from twolink_mj.viz.render_scene import (
 )
 
 VIDEO = "video.mp4"
+_PIPE_MAX = 1 << 20  # /proc/sys/fs/pipe-max-size's default for an unprivileged process [B]
 # What ffmpeg says when the file system, not the video, is at fault.
 _IO_REASONS = ("No space left on device", "Disk quota exceeded", "Input/output error")
 MAX_FPS = 240.0
@@ -394,6 +396,15 @@ class _FfmpegPipe:
         self._proc = subprocess.Popen(
             cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log
         )
+        if sys.platform == "linux":
+            import fcntl  # not on Windows
+
+            # Room for a whole frame in the pipe (64 KiB by default): a write returns at once,
+            # and the next frame renders while ffmpeg reads and encodes this one.
+            assert self._proc.stdin is not None
+            with contextlib.suppress(OSError):
+                frame = 3 * size[0] * size[1]
+                fcntl.fcntl(self._proc.stdin, fcntl.F_SETPIPE_SZ, min(_PIPE_MAX, frame))
 
     def _error(self, what: str, message: str) -> Exception:
         """A full disk or an I/O error as :class:`WriteFailed`; anything else a RenderError."""

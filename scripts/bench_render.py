@@ -1,11 +1,11 @@
 """Frames per second of each rendering preset, against MuJoCo's bare scene in the same run.
 
-For each preset: the bare scene (``mjv_updateScene`` + ``mjr_render`` + ``mjr_readPixels`` of
-the arm alone), the decorated frames of ``twolink render`` (backdrop, ghost, trail, text), and
-the whole command's work (load the run, render, encode the mp4). The best of several repeats is
-kept, so the ratios hold on a noisy shared machine. The default preset must make the paper's
-3 s run at 30 fps and 640x480 (90 frames) in at most 2.5x the bare scene's time for those
-frames (issue 21), measured in the same run.
+For each preset: the bare scene (``mujoco.Renderer`` drawing the arm alone, with the preset's
+shadows and multisampling), the decorated frames of ``twolink render`` (backdrop, ghost, trail,
+text), and the whole command's work (load the run, render, encode the mp4). The best of several
+repeats is kept, so the ratios hold on a noisy shared machine. The default preset must make the
+paper's 3 s run at 30 fps and 640x480 (90 frames) in at most 2.5x the bare scene's time for
+those frames (issue 21), measured in the same run.
 
     python scripts/bench_render.py [--resolution 640x480] [--fps 30] [--repeats 3]
         [--quality fast]
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
 import io
 import os
 import tempfile
@@ -25,24 +26,34 @@ import mujoco
 
 from twolink_mj.cli.main import main as twolink
 from twolink_mj.cli.render import resolution
-from twolink_mj.viz.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, OffscreenRenderer
+from twolink_mj.viz.render_scene import DEFAULT_QUALITY, QUALITY_PRESETS, make_camera
 from twolink_mj.viz.video import VideoOptions, frame_rows, iter_frames, load_run, render_run
 
 GOAL_RATIO = 2.5  # the whole default video over the bare scene's frames
 
 
 def bare_scene(model, traj, options: VideoOptions) -> float:
-    """Seconds to render the frames of ``options`` as MuJoCo draws the arm, nothing added."""
+    """Seconds for ``mujoco.Renderer`` to draw the frames' poses of the arm, nothing added.
+
+    Issue 21's baseline: MuJoCo's own renderer (its context made inside the timing, as the
+    video makes its own), with the preset's multisampling, shadows and reflections.
+    """
     _, rows = frame_rows(traj, options)
-    data = mujoco.MjData(model)
+    quality = QUALITY_PRESETS[options.quality]
+    plain = copy.copy(model)
+    plain.vis.quality.offsamples = quality.multisamples
+    camera = make_camera(plain, options.camera)
+    data = mujoco.MjData(plain)
+    width, height = options.size
     start = time.perf_counter()
-    with OffscreenRenderer(
-        model, *options.size, quality=QUALITY_PRESETS[options.quality], camera=options.camera
-    ) as renderer:
+    with mujoco.Renderer(plain, height, width) as renderer:
         for row in rows:
             data.qpos[:] = traj.q[row]
-            mujoco.mj_forward(model, data)
-            renderer.render(data)
+            mujoco.mj_forward(plain, data)
+            renderer.update_scene(data, camera)
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = quality.shadows
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = quality.shadows
+            renderer.render()
     return time.perf_counter() - start
 
 

@@ -4,40 +4,35 @@ The reproduction runs 28 closed loops that do not depend on each other, about tw
 time; on a machine with more than one core they run side by side here. :class:`RunsAhead`
 starts the planned configs in a process pool (the longest first, so that the workers finish
 together) and is then called like :func:`~twolink_mj.runs.config.execute`: a planned config
-gets the trajectory its worker computed, with the same arithmetic as a run in this process, so
-the result is the same to the bit; a config that was not planned, or whose worker failed, is
-simply run here, so the plan can never change a result, only how long it takes.
+gets the run (trajectory, metrics, ideal loop) its worker computed, with the same arithmetic
+as a run in this process, so the result is the same to the bit; a config that was not
+planned, or whose worker failed, is simply run here, so the plan can never change a result,
+only how long it takes.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
-import contextlib
-import os
-import signal
 from collections.abc import Iterable
 from types import TracebackType
 
+import numpy as np
+from numpy.typing import NDArray
+
+from twolink_mj.experiments.pool import default_workers, process_pool, shut_down
 from twolink_mj.runs.config import RunConfig, RunResult, execute, result_of
+from twolink_mj.sim.metrics import RunMetrics
 from twolink_mj.sim.trajectory import Trajectory
 
-
-def available_cores() -> int:
-    """The cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return os.cpu_count() or 1
+Array = NDArray[np.float64]
+_Parts = tuple[Trajectory, RunMetrics, Array, Array]
 
 
-def _leave_signals_to_parent() -> None:
-    """A worker's initializer: Ctrl-C reaches the whole process group; the parent handles it."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-def _trajectory(config: RunConfig) -> Trajectory:
-    return config.simulate(config.load())
+def _run(config: RunConfig) -> _Parts:
+    """A worker's run of ``config``: trajectory, metrics and ideal loop (all but the model)."""
+    model = config.load()
+    result = result_of(config, model, config.simulate(model))
+    return result.trajectory, result.metrics, result.q_linear, result.qdot_linear
 
 
 def _steps(config: RunConfig) -> float:
@@ -70,20 +65,18 @@ class RunsAhead:
         workers: int | None = None,
     ) -> None:
         planned = list(dict.fromkeys(configs))
-        n = min(available_cores() if workers is None else workers, len(planned))
-        self._futures: dict[RunConfig, concurrent.futures.Future[Trajectory]] = {}
+        n = min(default_workers() if workers is None else workers, len(planned))
+        self._futures: dict[RunConfig, concurrent.futures.Future[_Parts]] = {}
         self._done: dict[RunConfig, RunResult] = {}
         self._pool: concurrent.futures.ProcessPoolExecutor | None = None
         self.misses = 0
         if n < 2:
             return
-        self._pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=n, initializer=_leave_signals_to_parent
-        )
+        self._pool = process_pool(n)
         early = [c for c in dict.fromkeys(first) if c in planned]
         rest = sorted((c for c in planned if c not in early), key=_steps, reverse=True)
         for config in early + rest:
-            self._futures[config] = self._pool.submit(_trajectory, config)
+            self._futures[config] = self._pool.submit(_run, config)
 
     def __call__(self, config: RunConfig) -> RunResult:
         """The run of ``config``, as :func:`~twolink_mj.runs.config.execute` returns it.
@@ -99,12 +92,13 @@ class RunsAhead:
             result = execute(config)
         else:
             try:
-                traj = future.result()
+                traj, metrics, q_linear, qdot_linear = future.result()
             except Exception:  # BrokenProcessPool included
                 # The worker's error (a divergence, say) is raised again here, as a run in
                 # this process raises it, with its traceback and partial trajectory intact.
-                traj = execute(config).trajectory
-            result = result_of(config, config.load(), traj)
+                result = execute(config)
+            else:
+                result = RunResult(config, config.load(), traj, metrics, q_linear, qdot_linear)
         self._done[config] = result
         return result
 
@@ -113,17 +107,8 @@ class RunsAhead:
         pool, self._pool = self._pool, None
         self._futures.clear()
         self._done.clear()
-        if pool is None:
-            return
-        processes = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=finished, cancel_futures=True)
-        if not finished:
-            for process in processes:
-                with contextlib.suppress(OSError, ValueError, AttributeError):
-                    process.terminate()
-            for process in processes:
-                with contextlib.suppress(OSError, ValueError, AttributeError):
-                    process.join(timeout=5)
+        if pool is not None:
+            shut_down(pool, finished=finished)
 
     def __enter__(self) -> RunsAhead:
         return self

@@ -15,24 +15,15 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
-import os
-import signal
 from collections.abc import Iterator, Sequence
 from typing import Any
 
 from twolink_mj.errors import ConfigError
+from twolink_mj.experiments.pool import default_workers, process_pool, shut_down
 from twolink_mj.experiments.sweep.task import SweepTask, run_task
 
 EXECUTORS = ("local", "processes", "dask")
 Done = tuple[SweepTask, list[dict[str, Any]]]
-
-
-def default_workers() -> int:
-    """One worker per core this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def check_executor(executor: str, workers: int | None, scheduler: str | None) -> None:
@@ -73,20 +64,8 @@ def run_tasks(
         yield from _dask(tasks, n, scheduler)
 
 
-def _ignore_interrupts() -> None:
-    """A worker's initializer: leave Ctrl-C to the parent.
-
-    A terminal's Ctrl-C reaches the whole process group; the parent stops the sweep and ends
-    the workers, which must not print tracebacks meanwhile.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
 def _processes(tasks: Sequence[SweepTask], workers: int) -> Iterator[Done]:
-    pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=min(workers, max(1, len(tasks))), initializer=_ignore_interrupts
-    )
+    pool = process_pool(min(workers, max(1, len(tasks))))
     finished = False
     try:
         futures = {pool.submit(run_task, t): t for t in tasks}
@@ -94,17 +73,8 @@ def _processes(tasks: Sequence[SweepTask], workers: int) -> Iterator[Done]:
             yield futures[future], future.result()
         finished = True
     finally:
-        # On an interrupt or an error, drop what has not started and end what is running: the
-        # finished parts are on disk, and a running task would hold the exit until it ends.
-        processes = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=finished, cancel_futures=True)
-        if not finished:
-            for process in processes:
-                with contextlib.suppress(OSError, ValueError, AttributeError):
-                    process.terminate()
-            for process in processes:
-                with contextlib.suppress(OSError, ValueError, AttributeError):
-                    process.join(timeout=5)
+        # On an interrupt or an error the finished parts are on disk; the rest is dropped.
+        shut_down(pool, finished=finished)
 
 
 def _dask(tasks: Sequence[SweepTask], workers: int, scheduler: str | None) -> Iterator[Done]:

@@ -70,6 +70,17 @@ def test_simulate_video_on_defaults_decodes_to_duration_times_fps_frames(default
     assert not any(p.name.startswith(".") for p in default_run.iterdir() if p.suffix == ".mp4")
 
 
+def test_the_mp4_holds_the_rendered_frames_at_40_db(default_run):
+    """The encoder's settings keep every decoded frame close to the frame rendered for it."""
+    model, traj, metrics = load_run(default_run)
+    rendered = np.stack(list(iter_frames(model, traj, VideoOptions(), metrics=metrics)))
+    video = decode(default_run / "video.mp4")
+    assert video.shape == rendered.shape
+    err = (video.astype(float) - rendered) ** 2
+    psnr = 10 * np.log10(255**2 / err.reshape(len(video), -1).mean(axis=1))
+    assert psnr.min() > 39.5, psnr.min()  # yuv420p's halved chroma costs most of the error
+
+
 def test_tip_pixels_sit_on_the_projected_simulated_tip(default_run):
     model, traj, _ = load_run(default_run)
     data = mujoco.MjData(model)

@@ -63,8 +63,11 @@ MAX_FPS = 240.0
 # How far the drawn trail may depart from the tip's recorded path [m]: about a fifth of a pixel
 # at 640x480 from the front camera.
 TRAIL_TOLERANCE = 0.002
+# x264's fastest preset: a third less encoding time than veryfast and, at the same quality
+# target, frames as close to the rendered ones (40.9 dB PSNR against 39.6 for the default 3 s
+# run), in a larger file (190 kB against 75 kB).
 _MP4_ARGS = (
-    "-c:v", "libx264", "-preset", "veryfast", "-crf", "20", "-pix_fmt", "yuv420p",
+    "-c:v", "libx264", "-preset", "ultrafast", "-crf", "20", "-pix_fmt", "yuv420p",
     "-movflags", "+faststart",
 )  # fmt: skip
 # One palette for the whole clip, built by ffmpeg from every frame.

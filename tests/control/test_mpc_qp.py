@@ -9,13 +9,16 @@ import osqp
 import pytest
 import scipy.sparse as sp
 
+from twolink_mj.control.active_set import solve_on_active_set
 from twolink_mj.control.baselines import one_step_clipped
 from twolink_mj.control.mpc_problem import MPCSpec
 from twolink_mj.control.mpc_qp import ConstrainedMPC, QPSolution
+from twolink_mj.control.offset_free import OffsetFreeMPC
 from twolink_mj.errors import ConfigError
 from twolink_mj.experiments.catalog.controllers import DEFAULT_MPC
 from twolink_mj.plant import dynamics
-from twolink_mj.plant.torque_box import TorqueLimits, limited_model
+from twolink_mj.plant.builder import build_plant
+from twolink_mj.plant.torque_box import TorqueLimits
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD, paper_joints
 from twolink_mj.sim.closed_loop import simulate
 from twolink_mj.sim.metrics import run_metrics
@@ -46,7 +49,7 @@ class Recorder:
 
 
 def _run(model, controller, duration=1.5):
-    plant = limited_model(TorqueLimits((TIGHT, TIGHT)), base=model)
+    plant = build_plant(limits=TorqueLimits((TIGHT, TIGHT)))
     return simulate(plant, controller, InitialState(PAPER_Q0), duration=duration, target=PAPER_QD)
 
 
@@ -251,14 +254,13 @@ def test_daqp_equals_osqps_polished_solution_on_1000_random_states(params, confi
     kw = dict(CONFIGS[config])
     mpc = ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw)
     posed: list[np.ndarray] = []  # q, A, l, u of the last QP posed
-    solve = mpc._solve
+    solve = mpc._solve_qp
 
-    def spy(a, lo, hi, xi1, xi2, z_free, *, gradient=None):
-        q = mpc.problem.gradient(xi1, xi2) if gradient is None else gradient
-        posed[:] = [q, a.copy(), lo, hi]
-        return solve(a, lo, hi, xi1, xi2, z_free, gradient=gradient)
+    def spy(a, lo, hi, z_free, linear_term):
+        posed[:] = [linear_term(), a.copy(), lo, hi]
+        return solve(a, lo, hi, z_free, linear_term)
 
-    mpc._solve = spy
+    mpc._solve_qp = spy
     rng = np.random.default_rng(1000)
     solved = active_rows = infeasible = 0
     while solved < 1000:
@@ -287,10 +289,14 @@ def test_daqp_equals_osqps_polished_solution_on_1000_random_states(params, confi
     assert infeasible == 0 or config in ("mpc_pred", "mpc_rate")
 
 
-@pytest.mark.parametrize("config", ["mpc_n1", "mpc", "mpc_pred"])
+@pytest.mark.parametrize("config", ["mpc_n1", "mpc", "mpc_pred", "mpc_of"])
 def test_daqp_equals_osqps_polished_solution_at_every_call_of_a_run(model, params, config):
-    kw = dict(CONFIGS[config])
-    rec = Recorder(ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw))
+    if config == "mpc_of":  # the box shifted by the observer's d̂ at every call
+        mpc: ConstrainedMPC = OffsetFreeMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT)
+    else:
+        kw = dict(CONFIGS[config])
+        mpc = ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw)
+    rec = Recorder(mpc)
     _run(model, rec, duration=1.5)
     assert len(rec.solutions) > 100
     for sol in rec.solutions:
@@ -299,15 +305,76 @@ def test_daqp_equals_osqps_polished_solution_at_every_call_of_a_run(model, param
 
 def test_the_predicted_box_uses_m_and_b_of_the_batched_dynamics_along_the_plan(params, rng):
     mpc = ConstrainedMPC(params, DEFAULT_MPC, PAPER_QD, tau_max=TIGHT, constraints="predicted")
+    nu = DEFAULT_MPC.control_horizon
     for _ in range(20):
-        mpc._plan = rng.uniform(-30.0, 30.0, mpc._n_moves)
+        mpc._plan = rng.uniform(-30.0, 30.0, mpc._n_moves).tolist()
         xi1, xi2 = rng.uniform(-2.0, 2.0, 2), rng.uniform(-2.0, 2.0, 2)
-        m, b = mpc._predicted_terms(xi1, xi2)
+        q0 = (xi1[0] + PAPER_QD[0], xi2[0] + PAPER_QD[1])
+        a, lo, hi, _ = mpc._rows(q0[0], q0[1], xi1[1], xi2[1], xi1, xi2)
         # The states of steps 0..N-1: now, then the plan's prediction (independently here).
-        x1 = mpc.problem.sx @ xi1 + mpc.problem.su @ mpc._plan[0::2]
-        x2 = mpc.problem.sx @ xi2 + mpc.problem.su @ mpc._plan[1::2]
+        plan = np.array(mpc._plan)
+        x1 = mpc.problem.sx @ xi1 + mpc.problem.su @ plan[0::2]
+        x2 = mpc.problem.sx @ xi2 + mpc.problem.su @ plan[1::2]
         q = np.column_stack((np.r_[xi1[0], x1[0:-2:2]], np.r_[xi2[0], x2[0:-2:2]])) + PAPER_QD
         w = np.column_stack((np.r_[xi1[1], x1[1:-2:2]], np.r_[xi2[1], x2[1:-2:2]]))
-        np.testing.assert_allclose(m, dynamics.mass_matrix(params, q), rtol=1e-13, atol=1e-13)
-        bias = dynamics.coriolis(params, q, w) + dynamics.gravity(params, q)
-        np.testing.assert_allclose(b, bias, rtol=1e-12, atol=1e-12)
+        m = dynamics.mass_matrix(params, q)
+        bias = (dynamics.coriolis(params, q, w) + dynamics.gravity(params, q)).reshape(-1)
+        for k in range(DEFAULT_MPC.horizon):  # block k bounds M_k times move min(k, Nu-1)
+            j = min(k, nu - 1)
+            np.testing.assert_allclose(a[2 * k : 2 * k + 2, 2 * j : 2 * j + 2], m[k], rtol=1e-13)
+            assert np.count_nonzero(a[2 * k : 2 * k + 2]) == 4
+        np.testing.assert_allclose(hi, TIGHT - bias, rtol=1e-12, atol=1e-11)
+        np.testing.assert_allclose(lo, -TIGHT - bias, rtol=1e-12, atol=1e-11)
+
+
+def _guess(sol: QPSolution, mpc: ConstrainedMPC, active, *, frozen: bool):
+    """solve_on_active_set on a logged QP, its z0 = -P⁻¹ q solved here (not the controller's)."""
+    z0 = -np.linalg.solve(sol.P, sol.q)
+    return solve_on_active_set(
+        sol.A, sol.l, sol.u, z0.tolist(), active,
+        spread_h_inv=np.repeat(0.5 * np.linalg.inv(mpc.problem.hessian), 2, axis=1).tolist(),
+        row_move=mpc._row_move, primal_tol=1e-9,
+        frozen_mass=(sol.A[0, 0], sol.A[0, 1], sol.A[1, 1]) if frozen else None,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("config", ["mpc", "mpc_pred"])
+def test_the_active_set_guess_is_osqps_solution_or_refused(params, config):
+    kw = dict(CONFIGS[config])
+    mpc = ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw)
+    rng = np.random.default_rng(21)
+    checked = refused = 0
+    while checked < 300:
+        q, w = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-4.0, 4.0, 2)
+        mpc.reset(0.0, (0.0, 0.0), (0.0, 0.0))  # a fresh plan and no guess: DAQP solves
+        mpc.control(0.0, q[0], q[1], w[0], w[1])
+        sol = mpc.last_solution()
+        if sol is None or np.count_nonzero(sol.y) > 2:
+            continue
+        x_ref, y_ref = _osqp_polished(sol)
+        rows = np.flatnonzero(y_ref)
+        right = tuple((int(r), 1 if y_ref[r] > 0 else -1) for r in rows)
+        for frozen in (True, False) if config == "mpc" else (False,):
+            found = _guess(sol, mpc, right, frozen=frozen)
+            assert found is not None  # the true active set is accepted ...
+            np.testing.assert_array_less(np.abs(np.array(found[0]) - x_ref), 1e-9)
+            np.testing.assert_allclose(found[1], y_ref[rows], rtol=1e-6, atol=1e-9)
+            # ... and a wrong one (a side flipped, a row dropped, another row added) is not.
+            wrong = [((right[0][0], -right[0][1]),) + right[1:], right[1:]]
+            other = int(rng.choice(np.setdiff1d(np.arange(len(mpc._row_move)), rows)))
+            wrong.append(right[:1] + ((other, int(rng.choice([-1, 1]))),))
+            for guess in wrong:
+                refused += _guess(sol, mpc, guess, frozen=frozen) is None
+            checked += 1
+    assert refused == 3 * checked
+
+
+@pytest.mark.parametrize("config", ["mpc", "mpc_pred"])
+def test_along_a_run_the_previous_active_set_solves_most_qps(model, params, config):
+    kw = dict(CONFIGS[config])
+    mpc = ConstrainedMPC(params, kw.pop("spec"), PAPER_QD, tau_max=TIGHT, **kw)
+    _run(model, mpc, duration=1.5)
+    solved = np.array([s == "solved" for s in mpc.log.status])
+    by_guess = solved & (np.asarray(mpc.log.iterations) == 0)
+    # (Each of these calls' solutions is checked against OSQP in the run test above.)
+    assert solved.sum() > 100 and by_guess.sum() >= 0.9 * solved.sum()

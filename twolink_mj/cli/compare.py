@@ -11,7 +11,8 @@ from typing import TYPE_CHECKING
 
 from twolink_mj.cli.config_file import add_config_arguments, load_toml
 from twolink_mj.cli.controller_options import SPEC_HELP, entries, spec_list
-from twolink_mj.cli.options import add_metrics, add_plant, number, plant_edits
+from twolink_mj.cli.converters import names, number, whole
+from twolink_mj.cli.options import add_metrics, add_plant, plant_edits, plant_options
 from twolink_mj.cli.output_options import add_output
 from twolink_mj.cli.progress import Progress
 from twolink_mj.control.choices import NMPC_DEFAULTS, NMPC_SOLVERS, QP_SOLVERS
@@ -63,16 +64,12 @@ _DEFAULT_LIMITS_TEXT = ",".join("none" if x is None else f"{x:g}" for x in DEFAU
 
 def write_text(path: Path, text: str) -> Path:
     """Write a text file atomically."""
-    from twolink_mj.runs.folder import atomic_write
+    from twolink_mj.runs.staging import atomic_write
 
     def write(tmp: Path) -> None:
         tmp.write_text(text, encoding="utf-8")
 
     return atomic_write(path, write)
-
-
-def _names(text: str) -> list[str]:
-    return [t.strip() for t in text.split(",") if t.strip()]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -97,7 +94,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--maneuvers",
-        type=_names,
+        type=names,
         default=None,
         help="comma-separated, from "
         + "; ".join(f"{n}: {d}" for n, d in descriptions(MANEUVERS_FILE).items())
@@ -108,7 +105,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--limits",
-        type=_names,
+        type=names,
         default=None,
         help="torque limits [N m] for both joints, comma-separated, 'none' for no limit "
         f"[default: {_DEFAULT_LIMITS_TEXT}; --quick: {','.join(QUICK_LIMITS)}]",
@@ -130,13 +127,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("multi-step MPC (mpc, mpc_pred)")
     g.add_argument(
         "--mpc-horizon",
-        type=int,
+        type=whole,
         default=DEFAULT_MPC_TUNING.horizon,
         help=f"prediction horizon N [steps] [default: {DEFAULT_MPC_TUNING.horizon}]",
     )
     g.add_argument(
         "--mpc-control-horizon",
-        type=int,
+        type=whole,
         default=DEFAULT_MPC_TUNING.control_horizon,
         help=f"control horizon Nu <= N [steps] [default: {DEFAULT_MPC_TUNING.control_horizon}]",
     )
@@ -169,7 +166,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--nmpc-horizon",
-        type=int,
+        type=whole,
         default=nm.horizon,
         help=f"shooting intervals N [default: {nm.horizon}]",
     )
@@ -258,10 +255,9 @@ def run(args: argparse.Namespace) -> int:
     from twolink_mj.experiments.catalog.maneuvers import MANEUVERS, TRACKING_TASKS, maneuvers_from
     from twolink_mj.experiments.compare.runner import run_comparison
     from twolink_mj.experiments.compare.table import table_csv, table_markdown
-    from twolink_mj.plant.mjcf import load_model
-    from twolink_mj.plant.params import ArmParams
     from twolink_mj.plant.torque_box import limit_label
-    from twolink_mj.runs.folder import MANIFEST, manifest, run_folder, write_json
+    from twolink_mj.runs.folder import run_folder
+    from twolink_mj.runs.staging import MANIFEST, manifest, write_json
     from twolink_mj.sim.trajectory import check_rows
 
     settings = settings_from_args(args)
@@ -288,11 +284,10 @@ def run(args: argparse.Namespace) -> int:
     chosen = entries(args.controllers, args.config, list(CONTROLLERS))
     controllers = [e.name for e in chosen]
     plant = PlantPerturbation.parse(args.plant)
-    base = load_model(
-        args.model, gravity=args.gravity, timestep=args.timestep, integrator=args.integrator
-    )
+    options = plant_options(args)
+    base = options.build()
     dt = float(base.opt.timestep)
-    nominal = ArmParams.from_model(base)
+    nominal = options.nominal()
     points = [catalog[m] for m in maneuvers if not catalog[m].tracking]
     tasks = [catalog[m] for m in maneuvers if catalog[m].tracking]
     for i, entry in enumerate(chosen):
@@ -327,12 +322,11 @@ def run(args: argparse.Namespace) -> int:
         shown = Progress("compare", "runs", quiet=args.quiet)
         try:
             runs = run_comparison(
-                base,
+                options,
                 maneuvers=maneuvers,
                 limits=limits,
                 controllers=chosen,
                 settings=settings,
-                model_path=args.model,
                 progress=lambda k, total, run: shown(k, total, _note(run)),
                 catalog=catalog,
                 plant=plant,

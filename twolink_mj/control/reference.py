@@ -1,26 +1,10 @@
 """Joint references θd(t), θ̇d(t), θ̈d(t) for tracking, with analytic derivatives.
 
-A :class:`Reference` answers two questions:
-
-* ``at(t)``: (θd1, θd2, θ̇d1, θ̇d2, θ̈d1, θ̈d2) on floats, for a controller's call;
-* ``sample(t)``: the three (n, 2) arrays at many times, for recording and prediction.
-
-Shapes (``KINDS``):
-
-* :class:`StepReference` (``step``): a constant θd, today's set point;
-* :class:`QuinticReference` (``quintic``): the minimum-jerk move q0 -> q1 in ``move_time``
-  seconds, s(τ) = 10τ³ - 15τ⁴ + 6τ⁵, at rest at both ends, held after;
-* :class:`SineReference` (``sine``): θd = offset + amplitude sin(2π f t + phase) per joint;
-  :meth:`SineReference.classic` is θd = (π/6 (1 - cos 2πt), π/4 (1 - cos 2πt));
-* :class:`WaypointReference` (``waypoints``): timed joint waypoints (a CSV file), joined by a
-  C² cubic spline with zero rates at the first and last waypoint, held outside them;
-* :class:`TipLine` (``line``) and :class:`TipCircle` (``circle``): a tip path in the arm's
-  plane, turned into joint angles by the closed-form inverse kinematics of
-  :mod:`twolink_mj.plant.kinematics` on one elbow branch, rates and accelerations through the
-  Jacobian. A path is checked when it is made: a point out of reach is refused naming the
-  first such time and point; a path whose joint rates or accelerations pass ``max_rate`` /
-  ``max_accel`` (near a singularity, sin θ2 -> 0) is refused naming where, and the slower
-  period or move time that would keep it within both.
+A :class:`Reference` gives ``at(t)`` on floats (a controller's call) and ``sample(t)`` as (n, 2)
+arrays. The shapes (:data:`KINDS`): :class:`StepReference`, :class:`QuinticReference`,
+:class:`SineReference`, :class:`WaypointReference`, and the tip paths :class:`TipLine` and
+:class:`TipCircle`, checked for reach and joint rates when made. Each is described in
+``docs/tracking.md`` ("Reference shapes").
 """
 
 from __future__ import annotations
@@ -141,7 +125,7 @@ class QuinticReference:
     def __post_init__(self) -> None:
         object.__setattr__(self, "q0", pair("quintic q0", self.q0))
         object.__setattr__(self, "q1", pair("quintic q1", self.q1))
-        positive("move time", self.move_time)
+        positive("move_time", self.move_time)
         non_negative("quintic start", self.start)
 
     def at(self, t: float) -> Sample:
@@ -408,7 +392,8 @@ class TipPath:
                 f"{self.kind} path is too fast for the joints near a singularity: at t = "
                 f"{t[i]:.4g} s, tip ({p[i, 0]:.6g}, {p[i, 1]:.6g}) m, |sin θ2| = {s2[i]:.3g}, "
                 f"the joints need |θ̇| up to {worst_rate:.4g} rad/s (max_rate {self.max_rate:g}) "
-                f"and |θ̈| up to {worst_accel:.4g} rad/s^2 (max_accel {self.max_accel:g}); " + hint
+                f"and |θ̈| up to {worst_accel:.4g} rad/s^2 (max_accel {self.max_accel:g}); " + hint,
+                param=self._timing(),
             )
 
     def _duration(self) -> float:
@@ -445,7 +430,7 @@ class TipLine(TipPath):
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", pair("line start", self.start))
         object.__setattr__(self, "end", pair("line end", self.end))
-        positive("move time", self.move_time)
+        positive("move_time", self.move_time)
         _frozen_check(self)
 
     def _centre(self) -> tuple[float, float]:
@@ -456,7 +441,7 @@ class TipLine(TipPath):
         return 0.0, self.move_time
 
     def _timing(self) -> str:
-        return "--move-time"
+        return "move_time"
 
     def _duration(self) -> float:
         return self.move_time
@@ -501,8 +486,8 @@ class TipCircle(TipPath):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", pair("circle center", self.center))
-        positive("circle radius", self.radius)
-        positive("circle period", self.period)
+        positive("radius", self.radius)
+        positive("period", self.period)
         finite("circle phase", self.phase)
         if math.hypot(*self.center) <= self.radius:
             raise ConfigError(
@@ -521,7 +506,7 @@ class TipCircle(TipPath):
         return 0.0, self.period
 
     def _timing(self) -> str:
-        return "--period"
+        return "period"
 
     def _duration(self) -> float:
         return self.period

@@ -1,22 +1,10 @@
 """Tracking versions of the controllers: a moving reference θd(t) instead of a set point.
 
-Each takes a :class:`~twolink_mj.control.reference.Reference` and respects the torque box as
-its set-point version does:
-
-* :class:`TrackingLaw` (:func:`one_step_tracking`, :func:`lq_tracking`,
-  :func:`ct_pd_tracking`): the linear law on the error with the feed-forward θ̈d,
-
-      v = θ̈d + k2 θ̇d + k3 θd - k1 θ - k2 θ̇,    τ = M̂ v + Ĉ + Ĝ, clipped to the box.
-
-  For the paper's design (k3 = k1) this is eq. 15 derived again with θd(t + h) predicted
-  from the reference to second order (``docs/tracking.md``): the error e = θd - θ obeys
-  ë + k2 ė + k1 e = 0 on the linearized arm, whatever θd(t) does. ``feedforward=False``
-  drops the θ̈d term (and keeps θ̇d), the ablation that shows what it is worth.
-* :class:`PreviewMPC`: the N-step MPC of :mod:`twolink_mj.control.mpc_qp` with the reference
-  previewed over its horizon: the cost is on θ_k - θd(t + kδ) and θ̇_k - θ̇d(t + kδ), the move
-  weight on v_k - θ̈d(t + kδ), the torque box its QP constraints.
-* :class:`~twolink_mj.control.tracking_nmpc.TrackingNMPC` (its own module, since CasADi is
-  a heavy import): the nonlinear MPC with the reference in its cost.
+:class:`TrackingLaw` (:func:`one_step_tracking`, :func:`lq_tracking`, :func:`ct_pd_tracking`,
+with the gains of :mod:`twolink_mj.control.baselines`) is the linear law on the error with the
+feed-forward θ̈d; :class:`PreviewMPC` is the N-step MPC with the reference previewed over its
+horizon; the NMPC's is :mod:`twolink_mj.control.tracking_nmpc`. Each respects the torque box as
+its set-point version does. The derivations are in ``docs/tracking.md``.
 """
 
 from __future__ import annotations
@@ -27,7 +15,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from twolink_mj.control.baselines import LQ_Q_D, LQ_Q_E, LQ_R, PD_W, PD_ZETA, lq_gains
+from twolink_mj.control.baselines import (
+    LQ_Q_D,
+    LQ_Q_E,
+    LQ_R,
+    PD_W,
+    PD_ZETA,
+    Gains,
+    check_gains,
+    design_gains,
+    lq_gains,
+    pd_gains,
+)
 from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.design import JointDesign
 from twolink_mj.control.mpc_problem import MPCSpec, prediction_matrices
@@ -35,11 +34,9 @@ from twolink_mj.control.mpc_qp import ConstrainedMPC, ConstraintModel, QPSolverN
 from twolink_mj.control.reference import Reference
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.params import ArmParams
-from twolink_mj.plant.torque_box import TorqueLimits
-from twolink_mj.validate import finite, positive
+from twolink_mj.plant.torque_box import TauMax
 
 Array = NDArray[np.float64]
-Gains = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 
 def check_reference(reference: Any) -> Reference:
@@ -77,17 +74,12 @@ class TrackingLaw(BoxedController):
         gains: Gains,
         reference: Reference,
         *,
-        tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+        tau_max: TauMax = None,
         feedforward: bool = True,
     ) -> None:
-        if len(gains) != 2 or any(len(g) != 3 for g in gains):
-            raise ConfigError(f"gains must be ((k1, k2, k3), (k1, k2, k3)); got {gains!r}")
         self.reference = check_reference(reference)
         super().__init__(params, reference_start(self.reference), tau_max)
-        self.gains = tuple(
-            (positive(f"k1[{i}]", g[0]), positive(f"k2[{i}]", g[1]), finite(f"k3[{i}]", g[2]))
-            for i, g in enumerate(gains)
-        )
+        self.gains = check_gains(gains)
         self.feedforward = bool(feedforward)
         self._at = self.reference.at
         self._ff = 1.0 if self.feedforward else 0.0
@@ -110,12 +102,13 @@ def one_step_tracking(
     joints: tuple[JointDesign, JointDesign],
     reference: Reference,
     *,
-    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+    tau_max: TauMax = None,
     feedforward: bool = True,
 ) -> TrackingLaw:
     """The paper's one-step MPC re-derived for a moving θd (``docs/tracking.md``), clipped."""
-    gains = tuple((j.k1, j.k2, j.k3) for j in joints)
-    return TrackingLaw(params, gains, reference, tau_max=tau_max, feedforward=feedforward)  # type: ignore[arg-type]
+    return TrackingLaw(
+        params, design_gains(joints), reference, tau_max=tau_max, feedforward=feedforward
+    )
 
 
 def lq_tracking(
@@ -125,7 +118,7 @@ def lq_tracking(
     q_e: float = LQ_Q_E,
     q_d: float = LQ_Q_D,
     r: float = LQ_R,
-    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+    tau_max: TauMax = None,
 ) -> TrackingLaw:
     """LQ on each linearized joint's error (:func:`~twolink_mj.control.baselines.lq_gains`).
 
@@ -142,12 +135,10 @@ def ct_pd_tracking(
     *,
     w: float = PD_W,
     zeta: float = PD_ZETA,
-    tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+    tau_max: TauMax = None,
 ) -> TrackingLaw:
     """Computed-torque PD with feed-forward: v = θ̈d + kd (θ̇d - θ̇) + kp (θd - θ), clipped."""
-    w = positive("PD w", w)
-    zeta = positive("PD zeta", zeta)
-    g = (w * w, 2.0 * zeta * w, w * w)
+    g = pd_gains(w, zeta)
     return TrackingLaw(params, (g, g), reference, tau_max=tau_max)
 
 
@@ -180,7 +171,7 @@ class PreviewMPC(ConstrainedMPC):
         spec: MPCSpec,
         reference: Reference,
         *,
-        tau_max: float | tuple[float, float] | TorqueLimits | None = None,
+        tau_max: TauMax = None,
         constraints: ConstraintModel = "frozen",
         qp_solver: QPSolverName = "daqp",
         eps: float = 1e-7,

@@ -1,32 +1,11 @@
 """Closed-loop runs in MuJoCo: a controller on the measured state at every control instant.
 
-This module is the only one that steps MjData. Row k of a :class:`Trajectory` is the plant's
-state at t_k = k dt and the control computed there; the control is held (zero-order hold) until
-the next control instant, ``control_every`` physics steps later. The controller is any object
-of the :class:`~twolink_mj.control.protocol.Controller` protocol: it gets ``reset(0, q0, q̇0)``
-once, then ``control(t, q1, q2, q̇1, q̇2)`` at every instant.
-
-Two holds:
-
-* ``hold="torque"`` (default): τ is computed at the control instant and held, as a digital
-  controller with a DAC would. The arm is then only approximately linear between instants.
-* ``hold="synthetic"``: v is held and ``linearizing_torque(q, q̇, v)`` = M v + C + G is
-  recomputed at every integrator stage (through ``mjcb_control``). With a perfect model the
-  plant is then an exact double integrator between instants; slower, and meant for
-  cross-checks. The controller must report v.
-
-What lies between the plant and the controller (measurement noise, quantization, a delay of
-whole control periods, an external torque) is a :class:`~twolink_mj.sim.disturbance.Disturbances`,
-with the semantics of :mod:`twolink_mj.sim.disturbance`; each is a wrapper of the control
-function installed only when it is present, so a plain run pays nothing for them. A run is
-diverged (:class:`~twolink_mj.errors.SimulationDiverged`) when MuJoCo warns or when the
-plant's true rate of a joint leaves ±``DIVERGENCE_RATE`` (NaN included).
-
-Every recorded row is MuJoCo's own reading of the plant: the readout sensors that
-:func:`twolink_mj.plant.mjcf.load_model` adds (q, q̇, the actuator force, and the elbow and
-the tip by ``framepos``), which ``mj_step`` evaluates at the state the step starts from, so
-they cost nothing extra and a row is one read. A model compiled without them gets q, q̇ and
-the force from MjData and the elbow and tip from ``mj_kinematics`` after the run.
+:func:`simulate` steps one plant's MjData (the batch engine, :mod:`twolink_mj.sim.batch`, steps
+many with the same semantics). Row k of a :class:`Trajectory` is the plant's state at t_k = k dt,
+MuJoCo's own reading of it, and the control computed there, held for ``control_every``
+physics steps: the torque (``hold="torque"``) or the synthetic v (``hold="synthetic"``). What
+lies between plant and controller is a :class:`~twolink_mj.sim.disturbance.Disturbances`. The
+holds, the readout and divergence are in ``docs/simulation.md`` ("The closed loop").
 """
 
 from __future__ import annotations
@@ -42,6 +21,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twolink_mj import validate
 from twolink_mj.control.protocol import Controller, ControlOutput, TorqueFn, check_controller
 from twolink_mj.control.reference import Reference
 from twolink_mj.errors import ConfigError, Interrupted, SimulationDiverged
@@ -132,11 +112,8 @@ def simulate(
         )
     duration = positive("duration", duration)
     dt = positive("timestep", model.opt.timestep)
-    if int(control_every) != control_every or control_every < 1:
-        raise ConfigError(f"control_every = {control_every!r} must be a whole number >= 1")
-    control_every = int(control_every)
-    if int(watch_every) != watch_every or watch_every < 1:
-        raise ConfigError(f"watch_every = {watch_every!r} must be a whole number >= 1")
+    control_every = validate.whole("control_every", control_every)
+    validate.whole("watch_every", watch_every)
     chunk_steps = max(1, round(positive("chunk_time", chunk_time) / dt))
     if hold not in HOLDS:
         raise ConfigError(f"hold = {hold!r}; valid: {HOLDS}")
@@ -614,14 +591,29 @@ def plant_points(model: mujoco.MjModel, q: ArrayLike) -> tuple[Array, Array]:
     The elbow is the origin of the arm's second body (``xpos``), the tip its point mass
     (``xipos``): what the ``framepos`` sensors of :func:`twolink_mj.plant.mjcf.load_model` read.
     """
+    b2 = int(model.jnt_bodyid[1])
+    xpos, xipos = body_positions(model, q)
+    return xpos[:, b2][:, [0, 2]], xipos[:, b2][:, [0, 2]]
+
+
+def body_positions(model: mujoco.MjModel, q: ArrayLike) -> tuple[Array, Array]:
+    """Every body's frame origin and centre of mass at each row of ``q``, by ``mj_kinematics``.
+
+    Args:
+        model: the arm.
+        q: joint angles [rad], (n, nq) or (nq,).
+
+    Returns:
+        ``(xpos, xipos)`` in world coordinates [m], each (n, nbody, 3): MjData's own values,
+        copied row by row.
+    """
     q = np.atleast_2d(np.asarray(q, dtype=float))
     data = mujoco.MjData(model)
-    b2 = int(model.jnt_bodyid[1])
-    elbow = np.empty((q.shape[0], 2))
-    tip = np.empty((q.shape[0], 2))
+    xpos = np.empty((q.shape[0], model.nbody, 3))
+    xipos = np.empty((q.shape[0], model.nbody, 3))
     for i, qi in enumerate(q):
         data.qpos[:] = qi
         mujoco.mj_kinematics(model, data)
-        elbow[i] = data.xpos[b2, [0, 2]]
-        tip[i] = data.xipos[b2, [0, 2]]
-    return elbow, tip
+        xpos[i] = data.xpos
+        xipos[i] = data.xipos
+    return xpos, xipos

@@ -15,38 +15,29 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
-import os
-import signal
 from collections.abc import Iterator, Sequence
 from typing import Any
 
 from twolink_mj.errors import ConfigError
+from twolink_mj.experiments.pool import default_workers, process_pool, shut_down
 from twolink_mj.experiments.sweep.choices import EXECUTORS as EXECUTORS
 from twolink_mj.experiments.sweep.task import SweepTask, run_task
+from twolink_mj.validate import one_of, whole
 
 Done = tuple[SweepTask, list[dict[str, Any]]]
-
-
-def default_workers() -> int:
-    """One worker per core this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def check_executor(executor: str, workers: int | None, scheduler: str | None) -> None:
     """Refuse an unknown executor, a bad worker count, or a scheduler without ``dask``.
 
     Raises:
-        ConfigError: naming the option and what would be valid.
+        ConfigError: naming the parameter and what would be valid.
     """
-    if executor not in EXECUTORS:
-        raise ConfigError(f"--executor {executor!r}; valid: {', '.join(EXECUTORS)}")
-    if workers is not None and (int(workers) != workers or workers < 1):
-        raise ConfigError(f"--workers = {workers!r} must be a whole number >= 1")
+    one_of("executor", executor, EXECUTORS)
+    if workers is not None:
+        whole("workers", workers)
     if scheduler is not None and executor != "dask":
-        raise ConfigError("--scheduler needs --executor dask")
+        raise ConfigError("scheduler needs executor='dask'", param="scheduler")
 
 
 def run_tasks(
@@ -73,20 +64,8 @@ def run_tasks(
         yield from _dask(tasks, n, scheduler)
 
 
-def _ignore_interrupts() -> None:
-    """A worker's initializer: leave Ctrl-C to the parent.
-
-    A terminal's Ctrl-C reaches the whole process group; the parent stops the sweep and ends
-    the workers, which must not print tracebacks meanwhile.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
 def _processes(tasks: Sequence[SweepTask], workers: int) -> Iterator[Done]:
-    pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=min(workers, max(1, len(tasks))), initializer=_ignore_interrupts
-    )
+    pool = process_pool(min(workers, max(1, len(tasks))))
     finished = False
     try:
         futures = {pool.submit(run_task, t): t for t in tasks}
@@ -94,17 +73,8 @@ def _processes(tasks: Sequence[SweepTask], workers: int) -> Iterator[Done]:
             yield futures[future], future.result()
         finished = True
     finally:
-        # On an interrupt or an error, drop what has not started and end what is running: the
-        # finished parts are on disk, and a running task would hold the exit until it ends.
-        processes = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=finished, cancel_futures=True)
-        if not finished:
-            for process in processes:
-                with contextlib.suppress(OSError, ValueError, AttributeError):
-                    process.terminate()
-            for process in processes:
-                with contextlib.suppress(OSError, ValueError, AttributeError):
-                    process.join(timeout=5)
+        # On an interrupt or an error the finished parts are on disk; the rest is dropped.
+        shut_down(pool, finished=finished)
 
 
 def _dask(tasks: Sequence[SweepTask], workers: int, scheduler: str | None) -> Iterator[Done]:
@@ -112,7 +82,7 @@ def _dask(tasks: Sequence[SweepTask], workers: int, scheduler: str | None) -> It
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise ConfigError(
-            "--executor dask needs dask.distributed: pip install -e '.[dask]'"
+            "executor 'dask' needs dask.distributed: pip install -e '.[dask]'", param="executor"
         ) from None
     with contextlib.ExitStack() as stack:
         if scheduler is None:
@@ -130,7 +100,8 @@ def _dask(tasks: Sequence[SweepTask], workers: int, scheduler: str | None) -> It
                 client = stack.enter_context(Client(scheduler, timeout=10))
             except (OSError, TimeoutError) as exc:
                 raise ConfigError(
-                    f"--scheduler {scheduler}: no Dask scheduler answered ({exc})"
+                    f"scheduler {scheduler!r}: no Dask scheduler answered ({exc})",
+                    param="scheduler",
                 ) from None
         futures = {client.submit(run_task, t, pure=False): t for t in tasks}
         try:

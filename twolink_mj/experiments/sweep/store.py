@@ -19,7 +19,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from twolink_mj.errors import ConfigError
-from twolink_mj.runs.folder import SWEEP_PLAN, atomic_write
+from twolink_mj.runs.folder import SWEEP_PLAN
+from twolink_mj.runs.staging import atomic_write
 
 PLAN = SWEEP_PLAN
 PARTS = "parts"
@@ -47,13 +48,16 @@ def check_plan(out: Path, plan: Mapping[str, Any]) -> bool:
         try:
             old = json.loads(path.read_text())
         except (OSError, ValueError) as exc:
-            raise ConfigError(f"{path} is unreadable ({exc}); choose another --out") from None
+            raise ConfigError(
+                f"{str(path)!r} is unreadable ({exc}); choose another out", param="out"
+            ) from None
         new = json.loads(text)
         if old != new:
             changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
             raise ConfigError(
-                f"{out} holds another sweep (its {', '.join(changed)} differ); run the same "
-                "command to resume it, or choose another --out"
+                f"{str(out)!r} holds another sweep (its {', '.join(changed)} differ); run the "
+                "same command to resume it, or choose another out",
+                param="out",
             )
         return True
     atomic_write(path, lambda tmp: _write_text(tmp, text))

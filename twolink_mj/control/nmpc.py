@@ -60,6 +60,7 @@ import numpy as np
 
 from twolink_mj import signals
 from twolink_mj.control.boxed import BoxedController
+from twolink_mj.control.compiled import compiled
 from twolink_mj.control.saturation import AT_LIMIT_TOL
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.params import ArmParams
@@ -226,11 +227,33 @@ class NonlinearMPC(BoxedController):
     ) -> None:
         super().__init__(params, q_target, tau_max)
         self.spec = spec if spec is not None else NMPCSpec()
+        self._f, self._sym = self._dynamics()
         self._build()
         self._reset_state()
 
+    @property
+    def compiled(self) -> bool:
+        """Whether the shooting map F and its derivatives run as compiled C (FATROP only)."""
+        return self._sym is ca.MX
+
+    def _dynamics(self) -> tuple[ca.Function, Any]:
+        """F of one interval, and the symbol type of the NLP (SX, or MX around compiled F).
+
+        IPOPT and the SQP get the NLP expanded to one SX graph, evaluated by CasADi's virtual
+        machine. FATROP calls F once per stage in an MX graph, F and its derivatives compiled
+        (:mod:`twolink_mj.control.compiled`) when a C compiler is found: the same operations,
+        about ten times faster per Hessian.
+        """
+        s = self.spec
+        f = rk4_map(self.params, s.step, s.substeps)
+        if s.solver == "fatrop":
+            fast = compiled(f)
+            if fast is not None:
+                return fast, ca.MX
+        return f, ca.SX
+
     def _build(self) -> None:
-        par = ca.SX.sym("p", 6)  # x0 (4) and θd (2)
+        par = self._sym.sym("p", 6)  # x0 (4) and θd (2)
         qd = par[4:6]
         tau_hold = gravity_expr(self.params, qd)
         self._shooting(par, lambda k: (qd, None, tau_hold))
@@ -245,27 +268,27 @@ class NonlinearMPC(BoxedController):
         """
         s = self.spec
         n = s.horizon
-        f = rk4_map(self.params, s.step, s.substeps)
-        xs = ca.SX.sym("X", 4, n + 1)
-        us = ca.SX.sym("U", 2, n)
-        cost = ca.SX(0.0)
-        gaps = [xs[:, 0] - par[0:4]]
+        f, sym = self._f, self._sym
+        xs = [sym.sym(f"x{k}", 4) for k in range(n + 1)]
+        us = [sym.sym(f"u{k}", 2) for k in range(n)]
+        cost = sym(0.0)
+        gaps = [xs[0] - par[0:4]]
         for k in range(n):
             q_ref, w_ref, tau_ref = stage(k)
-            gaps.append(xs[:, k + 1] - f(xs[:, k], us[:, k]))
-            cost += s.r * ca.sumsqr(us[:, k] - tau_ref)
-            e = xs[0:2, k + 1] - q_ref
-            w = xs[2:4, k + 1] if w_ref is None else xs[2:4, k + 1] - w_ref
+            gaps.append(xs[k + 1] - f(xs[k], us[k]))
+            cost += s.r * ca.sumsqr(us[k] - tau_ref)
+            e = xs[k + 1][0:2] - q_ref
+            w = xs[k + 1][2:4] if w_ref is None else xs[k + 1][2:4] - w_ref
             if k + 1 < n:
                 cost += s.q_e * ca.sumsqr(e) + s.q_d * ca.sumsqr(w)
             else:
                 cost += s.p_e * ca.sumsqr(e) + s.p_d * ca.sumsqr(w)
         # Variables ordered stage by stage (x_0, τ_0, x_1, τ_1, ..), which keeps the KKT
-        # matrix banded for IPOPT's sparse solver.
+        # matrix banded for IPOPT's sparse solver and is the order FATROP needs.
         blocks = []
         for k in range(n):
-            blocks += [xs[:, k], us[:, k]]
-        blocks.append(xs[:, n])
+            blocks += [xs[k], us[k]]
+        blocks.append(xs[n])
         z = ca.vertcat(*blocks)
         nlp: dict[str, Any] = {"x": z, "p": par, "f": cost, "g": ca.vertcat(*gaps)}
         self._finish_build(nlp, int(z.shape[0]))
@@ -274,7 +297,7 @@ class NonlinearMPC(BoxedController):
         """The solver of ``nlp`` (n_z variables, stage by stage) and the torque bounds."""
         s = self.spec
         n = s.horizon
-        opts: dict[str, Any] = {"expand": True, "print_time": False}
+        opts: dict[str, Any] = {"expand": self._sym is ca.SX, "print_time": False}
         if s.solver == "ipopt":
             opts |= {
                 "ipopt.print_level": 0,
@@ -294,7 +317,12 @@ class NonlinearMPC(BoxedController):
                 "fatrop.print_level": 0,
                 "fatrop.max_iter": s.max_iter,
                 "fatrop.tol": s.tol,
-                "fatrop.mu_init": 1e-3,  # as IPOPT's: the warm start is near the solution
+                # The warm start is near the solution: a small initial barrier, and bounds
+                # that push the guess inside the box only by a hair (the defaults, 1e-2,
+                # move a torque at its bound 0.5 N m inwards and cost an iteration or two).
+                "fatrop.mu_init": 1e-5,
+                "fatrop.bound_push": 1e-6,
+                "fatrop.bound_frac": 1e-6,
             }
             self._solver = ca.nlpsol("nmpc", "fatrop", nlp, opts)
         else:
@@ -321,8 +349,15 @@ class NonlinearMPC(BoxedController):
         self._u_index = np.array([6 * k + 4 + i for k in range(n) for i in range(2)])
         lbz[self._u_index] = np.tile((-tmax[0], -tmax[1]), n)
         ubz[self._u_index] = np.tile(tmax, n)
+        # As DM once: the bounds are the same at every call.
+        self._bounds = {
+            "lbx": ca.DM(lbz),
+            "ubx": ca.DM(ubz),
+            "lbg": ca.DM.zeros(self._n_g),
+            "ubg": ca.DM.zeros(self._n_g),
+        }
         self._lbz, self._ubz = lbz, ubz
-        self._zeros_g = np.zeros(self._n_g)
+        self._shift_x, self._shift_u = self._shift_matrices()
 
     def _parameters(self, t: float, x0: np.ndarray) -> np.ndarray:
         """The NLP's parameters at time t [s] from state x0: x0 and θd, (6,)."""
@@ -342,6 +377,32 @@ class NonlinearMPC(BoxedController):
         stage = np.concatenate((x0, tau))
         return np.concatenate((np.tile(stage, n), x0))
 
+    def _warm_start(self, z: np.ndarray) -> np.ndarray:
+        """The next call's guess from this call's solution z, (n_z,).
+
+        FATROP (which takes no multipliers) starts from the plan moved on by one period:
+        states and torques linearly interpolated at t_k + period, held after the horizon
+        (``_shift``). This saves about a fifth of its iterations on the paper's maneuver
+        (measured); IPOPT and the SQP start from z itself, with its multipliers.
+        """
+        if self.spec.solver != "fatrop":
+            return z.copy()
+        n = self.spec.horizon
+        stages = z[:-4].reshape(n, 6)
+        x = self._shift_x @ np.vstack((stages[:, :4], z[-4:]))
+        u = self._shift_u @ stages[:, 4:]
+        return np.concatenate((np.hstack((x[:-1], u)).reshape(-1), x[-1]))
+
+    def _shift_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """Linear interpolation at t_k + period of the nodes (n+1, n+1) and torques (n, n)."""
+        s = self.spec
+
+        def along(m: int) -> np.ndarray:
+            t = s.step * np.arange(m)
+            return np.column_stack([np.interp(t + s.period, t, e) for e in np.eye(m)])
+
+        return along(s.horizon + 1), along(s.horizon)
+
     def _read(self, sol: dict[str, Any]) -> tuple[np.ndarray, str, int, tuple[Any, Any]]:
         """(z, status, iterations, (λ_x, λ_g)) of a solve, as numpy arrays and names."""
         stats = self._solver.stats()
@@ -357,6 +418,8 @@ class NonlinearMPC(BoxedController):
             if status == "failed" and stats.get("success"):
                 status = "solved"
         z = np.asarray(sol["x"]).reshape(-1)
+        if self.spec.solver == "fatrop":  # it takes no multipliers to warm-start from
+            return z, status, iterations, (None, None)
         lam = (np.asarray(sol["lam_x"]).reshape(-1), np.asarray(sol["lam_g"]).reshape(-1))
         return z, status, iterations, lam
 
@@ -366,14 +429,7 @@ class NonlinearMPC(BoxedController):
         x0 = np.array((q1, q2, w1, w2))
         z0 = self._initial_guess(x0) if self._z0 is None else self._z0
         z0[0:4] = x0
-        args: dict[str, Any] = {
-            "x0": z0,
-            "p": self._parameters(t, x0),
-            "lbx": self._lbz,
-            "ubx": self._ubz,
-            "lbg": self._zeros_g,
-            "ubg": self._zeros_g,
-        }
+        args: dict[str, Any] = {"x0": z0, "p": self._parameters(t, x0), **self._bounds}
         if self._lam_x is not None:
             args["lam_x0"] = self._lam_x
             args["lam_g0"] = self._lam_g
@@ -390,7 +446,7 @@ class NonlinearMPC(BoxedController):
             self._z0 = self._lam_x = self._lam_g = None
             z = np.nan_to_num(z, nan=0.0, posinf=0.0, neginf=0.0)
         else:
-            self._z0 = z.copy()
+            self._z0 = self._warm_start(z)
             self._lam_x, self._lam_g = lam
         tau1, tau2 = float(z[4]), float(z[5])
         # IPOPT stays strictly inside bounds; "at the limit" allows its barrier's margin.

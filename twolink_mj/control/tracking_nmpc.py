@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
@@ -50,7 +49,7 @@ class TrackingNMPC(NonlinearMPC):
         s = self.spec
         n = s.horizon
         # x0 (4), then per node k = 1..N θd, θ̇d (4), then per interval τd (2).
-        par = ca.SX.sym("p", 4 + 4 * n + 2 * n)
+        par = self._sym.sym("p", 4 + 4 * n + 2 * n)
 
         def stage(k: int) -> tuple[Any, Any, Any]:
             ref = par[4 + 4 * k : 8 + 4 * k]

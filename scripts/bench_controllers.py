@@ -8,9 +8,12 @@ side. Printed per case: the median and 99th percentile of the calls, the median 
 that needed a solver, and for the QP MPCs the median of the solver's own call (update and
 solve), each as µs and as a ratio to one bare ``mj_step`` of the same model: the median of
 3000 steps timed one by one, right before and after the case (their mean: the machine's load
-drifts). Then the goals
+drifts). The NMPCs' calls are also timed in the thread's CPU time, against a bare
+``mj_step``'s CPU time (the mean of 20000): on a loaded machine a call of milliseconds waits for
+a core, which its wall clock counts and a step of microseconds rarely sees. Then the goals
 of issue 21: constrained MPC median <= 2x mj_step with its solver call <= 1x; NMPC on FATROP
-median <= 150x mj_step with its p99 within the control period.
+median <= 150x mj_step with its p99 within the control period (and <= 435x, the issue's 3 ms
+where mj_step takes 6.9 µs).
 
     python scripts/bench_controllers.py [--limit 50] [--duration 3] [--repeats 3]
 """
@@ -29,6 +32,7 @@ import numpy as np
 
 from twolink_mj.control.log import OK_STATUSES
 from twolink_mj.control.mpc_qp import ConstrainedMPC
+from twolink_mj.control.nmpc import NonlinearMPC
 from twolink_mj.experiments.catalog.controllers import CONTROLLERS, CompareSettings
 from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
 from twolink_mj.experiments.compare.runner import run_one
@@ -37,6 +41,7 @@ from twolink_mj.plant.torque_box import TorqueLimits, limit_label
 
 QP_CONTROLLERS = ("mpc_n1", "mpc", "mpc_pred", "mpc_of")
 SOLVE_S: list[float] = []  # the QP solver's own calls [s], from the wrappers below
+NMPC_CPU_S: list[float] = []  # the NMPCs' control() calls, the thread's CPU time [s]
 
 
 def _timed(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -48,6 +53,44 @@ def _timed(fn: Callable[..., Any]) -> Callable[..., Any]:
         return out
 
     return wrapper
+
+
+def _cpu_timed(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``fn`` recording the thread's CPU time of each call in NMPC_CPU_S."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        start = time.thread_time()
+        out = fn(*args, **kwargs)
+        NMPC_CPU_S.append(time.thread_time() - start)
+        return out
+
+    return wrapper
+
+
+def bare_step_cpu_us(model: mujoco.MjModel, n_steps: int = 20000) -> float:
+    """One bare mj_step [µs] of the thread's CPU time: the mean over ``n_steps`` steps.
+
+    On a shared machine the wall clock of a call of milliseconds includes the time the process
+    waited for a core; CPU time leaves that out, for the NMPC and its baseline alike.
+    """
+    data = mujoco.MjData(model)
+    start = time.thread_time()
+    for _ in range(n_steps):
+        mujoco.mj_step(model, data)
+    return (time.thread_time() - start) / n_steps * 1e6
+
+
+def nmpc_cpu(model: mujoco.MjModel, label: str) -> tuple[float, float, float]:
+    """Print and return the NMPC calls' CPU time: (median, p99, bare mj_step) [µs]."""
+    us = np.asarray(NMPC_CPU_S) * 1e6
+    step = bare_step_cpu_us(model)
+    med, p99 = float(np.median(us)), float(np.percentile(us, 99))
+    print(
+        f"{'':10} {label:>13} CPU time: mj_step {step:.2f} µs, median {med:.1f} µs "
+        f"({med / step:.0f}x), p99 {p99:.1f} µs ({p99 / step:.0f}x)"
+    )
+    return med, p99, step
 
 
 def bare_step_us(model: mujoco.MjModel, n_steps: int = 3000) -> float:
@@ -89,6 +132,8 @@ def main() -> None:
     args = parser.parse_args()
     ConstrainedMPC._solve_daqp = staticmethod(_timed(ConstrainedMPC._solve_daqp))  # type: ignore[method-assign]
     ConstrainedMPC._solve_osqp = _timed(ConstrainedMPC._solve_osqp)  # type: ignore[method-assign]
+    NonlinearMPC.control = _cpu_timed(NonlinearMPC.control)  # type: ignore[method-assign]
+    cpu: dict[tuple[str, str, str], tuple[float, float, float]] = {}  # NMPC CPU times [µs]
     base = load_model()
     settings = CompareSettings(duration=args.duration)
     print(
@@ -110,6 +155,7 @@ def main() -> None:
                 times, solver_times, solve = [], [], []
                 period = 0.0
                 step_before = bare_step_us(base)
+                NMPC_CPU_S.clear()
                 for _ in range(args.repeats):
                     SOLVE_S.clear()
                     run = run_one(base, MANEUVERS["paper"], limits, name, case_settings)
@@ -138,6 +184,8 @@ def main() -> None:
                     f"{show(s_med, 14)} {show(qp_med, 11)} {us.size:6d} {med / step:11.2f} "
                     f"{p99 / step:9.1f} {show(s_med / step, 16, 2)} {show(qp_med / step, 13, 2)}"
                 )
+                if NMPC_CPU_S:
+                    cpu[(name, solver, lim)] = nmpc_cpu(base, f"{solver} {lim}")
     lim = limit_label(TorqueLimits((args.limit, args.limit)))
     print()
     for name, pair in [(n, ("osqp", "daqp")) for n in QP_CONTROLLERS] + [
@@ -171,6 +219,17 @@ def main() -> None:
             f"{'met' if med <= 150 * step else 'NOT met'}; p99 {p99 / 1e3:.2f} ms within its "
             f"{period / 1e3:g} ms period: {'met' if p99 <= period else 'NOT met'}"
         )
+    for limit in (lim, "none"):
+        ipopt, fatrop = cpu.get(("nmpc", "ipopt", limit)), cpu.get(("nmpc", "fatrop", limit))
+        if ipopt is not None and fatrop is not None:
+            (a_med, a_p99, a_step), (b_med, b_p99, b_step) = ipopt, fatrop
+            print(
+                f"NMPC CPU time, τmax {limit}: median ipopt {a_med / a_step:.0f}x fatrop "
+                f"{b_med / b_step:.0f}x mj_step's CPU time (<= 150: "
+                f"{'met' if b_med <= 150 * b_step else 'NOT met'}); p99 ipopt "
+                f"{a_p99 / a_step:.0f}x fatrop {b_p99 / b_step:.0f}x (<= 435, 3 ms at 6.9 µs: "
+                f"{'met' if b_p99 <= 435 * b_step else 'NOT met'})"
+            )
 
 
 if __name__ == "__main__":

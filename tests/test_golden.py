@@ -19,10 +19,11 @@ Exact or toleranced, case by case (``TOLERANCED`` says why for each):
   ``ct_pd``) are the project's own floats and MuJoCo's; they hashed the same on every CPU
   tried (Intel with AVX-512, AMD EPYC with AVX2 only).
 * **Toleranced:** the QP MPCs (OSQP, with problem matrices from BLAS products) and the NMPCs
-  (CasADi with IPOPT / qrqp) go through third-party arithmetic whose rounding depends on the
-  CPU: their last bits differ between machines (issue 18). Their state and torque arrays are
-  compared with ``tests/golden/solver_runs.json`` (every ``STRIDE``-th row of this project's
-  runs on an AMD EPYC, equal to the bit to the arrays in ``../shared/golden-other-machine``)
+  (CasADi with IPOPT / FATROP / qrqp) go through third-party arithmetic whose rounding depends
+  on the CPU: their last bits differ between machines (issue 18). Their state and torque arrays
+  are compared with ``tests/golden/solver_runs.json`` (every ``STRIDE``-th row of this project's
+  runs on an AMD EPYC, equal to the bit to the arrays in ``../shared/golden-other-machine``
+  where it holds the case)
   within ``REL_TOL`` of each array's largest magnitude. Measured here: rounding the solvers'
   outputs (or the NMPC's parameters) by ±4 ulp at every call moves no array by more than
   2e-12 of its scale, so the tolerance leaves a margin of about 500; a real change (a weight
@@ -31,11 +32,14 @@ Exact or toleranced, case by case (``TOLERANCED`` says why for each):
   reference was taken with OSQP; the QP MPCs now solve with DAQP by default (exact on its
   active set, equal to OSQP's polished solution to 1e-9 per call), which moves their torques
   by at most 1.7e-9 N m, within the tolerance; ``test_osqp_still_gives_the_reference`` runs
-  them with ``qp_solver="osqp"`` as well.
+  them with ``qp_solver="osqp"`` as well. The ``nmpc`` cases pin the solver they were taken
+  with (IPOPT); ``nmpc_fatrop`` (the same controller on FATROP, which came after the hashes) is
+  a case of the toleranced reference alone.
 
 Bit-for-bit replay on one machine is checked elsewhere (``tests/cli/test_config_file.py``).
 Regenerate the toleranced reference (only after a deliberate change of results) with
-``python tests/test_golden.py --write-solver-reference``.
+``python tests/test_golden.py --write-solver-reference [CASE ...]`` (named cases: only those are
+rewritten, the others kept as they are).
 """
 
 from __future__ import annotations
@@ -44,13 +48,14 @@ import dataclasses
 import hashlib
 import json
 import sys
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from twolink_mj.cli.main import main
+from twolink_mj.control.nmpc import NMPCSolver
 from twolink_mj.experiments.catalog.choices import parse_limits
 from twolink_mj.experiments.catalog.controllers import CONTROLLERS, DEFAULT_MPC, CompareSettings
 from twolink_mj.experiments.catalog.maneuvers import MANEUVERS
@@ -81,12 +86,17 @@ TOLERANCED = {
     "mpc": "OSQP's ADMM iterates and polish, and BLAS products in the QP's matrices",
     "mpc_pred": "OSQP's ADMM iterates and polish, and BLAS products in the QP's matrices",
     "nmpc": "IPOPT's interior-point iterates (MUMPS, BLAS) through CasADi",
+    "nmpc_fatrop": "FATROP's interior-point iterates (BLASFEO) through CasADi",
     "nmpc_sqp": "CasADi's SQP method with its qrqp active-set QP solver",
 }
 # The arrays that the solver's rounding reaches; t and q_target stay exact.
 SOLVER_ARRAYS = ("q", "qdot", "tau", "tau_applied", "v")
 STRIDE = 20  # every 20th row (20 ms) is stored: a real change moves every row after it
 REL_TOL = 1e-9  # of the array's largest magnitude (rad, rad/s, N m, rad/s²)
+# The NLP solver each NMPC case runs with (pinned: the default may change), and the cases that
+# only the toleranced reference holds: case name -> the controller it runs.
+NMPC_SOLVERS: dict[str, NMPCSolver] = {"nmpc": "ipopt", "nmpc_fatrop": "fatrop"}
+REFERENCE_ONLY = {"nmpc_fatrop": "nmpc"}
 
 
 def sha(a: np.ndarray) -> str:
@@ -106,12 +116,14 @@ def _reference() -> dict[str, dict[str, np.ndarray]]:
 def problems(case: str, arrays: Mapping[str, np.ndarray], params: ArmParams) -> list[str]:
     """Every way ``arrays`` differ from the golden result of ``case`` (empty: unchanged)."""
     found = []
-    golden = GOLDEN[case]
+    golden = GOLDEN.get(case, {})
     name = case.rsplit("/", 1)[-1]
     toleranced = case.startswith("compare_quick/") and name in TOLERANCED
     reference = _reference()[case] if toleranced else {}
     for key, value in arrays.items():
-        if key in FROM_MUJOCO or key in FIRST_STAGE.get(case, ()) or key not in golden:
+        if key in FROM_MUJOCO or key in FIRST_STAGE.get(case, ()):
+            continue
+        if key not in golden and key not in reference:
             continue
         if key in reference:
             ref = reference[key]
@@ -125,6 +137,8 @@ def problems(case: str, arrays: Mapping[str, np.ndarray], params: ArmParams) -> 
                 found.append(f"{case}: {key} moved by {err:.3g} (> {REL_TOL:g} x {scale:.3g})")
         elif sha(value) != golden[key]:
             found.append(f"{case}: {key} changed")
+    for key in set(reference) - set(arrays) - set(golden):
+        found.append(f"{case}: {key} is gone")
     for key in set(golden) - set(arrays):  # only arrays that held no result (all NaN) may go
         if key not in ("v", "q_linear", "qdot_linear"):
             found.append(f"{case}: {key} is gone")
@@ -135,15 +149,26 @@ def problems(case: str, arrays: Mapping[str, np.ndarray], params: ArmParams) -> 
     return found
 
 
-def _compare_quick_runs() -> dict[str, dict[str, np.ndarray]]:
-    base = load_model()
+def _settings(name: str) -> CompareSettings:
+    """The compare --quick settings of case ``name``, its NMPC's solver pinned."""
     settings = CompareSettings(duration=2.0)
+    if name in NMPC_SOLVERS:
+        nmpc = dataclasses.replace(settings.nmpc, solver=NMPC_SOLVERS[name])
+        settings = dataclasses.replace(settings, nmpc=nmpc)
+    return settings
+
+
+def _compare_quick_runs(names: Collection[str] | None = None) -> dict[str, dict[str, np.ndarray]]:
+    """The compare --quick runs of the golden cases (or of the cases ``names``) by case key."""
+    base = load_model()
     runs = {}
     for lim in parse_limits(list(LIMITS)):
-        for name in CONTROLLERS:
+        for name in [*CONTROLLERS, *REFERENCE_ONLY]:
             case = _case(limit_label(lim), name)
-            if case in GOLDEN:  # a controller added after the redesign has no hash
-                run = run_one(base, MANEUVERS["paper"], lim, name, settings)
+            # A controller added after the redesign has no hash, nor a reference case.
+            if (case in GOLDEN or name in REFERENCE_ONLY) and (names is None or name in names):
+                controller = REFERENCE_ONLY.get(name, name)
+                run = run_one(base, MANEUVERS["paper"], lim, controller, _settings(name))
                 runs[case] = run.trajectory.arrays()
     return runs
 
@@ -169,7 +194,7 @@ def test_simulate_runs_are_unchanged(case, tmp_path, params, capsys):
 
 def test_compare_quick_runs_are_unchanged(compare_quick_runs, params):
     assert sum(k.startswith("compare_quick/") for k in GOLDEN) == 16  # 8 controllers x 2 limits
-    assert len(compare_quick_runs) == 16
+    assert len(compare_quick_runs) == 16 + len(LIMITS) * len(REFERENCE_ONLY)
     assert set(_reference()) == {_case(lim, n) for lim in LIMITS for n in TOLERANCED}
     for case, arrays in compare_quick_runs.items():
         assert problems(case, arrays, params) == [], case
@@ -229,9 +254,11 @@ def test_the_check_catches_a_real_change(compare_quick_runs, params):
     assert moved == {"q", "qdot", "tau", "tau_applied", "v"}
 
 
-def _write_solver_reference() -> None:
-    runs = _compare_quick_runs()
-    cases = {
+def _write_solver_reference(names: Collection[str] | None = None) -> None:
+    """Write the toleranced reference: of every case, or of the cases ``names`` alone."""
+    runs = _compare_quick_runs(names)
+    cases = json.loads(SOLVER_REFERENCE.read_text())["cases"] if names else {}
+    cases |= {
         case: {k: np.asarray(a)[::STRIDE].tolist() for k, a in arrays.items() if k in SOLVER_ARRAYS}
         for case, arrays in runs.items()
         if case.rsplit("/", 1)[-1] in TOLERANCED
@@ -246,6 +273,9 @@ def _write_solver_reference() -> None:
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] != ["--write-solver-reference"]:
-        sys.exit("usage: python tests/test_golden.py --write-solver-reference")
-    _write_solver_reference()
+    if sys.argv[1:2] != ["--write-solver-reference"] or set(sys.argv[2:]) - set(TOLERANCED):
+        sys.exit(
+            "usage: python tests/test_golden.py --write-solver-reference [CASE ...]"
+            f" (cases: {', '.join(TOLERANCED)}; none: all)"
+        )
+    _write_solver_reference(sys.argv[2:] or None)

@@ -21,14 +21,15 @@ run time, which this environment cannot do. Two other solvers of the same wheel 
 * ``solver="fatrop"``: FATROP, an interior-point method like IPOPT that factors the KKT system
   stage by stage (Riccati) instead of with a general sparse solver. It needs the variables and
   constraints in stage order (x_0, τ_0, x_1, ..; the gaps likewise), which the builder keeps,
-  and CasADi's ``structure_detection="auto"``. It solves the same NLP as IPOPT (tested: the
-  first moves agree to 1e-6 N m at every call of a run when both are solved to 1e-12), and its
-  median call takes 0.6-0.9x IPOPT's (measured), but no less: the KKT solve is a small
-  part of a call, and most of the time goes to CasADi's evaluation of the exact Hessian of the
-  Lagrangian (about 164k SX instructions for N = 20, run by CasADi's virtual machine), which
-  every solver pays per iteration. FATROP in this wheel has no option to warm-start its
-  multipliers (IPOPT's ``warm_start_init_point``) and takes a few more iterations than IPOPT;
-  its worst calls vary more (p99 0.8-2.6x IPOPT's across runs).
+  and CasADi's ``structure_detection="auto"``. Most of an iteration is the evaluation of the
+  exact Hessian of the Lagrangian (about 175k instructions of CasADi's virtual machine for
+  N = 20), so for FATROP the NLP is an MX graph that calls F once per stage, and F with its
+  derivatives is compiled to C by the system's compiler and cached
+  (:mod:`twolink_mj.control.compiled`; the virtual machine where there is none): the same
+  operations, about ten times faster. FATROP takes no multipliers to warm-start from; it
+  starts from the previous plan shifted by one period, with a small initial barrier. It solves
+  the same NLP as IPOPT (tested: the first moves agree to 1e-6 N m at every call of a run when
+  both are solved to 1e-12); ``scripts/bench_controllers.py`` times the two side by side.
 * ``solver="sqp"``: CasADi's SQP method (exact Hessian, its active-set QP solver qrqp): from a
   warm start it needs one or two QPs per instant and is about 3x faster than IPOPT here, but
   has no globalization as robust as IPOPT's filter line search, so IPOPT stays the default. Its

@@ -162,3 +162,23 @@ def test_a_ctrl_c_while_the_solution_is_converted_is_an_interrupt_with_the_parti
     assert not traj.complete
     assert 3 * 20 <= traj.n <= 4 * 20  # three calls held for 20 steps each, then the 4th
     assert nmpc.log.status == ["solved"] * 3
+
+
+@pytest.mark.parametrize("period", [0.05, 0.02])
+def test_fatrop_starts_from_the_plan_moved_on_by_one_period(params, rng, period):
+    n = 5
+    spec = NMPCSpec(horizon=n, step=0.05, period=period, solver="fatrop")
+    nmpc = NonlinearMPC(params, PAPER_QD, spec=spec, tau_max=50.0)
+    z = rng.normal(size=6 * n + 4)
+    x = np.vstack((z[:-4].reshape(n, 6)[:, :4], z[-4:]))  # nodes 0..N
+    u = z[:-4].reshape(n, 6)[:, 4:]
+    shifted = nmpc._warm_start(z)
+    a = period / 0.05  # the fraction of an interval that a period moves on
+    x_next = np.vstack(((1 - a) * x[:-1] + a * x[1:], x[-1]))  # held after the horizon
+    u_next = np.vstack(((1 - a) * u[:-1] + a * u[1:], u[-1]))
+    np.testing.assert_allclose(shifted[:-4].reshape(n, 6)[:, :4], x_next[:-1], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(shifted[:-4].reshape(n, 6)[:, 4:], u_next, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(shifted[-4:], x[-1], rtol=0, atol=1e-14)
+    # IPOPT keeps its previous solution (and multipliers) as they are.
+    ipopt = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=n), tau_max=50.0)
+    np.testing.assert_array_equal(ipopt._warm_start(z), z)

@@ -44,25 +44,19 @@ SOLVE_S: list[float] = []  # the QP solver's own calls [s], from the wrappers be
 NMPC_CPU_S: list[float] = []  # the NMPCs' control() calls, the thread's CPU time [s]
 
 
-def _timed(fn: Callable[..., Any]) -> Callable[..., Any]:
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        start = time.perf_counter()
-        out = fn(*args, **kwargs)
-        SOLVE_S.append(time.perf_counter() - start)
-        return out
-
-    return wrapper
-
-
-def _cpu_timed(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``fn`` recording the thread's CPU time of each call in NMPC_CPU_S."""
+def _timed(
+    fn: Callable[..., Any],
+    *,
+    into: list[float] = SOLVE_S,
+    clock: Callable[[], float] = time.perf_counter,
+) -> Callable[..., Any]:
+    """``fn`` appending the ``clock`` time of each call [s] to ``into``."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        start = time.thread_time()
+        start = clock()
         out = fn(*args, **kwargs)
-        NMPC_CPU_S.append(time.thread_time() - start)
+        into.append(clock() - start)
         return out
 
     return wrapper
@@ -132,7 +126,9 @@ def main() -> None:
     args = parser.parse_args()
     ConstrainedMPC._solve_daqp = staticmethod(_timed(ConstrainedMPC._solve_daqp))  # type: ignore[method-assign]
     ConstrainedMPC._solve_osqp = _timed(ConstrainedMPC._solve_osqp)  # type: ignore[method-assign]
-    NonlinearMPC.control = _cpu_timed(NonlinearMPC.control)  # type: ignore[method-assign]
+    NonlinearMPC.control = _timed(  # type: ignore[method-assign]
+        NonlinearMPC.control, into=NMPC_CPU_S, clock=time.thread_time
+    )
     cpu: dict[tuple[str, str, str], tuple[float, float, float]] = {}  # NMPC CPU times [µs]
     base = load_model()
     settings = CompareSettings(duration=args.duration)

@@ -1,19 +1,8 @@
 """The MPC's QP solved on a guessed active set, and the KKT check that accepts or refuses it.
 
-The QP of :mod:`~twolink_mj.control.mpc_qp` is min ½ zᵀ P z + qᵀ z s.t. l <= A z <= u, with
-P = 2 H ⊗ I₂ (so P⁻¹ = ½ H⁻¹ ⊗ I₂, a constant) and torque rows that each touch the two
-variables of one move j: row r is (p_r, q_r) at columns (2j, 2j + 1). Given a set W of rows
-held at a bound (side +1: upper, -1: lower) the equality-constrained problem has the closed form
-
-    z = z₀ - P⁻¹ A_Wᵀ y,   (A_W P⁻¹ A_Wᵀ) y = A_W z₀ - d_W,   z₀ = -P⁻¹ q,
-
-with (A_W P⁻¹ A_Wᵀ)_rs = ½ H⁻¹[j_r, j_s] (p_r p_s + q_r q_s). If every multiplier has the sign of
-its side (y_r > 0 on an upper bound, < 0 on a lower) and every row holds within ``primal_tol``,
-(z, y) meets the KKT conditions of the strictly convex QP: it is the QP's unique solution, the
-same one an active-set solver returns once it has found W (DAQP solves the same system). Along a
-run the active set rarely changes between control calls, so the previous call's set is the
-guess; any other outcome (wrong sign, a violated row, more than two rows) returns None and the
-caller asks the solver. Plain floats: for one or two rows this is a few dozen operations.
+Plain floats, for one or two rows held at a bound; any guess that fails the KKT conditions
+returns None and the caller asks the solver. The closed form and why the check makes it the
+QP's unique solution are in ``docs/controllers.md`` ("The QP on a guessed active set").
 """
 
 from __future__ import annotations

@@ -1,22 +1,11 @@
 """CasADi functions compiled to C, with the derivatives an NLP solver asks of them, cached on disk.
 
-CasADi evaluates an SX function by its virtual machine, a few ns per instruction; the exact
-Hessian of the NMPC's Lagrangian is about 175k of them per iteration. Compiled by the system's
-C compiler the same operations run about ten times faster. :func:`compiled` writes the C code of
-a function of ``(x, u)`` and of the derivatives that CasADi's MX derivative rules call
-(``adj1_F`` for the gradient, ``jac_F`` for the constraint Jacobian, ``jac_adj1_F`` for the
-Hessian of the Lagrangian), builds it into a shared library named by the sha256 of the code
-(so a library is built once per function and CasADi version, and found again by later
-processes) and loads it with :func:`casadi.external`, which finds the derivatives in the
-library by those names.
-
-The C code performs the same floating-point operations in the same order as the virtual
-machine; without a compiler (none on ``PATH``, or ``CC`` names none) or when a build fails,
-:func:`compiled` returns None and the caller keeps the virtual machine.
-
-The cache is ``$XDG_CACHE_HOME/twolink_mj/casadi`` (``~/.cache/...`` by default), or
-``$TWOLINK_MJ_CACHE/casadi``. A library is written under a temporary name and renamed, so
-concurrent processes (a sweep's workers) never load a half-written file.
+:func:`compiled` builds a function of ``(x, u)`` and the derivatives CasADi's MX rules call
+into a shared library named by the code's sha256, cached under
+``$XDG_CACHE_HOME/twolink_mj/casadi`` (or ``$TWOLINK_MJ_CACHE/casadi``); it returns None
+without a compiler or when a build fails, and the caller keeps CasADi's virtual machine. What
+is compiled and why the result is the same is in ``docs/controllers.md`` ("The compiled NMPC
+functions").
 """
 
 from __future__ import annotations

@@ -1,22 +1,10 @@
 """The torque box along the previous plan's prediction: M and b at N states, and a certificate.
 
-With ``constraints="predicted"`` (:mod:`~twolink_mj.control.mpc_qp`) torque block k bounds
-M_k u + b_k, M_k and b_k taken at step k = 0..N-1 of the trajectory that the previous plan
-predicts from the current state. :class:`PredictedBox` computes the N pairs at once: every
-angle and rate that enters M(q) and b(q, q̇) = C + G is linear in
-s = (θ1, θ̇1, θ2, θ̇2, the plan's 2Nu moves) (the prediction moves θ as it moves θ - θd), so
-one product with a constant matrix gives all of them, and the mass entries and the bias follow
-from one ``cos`` and one ``sin`` over arrays.
-
-:meth:`PredictedBox.certainly_inside` is a sufficient condition, on floats, that moves z keep
-every block inside the box without computing the N states. Over the horizon each joint's rate
-stays within W = max_k |θ̇_k| (the rates are piecewise linear in k: their extremes are at
-k = 0..Nu-1 and N-1) and its angle within D = (N-1) δ W of now. cos, sin are 1-Lipschitz, so
-|M_k - M_0| <= (2|b| D2, |b| D2) entrywise, |G_k - G_0| <= (|g1| D1 + |g2| (D1 + D2),
-|g2| (D1 + D2)), and |C_k - C_0| <= 2 |b| (2 W1 W2 + W2², W1²); if M_0 u + b_0 stays inside
-the box by those margins for every move, every block does. Near rest (most of a set-point run)
-the margins vanish and the check costs a few dozen float operations; otherwise it says no and
-the caller checks the rows themselves.
+:class:`PredictedBox` computes M_k and b_k at the N predicted states at once (one product with
+a constant matrix, one ``cos`` and one ``sin`` over arrays);
+:meth:`PredictedBox.certainly_inside` is a sufficient condition, on floats, that moves keep
+every block inside the box. The derivation and the bounds are in ``docs/controllers.md``
+("The predicted box and its certificate").
 """
 
 from __future__ import annotations

@@ -273,6 +273,8 @@ def _measuring(
     called at the control instants only, so it takes every ``every``-th row: row s at
     physics step s.
     """
+    if dist.q_noise <= 0 and dist.qdot_noise <= 0 and dist.quantization == 0:
+        return control  # no generator made: numpy.random is not even imported
     rng = np.random.default_rng(seed)
     q_rows = (
         rng.normal(0.0, dist.q_noise, (n_steps + 1, 2))[::every].tolist()

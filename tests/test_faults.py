@@ -17,6 +17,7 @@ Python API's paths and controller errors. The viewer's cases are in tests/viz/te
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import os
 import signal
@@ -117,6 +118,26 @@ def cases(*items: tuple[Sequence[str], str | None]) -> list[dict]:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+def cases_here(*argvs: Sequence[str]) -> list[dict]:
+    """Run commands one after another in this process; their exit codes and stderr, as
+    :func:`cases` gives them. For the cases whose behaviour is the command's (bad input, a
+    refused folder, a divergence), not the process' (a fault injected at import, a signal, a
+    lock held by another process): the subprocess' imports cost more than the commands.
+    """
+    from twolink_mj.cli.main import main
+
+    results = []
+    for argv in argvs:
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            try:
+                rc = main(list(argv))
+            except SystemExit as exc:
+                rc = exc.code
+        results.append({"rc": rc, "stderr": err.getvalue()})
+    return results
+
+
 def _cmd(*args: str, fault: str | None = None) -> list[str]:
     if fault is None:
         return [sys.executable, "-m", "twolink_mj", *args]
@@ -214,6 +235,7 @@ def complete_run(tmp_path_factory) -> Path:
 def copy_of(run_dir: Path, dest: Path) -> Path:
     dest.mkdir(parents=True)
     for name, data in snapshot(run_dir).items():
+        (dest / name).parent.mkdir(parents=True, exist_ok=True)  # a sweep's parts/
         (dest / name).write_bytes(data)
     return dest
 
@@ -251,7 +273,7 @@ def test_bad_input_is_refused_before_anything_is_written(tmp_path):
         ["simulate", "--out", str(tmp_path / f"o{i}"), *a] for i, (a, _) in enumerate(simulate)
     ]
     try:
-        results = cases(*((a, None) for a in argvs + [a for a, _ in others]))
+        results = cases_here(*argvs, *(a for a, _ in others))
     finally:
         taken.close()
     for r, (_, message) in zip(results, simulate + others, strict=True):
@@ -272,9 +294,9 @@ def test_divergence_at_the_first_step_is_a_diverged_run(tmp_path):
         ["--gains", "1e9", "1e9", "--video"],
     ]
     outs = [tmp_path / f"d{i}" for i in range(len(flags))]
-    results = cases(
-        *((["simulate", "--out", str(o), *f], None) for o, f in zip(outs, flags, strict=False)),
-        (["render", str(outs[-1])], None),  # the one-row run: a message, not a crash
+    results = cases_here(
+        *(["simulate", "--out", str(o), *f] for o, f in zip(outs, flags, strict=False)),
+        ["render", str(outs[-1])],  # the one-row run: a message, not a crash
     )
     for r, out in zip(results, outs, strict=False):
         assert r["rc"] == 3, r
@@ -301,7 +323,7 @@ def test_render_refuses_corrupt_trajectories(tmp_path, complete_run):
     empty = tmp_path / "empty"
     empty.mkdir()
     dirs = (truncated, shaped, nan, empty)
-    results = cases(*((["render", str(d)], None) for d in dirs))
+    results = cases_here(*(["render", str(d)] for d in dirs))
     expected = ["not a readable .npz", "q must have shape", "no finite joint angles", "no manifest"]
     for r, d, message in zip(results, dirs, expected, strict=True):
         assert r["rc"] == 2 and message in r["stderr"], r
@@ -345,7 +367,7 @@ def test_a_full_tmpfs_keeps_the_previous_complete_run():
     with tmpfs("700k") as disk:
         out = simulate_here(disk / "run", "--duration", "0.5")
         before = snapshot(out)
-        (r,) = cases((["simulate", "--out", str(out), "--duration", "0.5", "--w0", "8"], None))
+        (r,) = cases_here(["simulate", "--out", str(out), "--duration", "0.5", "--w0", "8"])
         assert r["rc"] == 1 and "kept the previous complete run" in r["stderr"], r
         assert snapshot(out) == before
 
@@ -371,11 +393,15 @@ RESUMABLE = {"sweep.json", "parts"}  # a sweep's plan and parts stay for the res
 def test_an_injected_enospc_keeps_the_previous_run_or_says_failed(tmp_path):
     from twolink_mj.cli.main import main
 
-    kept, fresh = [], []
+    kept, fresh, made = [], [], {}
     for i, (command, _) in enumerate(WRITES):
         out = tmp_path / f"kept{i}"
-        with contextlib.redirect_stdout(None):
-            assert main([*command, "--out", str(out)]) == 0
+        if id(command) in made:  # a copy of the same command's run (a run folder is relocatable)
+            copy_of(made[id(command)], out)
+        else:
+            with contextlib.redirect_stdout(None):
+                assert main([*command, "--out", str(out)]) == 0
+            made[id(command)] = out
         kept.append((out, snapshot(out)))
         fresh.append(tmp_path / f"fresh{i}")
     results = cases(
@@ -500,7 +526,7 @@ def test_a_second_run_into_a_busy_folder_is_refused(tmp_path):
     out = tmp_path / "busy"
     first = start("simulate", "--out", str(out), "--duration", "600")
     read_stderr_until(first, "simulating:")
-    (second,) = cases((["simulate", "--out", str(out), "--duration", "0.2"], None))
+    (second,) = cases_here(["simulate", "--out", str(out), "--duration", "0.2"])
     first.send_signal(signal.SIGINT)
     first.communicate(timeout=TIMEOUT)
     assert second["rc"] == 2 and "is in use by another run" in second["stderr"]
@@ -556,23 +582,20 @@ def test_serve_listens_on_loopback_unless_bind_opens_it(tmp_path, bind, expected
 # -- a relative --model, read from another folder --------------------------------------------------
 
 
-def test_a_relative_model_is_stored_resolved(tmp_path):
+def test_a_relative_model_is_stored_resolved(tmp_path, monkeypatch):
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     model = Path(__file__).parents[1] / "models" / "twolink.xml"
     (tmp_path / "a" / "arm.xml").write_bytes(model.read_bytes())
-    r = subprocess.run(
-        _cmd("simulate", "--model", "arm.xml", "--duration", "0.2", "--out", "run"),
-        cwd=tmp_path / "a", env=ENV, capture_output=True, text=True, timeout=TIMEOUT,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr
+    monkeypatch.chdir(tmp_path / "a")
+    (r,) = cases_here(["simulate", "--model", "arm.xml", "--duration", "0.2", "--out", "run"])
+    assert r["rc"] == 0, r
     info = json.loads((tmp_path / "a" / "run" / "manifest.json").read_text())
     assert info["parameters"]["model_path"] == str(tmp_path / "a" / "arm.xml")
-    again = subprocess.run(
-        _cmd("simulate", "--replay", str(tmp_path / "a" / "run" / "manifest.json"), "--out", "r2"),
-        cwd=tmp_path / "b", env=ENV, capture_output=True, text=True, timeout=TIMEOUT,
-    )  # fmt: skip
-    assert again.returncode == 0, again.stderr
+    monkeypatch.chdir(tmp_path / "b")
+    manifest = str(tmp_path / "a" / "run" / "manifest.json")
+    (again,) = cases_here(["simulate", "--replay", manifest, "--out", "r2"])
+    assert again["rc"] == 0, again
     assert status(tmp_path / "b" / "r2") == "complete"
 
 
@@ -593,13 +616,13 @@ def test_a_folder_of_another_kind_is_refused_untouched(tmp_path):
     notes.mkdir()
     (notes / "a.txt").write_text("mine")
     before = {d: snapshot(d) for d in (run_dir, sweep_dir, notes)}
-    results = cases(
-        ([*SWEEP_SMALL, "--out", str(run_dir)], None),  # deleted the simulate run before
-        (["simulate", "--duration", "0.3", "--out", str(sweep_dir)], None),  # mixed into it
-        (["compare", "--quick", "--out", str(sweep_dir)], None),
-        (["reproduce-paper", "--out", str(run_dir)], None),
-        (["simulate", "--duration", "0.3", "--out", str(notes)], None),
-        (["render", str(run_dir), "--output", str(sweep_dir / "v.mp4")], None),
+    results = cases_here(
+        [*SWEEP_SMALL, "--out", str(run_dir)],  # deleted the simulate run before
+        ["simulate", "--duration", "0.3", "--out", str(sweep_dir)],  # mixed into it
+        ["compare", "--quick", "--out", str(sweep_dir)],
+        ["reproduce-paper", "--out", str(run_dir)],
+        ["simulate", "--duration", "0.3", "--out", str(notes)],
+        ["render", str(run_dir), "--output", str(sweep_dir / "v.mp4")],
     )
     holds = ["a simulate run", "a sweep", "a sweep", "a simulate run", "not a twolink run (a.txt)",
              "a sweep"]  # fmt: skip
@@ -621,9 +644,9 @@ def test_overwrite_replaces_another_kind_of_run_and_nothing_is_left_of_it(tmp_pa
     (run_dir / "stray.txt").write_text("not listed in the manifest")
     with contextlib.redirect_stdout(None), contextlib.redirect_stderr(None):
         assert main([*SWEEP_SMALL, "--out", str(sweep_dir)]) == 0
-    results = cases(
-        ([*SWEEP_SMALL, "--out", str(run_dir), "--overwrite"], None),
-        (["simulate", "--duration", "0.3", "--out", str(sweep_dir), "--overwrite"], None),
+    results = cases_here(
+        [*SWEEP_SMALL, "--out", str(run_dir), "--overwrite"],
+        ["simulate", "--duration", "0.3", "--out", str(sweep_dir), "--overwrite"],
     )
     assert [r["rc"] for r in results] == [0, 0], results
     info = json.loads((run_dir / "manifest.json").read_text())
@@ -635,23 +658,14 @@ def test_overwrite_replaces_another_kind_of_run_and_nothing_is_left_of_it(tmp_pa
     assert_clean(sweep_dir)  # no parts/, plots/, sweep.json or summary.md left beside it
 
 
-def test_replay_without_out_writes_a_new_folder_beside_the_run(tmp_path, complete_run):
+def test_replay_without_out_writes_a_new_folder_beside_the_run(tmp_path, complete_run, monkeypatch):
     run_dir = copy_of(complete_run, tmp_path / "run")
     before = snapshot(run_dir)
-    results = [
-        subprocess.run(
-            _cmd("simulate", "--replay", str(run_dir / "manifest.json")),
-            env=ENV,
-            cwd=tmp_path,
-            capture_output=True,
-            text=True,
-            timeout=TIMEOUT,
-        )  # fmt: skip
-        for _ in range(2)
-    ]
+    monkeypatch.chdir(tmp_path)
+    results = cases_here(*[["simulate", "--replay", str(run_dir / "manifest.json")]] * 2)
     for r, name in zip(results, ("run-replay", "run-replay-2"), strict=True):
-        assert r.returncode == 0, r.stderr
-        assert f"the replay goes into a new folder, {tmp_path / name}" in r.stderr
+        assert r["rc"] == 0, r
+        assert f"the replay goes into a new folder, {tmp_path / name}" in r["stderr"]
         assert status(tmp_path / name) == "complete"
         assert_clean(tmp_path / name)
         replayed = np.load(tmp_path / name / "trajectory.npz")
@@ -738,7 +752,7 @@ def test_a_lock_file_left_behind_never_refuses_the_folder(tmp_path, complete_run
         (out / ".twolink.lock").write_text(str(pid))
         (out / f".staging-{pid}").mkdir()
         (out / f".staging-{pid}" / "trajectory.npz").write_bytes(b"half")
-        (r,) = cases((["simulate", "--out", str(out), "--duration", "0.3", "--w0", "8"], None))
+        (r,) = cases_here(["simulate", "--out", str(out), "--duration", "0.3", "--w0", "8"])
         assert r["rc"] == 0, r
         assert status(out) == "complete"
         assert_clean(out)  # the lock released, the stale staging folder gone
@@ -874,7 +888,7 @@ def test_a_forked_worker_of_a_killed_run_does_not_hold_its_folder(tmp_path, comp
     worker = int(child_pid.read_text())
     try:
         assert (out / ".twolink.lock").exists()  # left behind, its worker still alive
-        (second,) = cases((["simulate", "--out", str(out), "--duration", "0.3"], None))
+        (second,) = cases_here(["simulate", "--out", str(out), "--duration", "0.3"])
         assert second["rc"] == 0, second
         assert status(out) == "complete"
         assert_clean(out)

@@ -1,9 +1,11 @@
-"""docs/benchmark-your-controller.md, end to end: every command of the page runs, in order.
+"""docs/benchmark-your-controller.md, end to end: every command of the page runs.
 
 Each ``bash`` block's command runs from the repository's root with ``runs/`` replaced by a
 temporary folder; the page's figures for the sliding-mode controller (our own arithmetic, the
 same on every machine) are checked against what the commands wrote, the page's worst-run
-command against the sweep's summary, and that run against the sweep's row, bit for bit.
+command against the sweep's summary, and that run against the sweep's row, bit for bit. One
+test per section, so that the workers share them (the sweep and its worst run stay together:
+the second needs the first's summary).
 """
 
 from __future__ import annotations
@@ -49,20 +51,29 @@ def _row(table_md: str, limit: str, controller: str) -> list[str]:
     raise AssertionError(f"no row {limit}/{controller}")
 
 
-def test_every_command_of_the_page_runs_and_its_figures_are_the_runs(tmp_path, require_system):
-    require_system("egl")  # the last command renders a video
-    commands = [line for block in _blocks("bash") for line in block.splitlines() if line]
-    assert [c.split()[0:2] for c in commands] == [
+def _commands() -> list[str]:
+    return [line for block in _blocks("bash") for line in block.splitlines() if line]
+
+
+def test_the_page_runs_the_example_then_compare_sweep_and_simulate():
+    assert [c.split()[0:2] for c in _commands()] == [
         ["python", "examples/sliding_mode.py"],
         ["twolink", "compare"],
         ["twolink", "sweep"],
         ["twolink", "simulate"],
     ]
-    page = PAGE.read_text()
-    out = _run(commands[0], tmp_path)
+
+
+def test_the_example_runs_both_protocols_to_the_same_run(tmp_path):
+    out = _run(_commands()[0], tmp_path)
     assert "batch run equals the scalar run bit for bit: True" in out
 
-    _run(commands[1], tmp_path)
+
+def test_the_comparison_table_has_the_pages_figures(tmp_path):
+    # Slow by nature: the page's comparison, four controllers (two of them QP MPCs) at two
+    # limits for 3 s, in a fresh `twolink` process as a reader runs it.
+    _run(_commands()[1], tmp_path)
+    page = PAGE.read_text()
     table = (tmp_path / "smc-compare" / "table.md").read_text()
     for limit in ("50", "none"):
         got = _row(table, limit, "smc")
@@ -72,6 +83,12 @@ def test_every_command_of_the_page_runs_and_its_figures_are_the_runs(tmp_path, r
     info = json.loads((tmp_path / "smc-compare" / "manifest.json").read_text())
     assert info["controller_specs"][0]["source"] == str(ROOT / "examples" / "sliding_mode.py")
 
+
+def test_the_sweeps_success_rates_and_its_worst_run_are_the_pages(tmp_path, require_system):
+    # Slow by nature: the page's 54-run sweep, then its worst run again with a video (the
+    # second command needs the first's summary).
+    require_system("egl")  # the worst run's command renders a video
+    commands, page = _commands(), PAGE.read_text()
     _run(commands[2], tmp_path)
     summary = (tmp_path / "smc-sweep" / "summary.md").read_text()
     for controller in ("smc", "one_step"):
@@ -92,6 +109,8 @@ def test_every_command_of_the_page_runs_and_its_figures_are_the_runs(tmp_path, r
     metrics = json.loads((run / "metrics.json").read_text())
     assert [metrics["joint1"]["iae"], metrics["joint2"]["iae"]] == [row["iae_1"], row["iae_2"]]
 
+
+def test_the_python_snippet_writes_a_run_with_the_factorys_parameters(tmp_path):
     (script,) = [b for b in _blocks("python") if "write_run" in b]
     (tmp_path / "snippet.py").write_text(script.replace("runs/", f"{tmp_path}/"))
     _run(f"python {tmp_path / 'snippet.py'}", tmp_path)

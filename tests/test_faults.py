@@ -1,6 +1,8 @@
 """Fault injection: every fault ends in one of the three states of ``runs/folder.py``.
 
-Each case runs the real ``twolink`` command in a subprocess and checks what a user would see:
+Each case runs the real ``twolink`` command (its ``main``: in a subprocess where the process
+matters, a fault injected under the imports, a signal, a lock held by another process or a
+hang to time out; in this process otherwise) and checks what a user would see:
 the exit code, the one-line message, and what the output folder holds (a previous complete
 run untouched, a new complete run, or a new partial run whose manifest says ``interrupted``,
 ``diverged`` or ``failed: <reason>``; never a mix, a staging folder, a lock or a temporary

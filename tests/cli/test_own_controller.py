@@ -8,8 +8,6 @@ factory's controller passed to :func:`simulate` from Python, bit for bit.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
@@ -195,7 +193,7 @@ BAD = [
 @pytest.mark.parametrize("command", ["simulate", "compare", "sweep"])
 @pytest.mark.parametrize(("spec", "message"), BAD)
 def test_a_bad_spec_exits_2_naming_it_without_a_traceback_and_writes_nothing(
-    tmp_path, law, command, spec, message
+    tmp_path, law, command, spec, message, capsys
 ):
     text = spec.format(law=law, law_dir=law.parent)
     out = tmp_path / "out"
@@ -205,14 +203,15 @@ def test_a_bad_spec_exits_2_naming_it_without_a_traceback_and_writes_nothing(
         "compare": ["--quick", "--duration", "0.3"],
         "sweep": ["--vary", "mass2=1,2", "--duration", "0.3", "--executor", "local"],
     }[command]
-    result = subprocess.run(
-        [sys.executable, "-m", "twolink_mj", command, flag[command], text, *extra, "--out",
-         str(out)],
-        capture_output=True, text=True, timeout=120, check=False,
-    )  # fmt: skip
-    assert result.returncode == 2, result.stderr
-    assert message in result.stderr and "Traceback" not in result.stderr
-    assert text.split("=")[-1].split(":")[0] in result.stderr or "nonesuch" in result.stderr
+    # In this process: the refusal is the command's, and a fresh process per case cost 2 s.
+    try:
+        code = main([command, flag[command], text, *extra, "--out", str(out)])
+    except SystemExit as exc:
+        code = exc.code
+    stderr = capsys.readouterr().err
+    assert code == 2, stderr
+    assert message in stderr and "Traceback" not in stderr
+    assert text.split("=")[-1].split(":")[0] in stderr or "nonesuch" in stderr
     assert not out.exists()
 
 

@@ -24,14 +24,17 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 from twolink_mj.plant.mjcf import load_model  # noqa: E402
 from twolink_mj.plant.params import ArmParams
 
-# Files whose tests are slow one by one (each runs `twolink` end to end, mostly in a fresh
+# Files whose tests are slow one by one (each runs `twolink` end to end, some in a fresh
 # process) and whose module fixtures are cheap: their tests go to whichever worker is free
 # (--dist loadgroup without a group). Every other file is one xdist group, so that its module
 # fixtures (a comparison, Table I's runs, a sweep) are computed once, as --dist loadfile did:
-# with tests/test_faults.py on one worker alone the suite waited on it for minutes.
+# with tests/test_faults.py on one worker alone the suite waited on it for minutes. A test that
+# carries its own group (tests/test_docs.py groups the examples of one command) keeps it.
 SPREAD = frozenset(
     {
         "tests/test_faults.py",
+        "tests/test_docs_benchmark.py",
+        "tests/cli/test_own_controller.py",
         "tests/viz/test_recording.py",
         "tests/viz/test_viewer.py",
         "tests/cli/test_progress.py",
@@ -43,20 +46,61 @@ SPREAD = frozenset(
     }
 )
 
+# The longest work first, so that no long test is left alone at the end while the other
+# worker idles: what a group (a file) or one test of a SPREAD file takes [s], roughly, as
+# `--durations=0` measured it on the 2-core EPYC under load (the ratios are what matter). A
+# node id starting with the key gets its time; the rest follow in collection order, the groups
+# before the single tests, which fill the gaps at the end.
+SLOW = {
+    "tests/viz/test_web_viewer.py": 34,  # headless Chromium drawing WebGL in software
+    "tests/test_golden.py": 29,
+    "tests/control/test_nmpc.py": 29,
+    "tests/control/test_mpc_qp.py": 28,
+    "tests/sim/test_robustness_closed_form.py": 23,
+    "tests/experiments/test_compare_pictures.py": 20,
+    "tests/experiments/test_compare.py": 18,
+    "tests/test_docs.py::test_the_documented_figures_are_what_the_commands_print[docs/rep": 17,
+    "tests/experiments/test_sweep.py": 17,
+    "tests/test_docs.py::test_the_documented_figures_are_what_the_commands_print[docs/rob": 16,
+    "tests/control/test_tracking.py": 15,
+    "tests/test_docs_benchmark.py::test_the_sweeps": 14,
+    "tests/viz/test_recording.py::test_sigint": 12,
+    "tests/viz/test_viewer.py::test_simulate_viewer_paces": 11,
+    "tests/viz/test_video.py": 11,
+    "tests/sim/test_batch.py": 10,
+    "tests/experiments/test_paper_reproduce.py": 10,
+    "tests/viz/test_playback.py": 10,
+    "tests/test_docs_benchmark.py::test_the_comparison": 9,
+    "tests/cli/test_progress.py::test_reproduce_paper": 8,
+    "tests/cli/test_progress.py::test_compare": 8,
+    "tests/test_install.py": 8,
+    "tests/sim/test_simulation.py::test_torque_hold": 8,
+    "tests/viz/test_recording.py::test_two_writers": 8,
+    "tests/test_faults.py::test_ctrl_c": 7,
+    "tests/test_docs.py::test_the_documented_figures_are_what_the_commands_print[READ": 7,
+    "tests/viz/test_viewer.py::test_view_closes": 6,
+}
+
+
+def _slow(nodeid: str) -> float:
+    return max((s for key, s in SLOW.items() if nodeid.startswith(key)), default=0.0)
+
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """One xdist group per file, except the SPREAD files, whose tests come last.
+    """One xdist group per file, except the SPREAD files; the slowest work first (SLOW).
 
-    Last, so that the workers start on the large groups and the single tests fill the gaps at
-    the end. The order within a file is kept, so its module fixtures are made once per worker.
+    The scheduler keeps this order (--no-loadscope-reorder). The order within a group is kept,
+    so its module fixtures are made once, on one worker.
     """
     del config
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     for item in items:
         path = os.path.relpath(str(item.path), root).replace(os.sep, "/")
-        if path not in SPREAD:
+        if path not in SPREAD and item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(path))
-    items.sort(key=lambda item: item.get_closest_marker("xdist_group") is None)
+    items.sort(
+        key=lambda item: (-_slow(item.nodeid), item.get_closest_marker("xdist_group") is None)
+    )
 
 
 @pytest.fixture(scope="session")

@@ -167,7 +167,23 @@ EXAMPLES = examples()
 _PRINTED: dict[tuple[str, str], str] = {}  # one run of a command that several places quote
 
 
-@pytest.mark.parametrize("example", EXAMPLES, ids=[e.name for e in EXAMPLES])
+def _by_command(examples: list[DocExample]) -> list:
+    """The examples as parameters, those of one command in one xdist group (named by the
+    first), so that the command runs once while the others spread over the workers."""
+    first: dict[tuple[str, str], str] = {}
+    return [
+        pytest.param(
+            e,
+            id=e.name,
+            marks=pytest.mark.xdist_group(
+                f"tests/test_docs.py:{first.setdefault((e.language, e.code), e.name)}"
+            ),
+        )
+        for e in examples
+    ]
+
+
+@pytest.mark.parametrize("example", _by_command(EXAMPLES))
 def test_the_documented_figures_are_what_the_commands_print(example, tmp_path):
     key = (example.language, example.code)
     if key not in _PRINTED:

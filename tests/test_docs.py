@@ -185,6 +185,9 @@ def _by_command(examples: list[DocExample]) -> list:
 
 @pytest.mark.parametrize("example", _by_command(EXAMPLES))
 def test_the_documented_figures_are_what_the_commands_print(example, tmp_path):
+    """Each block runs as a reader runs it, in a fresh process (a bash block's commands each
+    in their own): the slow ones are the docs' own runs (reproduce-paper, two 60 s friction
+    runs, the delay limits' root search), each run once for every place that quotes it."""
     key = (example.language, example.code)
     if key not in _PRINTED:
         _PRINTED[key] = run_example(example, tmp_path)

@@ -70,8 +70,8 @@ def test_the_example_runs_both_protocols_to_the_same_run(tmp_path):
 
 
 def test_the_comparison_table_has_the_pages_figures(tmp_path):
-    # Slow by nature: the page's comparison, four controllers (two of them QP MPCs) at two
-    # limits for 3 s, in a fresh `twolink` process as a reader runs it.
+    """Slow by nature: the page's comparison, four controllers (two of them QP MPCs) at two
+    limits for 3 s, with its figures and recording, in a fresh process as a reader runs it."""
     _run(_commands()[1], tmp_path)
     page = PAGE.read_text()
     table = (tmp_path / "smc-compare" / "table.md").read_text()
@@ -85,8 +85,8 @@ def test_the_comparison_table_has_the_pages_figures(tmp_path):
 
 
 def test_the_sweeps_success_rates_and_its_worst_run_are_the_pages(tmp_path, require_system):
-    # Slow by nature: the page's 54-run sweep, then its worst run again with a video (the
-    # second command needs the first's summary).
+    """Slow by nature: the page's 54-run sweep on a process pool, then its worst run again with
+    a 90-frame video, two fresh processes (the second command needs the first's summary)."""
     require_system("egl")  # the worst run's command renders a video
     commands, page = _commands(), PAGE.read_text()
     _run(commands[2], tmp_path)

@@ -393,6 +393,8 @@ RESUMABLE = {"sweep.json", "parts"}  # a sweep's plan and parts stay for the res
 
 
 def test_an_injected_enospc_keeps_the_previous_run_or_says_failed(tmp_path):
+    """Slow by nature: sixteen faulty writes, each a whole command (simulate, compare, sweep)
+    with its files, in a subprocess whose write call is wrapped under the imports."""
     from twolink_mj.cli.main import main
 
     kept, fresh, made = [], [], {}
@@ -434,6 +436,7 @@ def test_an_injected_enospc_keeps_the_previous_run_or_says_failed(tmp_path):
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_during_the_run_writes_the_partial_run(tmp_path, complete_run, sig, code):
+    """Slow by nature: a real process and a real signal, sent once it simulates."""
     out = copy_of(complete_run, tmp_path / "run")
     proc = start("simulate", "--out", str(out), "--duration", "600")
     read_stderr_until(proc, "simulating:")
@@ -484,6 +487,7 @@ def test_a_run_killed_in_the_swap_is_rolled_forward(tmp_path, complete_run):
 
 
 def test_ctrl_c_inside_the_nmpc_solver_stops_compare(tmp_path):
+    """Slow by nature: a real compare process (CasADi imported) stopped inside IPOPT."""
     out = tmp_path / "compare"
     proc = start(
         "compare", "--controllers", "one_step,nmpc", "--limits", "none", "--maneuvers", "paper",
@@ -500,6 +504,8 @@ def test_ctrl_c_inside_the_nmpc_solver_stops_compare(tmp_path):
 
 
 def test_ctrl_c_in_a_process_pool_stops_the_sweep_and_keeps_its_parts(tmp_path):
+    """Slow by nature: a sweep process and its two pool workers, each importing the package,
+    run until a part is written."""
     out = tmp_path / "sweep"
     args = [
         "sweep", "--out", str(out), "--vary", "mass2=0.5:1.5:40", "--controllers", "mpc_n1",
@@ -525,6 +531,7 @@ def test_ctrl_c_in_a_process_pool_stops_the_sweep_and_keeps_its_parts(tmp_path):
 
 
 def test_a_second_run_into_a_busy_folder_is_refused(tmp_path):
+    """Slow by nature: the folder is held by another process, which must be running."""
     out = tmp_path / "busy"
     first = start("simulate", "--out", str(out), "--duration", "600")
     read_stderr_until(first, "simulating:")
@@ -686,6 +693,7 @@ def test_replay_without_out_writes_a_new_folder_beside_the_run(tmp_path, complet
     ],
 )
 def test_a_refused_mujoco_gl_leaves_no_folder(tmp_path, backend, extra, message):
+    """Slow by nature: MuJoCo reads MUJOCO_GL once, at import: three fresh processes."""
     env = {k: v for k, v in ENV.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env.update(extra, MUJOCO_GL=backend, FAULT="none:")
     saved = simulate_here(tmp_path / "saved", "--duration", "0.2")

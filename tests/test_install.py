@@ -28,7 +28,8 @@ def _run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
 
 
 def test_a_wheel_installed_in_a_fresh_venv_runs_simulate_from_another_folder(tmp_path):
-    # Slow by nature: building the wheel and installing it into a fresh venv is the test.
+    """Slow by nature: building the wheel, installing it into a fresh venv and running its
+    ``twolink`` there (a fresh process that imports everything anew) is the test."""
     # A copy, so that the build's build/ and *.egg-info stay out of the working tree.
     src = tmp_path / "src"
     src.mkdir()

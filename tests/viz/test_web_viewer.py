@@ -156,8 +156,9 @@ def upper_arm(arm: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
 
 
 def test_the_served_web_viewer_shows_the_arm_in_a_browser(tmp_path):
-    # Slow by nature: a `twolink simulate --serve` process, rerun's web viewer fetched by
-    # headless Chromium and drawn in software (SwiftShader) before the screenshot is read.
+    """Slow by nature: a `twolink simulate --serve` process, rerun's web viewer (some 30 MB
+    of wasm) compiled by headless Chromium and drawn in software (SwiftShader) before the
+    screenshot is read: about 11 s of Chromium's CPU. It starts first (tests/conftest.py)."""
     model = load_model()
     out = tmp_path / "run"
     grpc_port, web_port = free_port(), free_port()

@@ -693,7 +693,8 @@ def test_replay_without_out_writes_a_new_folder_beside_the_run(tmp_path, complet
     ],
 )
 def test_a_refused_mujoco_gl_leaves_no_folder(tmp_path, backend, extra, message):
-    """Slow by nature: MuJoCo reads MUJOCO_GL once, at import: three fresh processes."""
+    """Slow by nature: MuJoCo reads MUJOCO_GL once, at import, and a second refused glfw
+    start in one process aborts (libc++'s recursive static initialization): three processes."""
     env = {k: v for k, v in ENV.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env.update(extra, MUJOCO_GL=backend, FAULT="none:")
     saved = simulate_here(tmp_path / "saved", "--duration", "0.2")

@@ -5,10 +5,17 @@ pytest-xdist shares the tests among its workers (:func:`pytest_collection_modify
 
 from __future__ import annotations
 
-import ctypes
-import functools
-import glob
 import os
+
+# Two workers on two cores: OpenBLAS's default of one thread per core in each worker
+# oversubscribes the cores, and its threads spin while they wait (a delay-limit search of
+# 200 x 200 eigenproblems took three times the CPU). One BLAS thread per process, set before
+# numpy loads it; the tests' subprocesses inherit it. Results do not depend on it.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import ctypes  # noqa: E402
+import functools  # noqa: E402
+import glob  # noqa: E402
 import shutil
 import subprocess
 import sys

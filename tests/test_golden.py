@@ -150,6 +150,8 @@ def _compare_quick_runs() -> dict[str, dict[str, np.ndarray]]:
 
 @pytest.fixture(scope="module")
 def compare_quick_runs():
+    """Slow by nature: the 16 hashed runs (8 controllers x 2 limits, 2 s each, the NMPC's
+    among them), once for the module."""
     return _compare_quick_runs()
 
 

@@ -58,6 +58,8 @@ def test_a_note_gets_its_line_and_quiet_prints_nothing():
 
 
 def test_compare_prints_progress_lines_and_none_with_quiet(tmp_path, capsys):
+    """Slow by nature: two whole comparisons, with and without --quiet, each drawing its figures
+    (compare has no switch to skip them)."""
     args = ["compare", "--quick", "--controllers", "lq", "--no-recording"]
     assert main([*args, "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err

@@ -244,6 +244,7 @@ def test_view_screenshot_has_the_tip_where_the_camera_projects_it(saved_run, xvf
 
 
 def test_simulate_viewer_paces_the_run_and_writes_the_same_run(xvfb, tmp_path):
+    """Slow by nature: a process with a viewer window, paced to 1 s at twice real time."""
     live, plain = tmp_path / "live", tmp_path / "plain"
     args = ["simulate", "--duration", "1"]
     proc = _cli(

@@ -131,6 +131,7 @@ def cases_here(*argvs: Sequence[str]) -> list[dict]:
     results = []
     for argv in argvs:
         err = io.StringIO()
+        rc: str | int | None
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
             try:
                 rc = main(list(argv))

@@ -33,7 +33,7 @@ from twolink_mj.plant.mjcf import load_model
 from twolink_mj.runs.folder import load_trajectory
 
 ENV = dict(os.environ, RERUN_ANALYTICS="0", RUST_LOG="error")
-WIDTH, HEIGHT = 1280, 800  # [CSS px], the page's viewport
+WIDTH, HEIGHT = 960, 600  # [CSS px], the page's viewport (1280 x 800 took twice the CPU)
 SHOT_TIMEOUT = 60.0  # [s] for the viewer to load and draw the arm
 CHROMIUM_FLAGS = (
     "--headless=new",
@@ -158,7 +158,8 @@ def upper_arm(arm: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
 def test_the_served_web_viewer_shows_the_arm_in_a_browser(tmp_path):
     """Slow by nature: a `twolink simulate --serve` process, rerun's web viewer (some 30 MB
     of wasm) compiled by headless Chromium and drawn in software (SwiftShader) before the
-    screenshot is read: about 11 s of Chromium's CPU. It starts first (tests/conftest.py)."""
+    screenshot is read: 10-13 s of Chromium's CPU at 960 x 600 (19 s at 1280 x 800). It starts
+    first (tests/conftest.py)."""
     model = load_model()
     out = tmp_path / "run"
     grpc_port, web_port = free_port(), free_port()

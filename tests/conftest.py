@@ -71,6 +71,7 @@ SLOW = {
     "tests/test_docs.py::test_the_documented_figures_are_what_the_commands_print[docs/rob": 16,
     "tests/control/test_tracking.py": 15,
     "tests/test_docs_benchmark.py::test_the_sweeps": 14,
+    "tests/test_faults.py::test_an_injected_enospc": 11,
     "tests/viz/test_recording.py::test_sigint": 12,
     "tests/viz/test_viewer.py::test_simulate_viewer_paces": 11,
     "tests/viz/test_video.py": 11,

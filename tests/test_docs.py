@@ -167,8 +167,27 @@ EXAMPLES = examples()
 _PRINTED: dict[tuple[str, str], str] = {}  # one run of a command that several places quote
 
 
-@pytest.mark.parametrize("example", EXAMPLES, ids=[e.name for e in EXAMPLES])
+def _by_command(examples: list[DocExample]) -> list:
+    """The examples as parameters, those of one command in one xdist group (named by the
+    first), so that the command runs once while the others spread over the workers."""
+    first: dict[tuple[str, str], str] = {}
+    return [
+        pytest.param(
+            e,
+            id=e.name,
+            marks=pytest.mark.xdist_group(
+                f"tests/test_docs.py:{first.setdefault((e.language, e.code), e.name)}"
+            ),
+        )
+        for e in examples
+    ]
+
+
+@pytest.mark.parametrize("example", _by_command(EXAMPLES))
 def test_the_documented_figures_are_what_the_commands_print(example, tmp_path):
+    """Each block runs as a reader runs it, in a fresh process (a bash block's commands each
+    in their own): the slow ones are the docs' own runs (reproduce-paper, two 60 s friction
+    runs, the delay limits' root search), each run once for every place that quotes it."""
     key = (example.language, example.code)
     if key not in _PRINTED:
         _PRINTED[key] = run_example(example, tmp_path)

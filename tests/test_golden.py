@@ -175,6 +175,8 @@ def _compare_quick_runs(names: Collection[str] | None = None) -> dict[str, dict[
 
 @pytest.fixture(scope="module")
 def compare_quick_runs():
+    """Slow by nature: the 16 hashed runs (8 controllers x 2 limits, 2 s each, the NMPC's
+    among them), once for the module."""
     return _compare_quick_runs()
 
 

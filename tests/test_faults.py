@@ -753,6 +753,38 @@ def test_a_signal_while_the_command_loads_is_one_line(tmp_path, sig, code):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_an_interrupt_a_native_module_caught_still_exits_with_the_signals_code(tmp_path):
+    """Under ``python -m``, CPython ends a process by SIGINT when a KeyboardInterrupt went
+    unhandled through its last PyRun_String, even one the caller then caught (mujoco's pybind11
+    init, interrupted while it loads: seen as exit -2 for a SIGTERM under load). A
+    sitecustomize sets that flag the same way; the SIGTERM still ends the command with 143."""
+    site = tmp_path / "site"
+    site.mkdir()
+    # CPython clears the flag at every PyRun_String (mujoco's import calls it again), so it is
+    # set last: by an exit handler, registered once the main module runs.
+    (site / "sitecustomize.py").write_text(
+        "import atexit, ctypes, io, sys\n"
+        "def set_flag():\n"
+        "    err, sys.stderr = sys.stderr, io.StringIO()\n"
+        "    ctypes.pythonapi.PyRun_SimpleString(b'raise KeyboardInterrupt')\n"
+        "    sys.stderr = err\n"
+        "class Register:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'twolink_mj.cli.main':\n"
+        "            atexit.register(set_flag)\n"
+        "sys.meta_path.insert(0, Register())\n"
+    )
+    proc = start(
+        "simulate", "--out", str(tmp_path / "s"), "--duration", "60",
+        PYTHONPATH=os.pathsep.join([str(site), *filter(None, [ENV.get("PYTHONPATH")])]),
+    )  # fmt: skip
+    wait_for("the signal handler", lambda: _handles_sigterm(proc.pid) or proc.poll() is not None)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=TIMEOUT)
+    assert proc.returncode == 143, err
+    assert one_line(err) == "twolink simulate: interrupted", err
+
+
 # -- locks that cannot strand a folder -----------------------------------------------------------
 
 

@@ -21,10 +21,13 @@ import subprocess
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
+
+import twolink_mj
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
@@ -92,6 +95,20 @@ SLOW = {
 
 def _slow(nodeid: str) -> float:
     return max((s for key, s in SLOW.items() if nodeid.startswith(key)), default=0.0)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Compile the package's modules once, in the controller, before the workers start.
+
+    Many tests run ``twolink`` in a fresh interpreter. Where ``PYTHONDONTWRITEBYTECODE`` is set
+    (as on the CI machines) or a module changed since its ``.pyc``, each of them compiled every
+    module of the package again from source (about 0.15 s of CPU a process); pip compiles the
+    dependencies when it installs them, but not an editable install's own modules.
+    """
+    if not hasattr(config, "workerinput"):
+        import compileall
+
+        compileall.compile_dir(str(Path(twolink_mj.__file__).parent), quiet=1)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -475,6 +475,63 @@ def _overlaps(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> boo
     return a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3]
 
 
+def trims(model: mujoco.MjModel, quality: Quality) -> bool:
+    """Whether frames can skip work: no shadows, reflections or spotlights.
+
+    Then every pixel shows only the geoms drawn into it, lit per vertex by directional lights,
+    whose light is the same at every vertex of a flat face.
+    """
+    directional = int(mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    return not quality.shadows and bool(np.all(model.light_type == directional))
+
+
+def in_view(camera: mujoco.MjvGLCamera, geoms: Sequence[ExtraGeom], aspect: float) -> NDArray:
+    """Which of ``geoms`` may show in a frame from ``camera``, (n,) bool.
+
+    A box is out of view when its 8 corners all lie outside one plane of the camera's frustum
+    (widened by 1 %); other geoms and labelled ones (their text can reach into the frame) are
+    always in view.
+
+    Args:
+        camera: the scene's camera, as ``mjr_render`` uses it (``mjv_averageCamera``).
+        geoms: the extra geoms.
+        aspect: the frame's width over its height.
+    """
+    keep = np.ones(len(geoms), dtype=bool)
+    box = int(mujoco.mjtGeom.mjGEOM_BOX)
+    boxes = [i for i, g in enumerate(geoms) if g.type == box and not g.label]
+    if not boxes:
+        return keep
+    signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, 8).T  # (8, 3)
+    size = np.array([geoms[i].size for i in boxes])  # (m, 3)
+    mat = np.array([geoms[i].mat for i in boxes]).reshape(-1, 3, 3)
+    pos = np.array([geoms[i].pos for i in boxes])
+    corners = pos[:, None, :] + np.einsum("mij,mkj->mki", mat, signs[None] * size[:, None, :])
+    forward, up = np.asarray(camera.forward, float), np.asarray(camera.up, float)
+    rel = corners - np.asarray(camera.pos, float)
+    x, y, z = rel @ np.cross(forward, up), rel @ up, rel @ forward  # (m, 8) each
+    bottom, top = float(camera.frustum_bottom), float(camera.frustum_top)
+    half = float(camera.frustum_width) or 0.5 * aspect * (top - bottom)
+    centre, near, far = (float(camera.frustum_center), float(camera.frustum_near),
+                         float(camera.frustum_far))  # fmt: skip
+    margin = 0.01 * max(half, top - bottom)
+    left, right = centre - half - margin, centre + half + margin
+    bottom, top = bottom - margin, top + margin
+    # Perspective: a point shows where near * (x, y) / z is inside the near plane's rectangle;
+    # orthographic: where (x, y) is.
+    depth = np.ones_like(z) if camera.orthographic else z / near
+    outside = (
+        (x < left * depth).all(axis=1)
+        | (x > right * depth).all(axis=1)
+        | (y < bottom * depth).all(axis=1)
+        | (y > top * depth).all(axis=1)
+        | (z < near).all(axis=1)
+        | (z > far).all(axis=1)
+    )
+    keep[boxes] = ~outside
+    return keep
+
+
 class OffscreenRenderer:
     """Renders frames of one model offscreen: the scene at ``data`` plus extra geoms and text.
 
@@ -492,6 +549,11 @@ class OffscreenRenderer:
         stamp_text: draw text as ``mjr_overlay`` does, its boxes in GL and its letters copied
             from bitmaps read back once: the same pixels, at a fraction of the cost on a
             software renderer. False calls ``mjr_overlay`` for every frame.
+        trim: skip drawing work that cannot change a frame without shadows or reflections
+            (see :func:`trims`): extra boxes wholly outside the view are left out (the same
+            pixels), and box faces are drawn as one quad each instead of the MJCF's
+            ``numquads`` squared (the same pixels on matte boxes; a specular box's highlight,
+            interpolated from fewer vertices, may move by one level). False draws everything.
 
     Raises:
         ConfigError: for a size out of range or an unknown camera.
@@ -508,6 +570,7 @@ class OffscreenRenderer:
         camera: CameraSpec | None = None,
         max_extra_geoms: int = 1000,
         stamp_text: bool = True,
+        trim: bool = True,
     ) -> None:
         for name, value in (("width", width), ("height", height)):
             if int(value) != value or not 1 <= value <= MAX_SIZE:
@@ -521,6 +584,9 @@ class OffscreenRenderer:
         vis.global_.offwidth, vis.global_.offheight = self.width, self.height
         vis.quality.offsamples = quality.multisamples
         self.quality = quality
+        self.trim = trim and trims(self.model, quality)
+        if self.trim:
+            vis.quality.numquads = 1
         self.camera = make_camera(self.model, camera if camera is not None else CameraSpec())
         self.option = mujoco.MjvOption()
         self.scene = mujoco.MjvScene(self.model, maxgeom=self.model.ngeom + 10 + max_extra_geoms)
@@ -535,6 +601,10 @@ class OffscreenRenderer:
         self._glyphs: dict[str, _Glyph] = {}
         self._colours: dict[bool, NDArray[np.uint8]] = {}
         self._lines: dict[str, _LinePixels] = {}
+        # Whether each extra geom (kept alive here, so its id is not reused) is in the view of
+        # the camera pose _view_key: a fixed camera's scenery is tested once.
+        self._view_key: tuple[float, ...] = ()
+        self._in_view: dict[int, tuple[ExtraGeom, bool]] = {}
 
     def render(
         self,
@@ -566,7 +636,7 @@ class OffscreenRenderer:
         mujoco.mjv_updateScene(
             self.model, data, self.option, None, self.camera, mujoco.mjtCatBit.mjCAT_ALL, scene
         )
-        add_geoms(scene, geoms)
+        add_geoms(scene, self._visible(geoms) if self.trim else geoms)
         width = self.line_width(trail_width)
         for points, rgba in paths:
             add_polyline(scene, points, width=PATH_WIDTH * width, rgba=rgba)
@@ -588,6 +658,21 @@ class OffscreenRenderer:
         for column in columns or ():
             self._stamp(frame, column)
         return frame
+
+    def _visible(self, geoms: Sequence[ExtraGeom]) -> list[ExtraGeom]:
+        """``geoms`` less the boxes that lie wholly outside the view of ``self.scene``'s camera."""
+        cam = mujoco.mjv_averageCamera(self.scene.camera[0], self.scene.camera[1])
+        key = (*cam.pos, *cam.forward, *cam.up, cam.frustum_center, cam.frustum_width,
+               cam.frustum_bottom, cam.frustum_top, cam.frustum_near, cam.frustum_far,
+               cam.orthographic)  # fmt: skip
+        if key != self._view_key or len(self._in_view) > 4096:
+            self._view_key, self._in_view = key, {}
+        new = [g for g in geoms if id(g) not in self._in_view]
+        if new:
+            seen = in_view(cam, new, self.width / self.height)
+            for g, s in zip(new, seen.tolist(), strict=True):
+                self._in_view[id(g)] = (g, s)
+        return [g for g in geoms if self._in_view[id(g)][1]]
 
     def _stamped_columns(self, text: Sequence[TextOverlay]) -> list[OverlayColumn] | None:
         """The columns of ``text`` if their letters can be stamped; None to call mjr_overlay.

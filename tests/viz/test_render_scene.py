@@ -1,5 +1,6 @@
 """The renderer's inputs and text: MuJoCo's kinematics, one loop for the plant's points
-(``sim/closed_loop.py``) and the video's tip; overlay text stamped as mjr_overlay draws it."""
+(``sim/closed_loop.py``) and the video's tip; overlay text stamped as mjr_overlay draws it;
+frames trimmed of work that does not show, against the frames drawn in full."""
 
 from __future__ import annotations
 
@@ -8,7 +9,16 @@ import numpy as np
 import pytest
 
 from twolink_mj.sim.closed_loop import body_positions, plant_points
-from twolink_mj.viz.render_scene import OffscreenRenderer, TextOverlay, tip_positions
+from twolink_mj.viz.render_scene import (
+    QUALITY_PRESETS,
+    CameraSpec,
+    OffscreenRenderer,
+    TextOverlay,
+    ghost_geoms,
+    scenery_geoms,
+    tip_positions,
+    trims,
+)
 
 
 def test_tip_positions_are_the_plant_points_tip_and_the_closed_form(model, rng):
@@ -72,3 +82,45 @@ def test_text_outside_the_font_goes_to_mjr_overlay(model, require_system):
     with OffscreenRenderer(model, 320, 240) as renderer:
         assert renderer._stamped_columns([TextOverlay("θ [rad]", "1")]) is None
         assert renderer._stamped_columns([TextOverlay("q [rad]", "1")]) is not None
+
+
+# The front camera of the video, and a free camera from the side and above, from which the
+# floor's grid runs off the frame's edges at an angle.
+CAMERAS = [CameraSpec(), CameraSpec(name=None, azimuth=60.0, elevation=-25.0, distance=4.0)]
+
+
+@pytest.mark.parametrize("camera", CAMERAS, ids=["front", "oblique"])
+def test_trimmed_frames_are_the_full_frames(model, require_system, camera):
+    """Boxes left out as out of view draw nothing, and one quad per box face changes a
+    specular highlight by a level: the trimmed frame is the frame drawn in full."""
+    require_system("egl")
+    data = mujoco.MjData(model)
+    data.qpos[:] = [0.6, -0.9]
+    mujoco.mj_forward(model, data)
+    geoms = scenery_geoms(model) + ghost_geoms(model, [0.3, 0.2])
+    with OffscreenRenderer(model, 640, 480, camera=camera) as trimmed:
+        assert trimmed.trim and trimmed._mjr is not None
+        fast = trimmed.render(data, geoms=geoms)
+        kept = trimmed._visible(geoms)
+    out = [g for g in geoms if all(g is not k for k in kept)]
+    assert len(out) >= 5  # grid lines past the frame's sides
+    with OffscreenRenderer(model, 640, 480, camera=camera, trim=False) as full:
+        assert not full.trim
+        drawn = full.render(data, geoms=geoms)
+        # Drawn in full, the boxes judged out of view leave the bare frame as it is.
+        np.testing.assert_array_equal(full.render(data, geoms=out), full.render(data))
+    diff = np.abs(fast.astype(int) - drawn).max(axis=2)
+    assert (diff > 0).sum() < 0.002 * diff.size  # 217 px (front) and 6 px (oblique) of 307200
+    # Where a face's triangles now meet elsewhere, an edge pixel of a thin grid line far away
+    # may fall on the other side (2 px, oblique).
+    assert (diff > 1).sum() <= 10
+
+
+def test_frames_with_shadows_or_spotlights_are_drawn_in_full(model):
+    assert trims(model, QUALITY_PRESETS["fast"])
+    assert trims(model, QUALITY_PRESETS["standard"])
+    assert not trims(model, QUALITY_PRESETS["high"])
+    spot = mujoco.MjSpec.from_string(
+        '<mujoco><worldbody><light type="spot" pos="0 0 2"/><geom size="1"/></worldbody></mujoco>'
+    ).compile()
+    assert not trims(spot, QUALITY_PRESETS["fast"])

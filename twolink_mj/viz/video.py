@@ -59,10 +59,12 @@ _IO_REASONS = ("No space left on device", "Disk quota exceeded", "Input/output e
 TRAIL_TOLERANCE = 0.002
 # x264's fastest preset: a third less encoding time than veryfast and, at the same quality
 # target, frames as close to the rendered ones (40.9 dB PSNR against 39.6 for the default 3 s
-# run), in a larger file (190 kB against 75 kB).
+# run), in a larger file (190 kB against 75 kB). One encoder thread: a fifth less CPU than
+# x264's frame threads (0.21-0.23 s against 0.27-0.29 s for the default 3 s video, same file),
+# and ultrafast on one core still outpaces the software renderer that feeds it.
 _MP4_ARGS = (
-    "-c:v", "libx264", "-preset", "ultrafast", "-crf", "20", "-pix_fmt", "yuv420p",
-    "-movflags", "+faststart",
+    "-c:v", "libx264", "-preset", "ultrafast", "-crf", "20", "-threads", "1",
+    "-pix_fmt", "yuv420p", "-movflags", "+faststart",
 )  # fmt: skip
 # One palette for the whole clip, built by ffmpeg from every frame.
 _GIF_ARGS = (

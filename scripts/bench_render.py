@@ -5,7 +5,8 @@ shadows and multisampling), the decorated frames of ``twolink render`` (backdrop
 text), and the whole command's work (load the run, render, encode the mp4). The best of several
 repeats is kept, so the ratios hold on a noisy shared machine. The default preset must make the
 paper's 3 s run at 30 fps and 640x480 (90 frames) in at most 2.5x the bare scene's time for
-those frames (issue 21), measured in the same run.
+those frames (issue 21), measured in the same run. CPU time (the renderer's threads and ffmpeg
+included) is printed beside wall time: on a loaded machine it moves far less.
 
     python scripts/bench_render.py [--resolution 640x480] [--fps 30] [--repeats 3]
         [--quality fast]
@@ -32,8 +33,8 @@ from twolink_mj.viz.video import VideoOptions, frame_rows, iter_frames, load_run
 GOAL_RATIO = 2.5  # the whole default video over the bare scene's frames
 
 
-def bare_scene(model, traj, options: VideoOptions) -> float:
-    """Seconds for ``mujoco.Renderer`` to draw the frames' poses of the arm, nothing added.
+def bare_scene(model, traj, options: VideoOptions) -> tuple[float, float]:
+    """Wall and CPU seconds for ``mujoco.Renderer`` to draw the frames' poses, nothing added.
 
     Issue 21's baseline: MuJoCo's own renderer (its context made inside the timing, as the
     video makes its own), with the preset's multisampling, shadows and reflections.
@@ -45,7 +46,7 @@ def bare_scene(model, traj, options: VideoOptions) -> float:
     camera = make_camera(plain, options.camera)
     data = mujoco.MjData(plain)
     width, height = options.size
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), cpu_seconds()
     with mujoco.Renderer(plain, height, width) as renderer:
         for row in rows:
             data.qpos[:] = traj.q[row]
@@ -54,7 +55,7 @@ def bare_scene(model, traj, options: VideoOptions) -> float:
             renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = quality.shadows
             renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = quality.shadows
             renderer.render()
-    return time.perf_counter() - start
+    return time.perf_counter() - start, cpu_seconds() - cpu
 
 
 def decorated(model, traj, metrics, options: VideoOptions) -> float:
@@ -101,27 +102,29 @@ def main() -> None:
         print(f"{width}x{height}, {args.fps:g} fps, the paper's {traj.t[-1]:g} s run, ", end="")
         print(f"best of {args.repeats}; fps = frames per wall-clock second")
         print(f"  {'preset':9}{'bare scene':>11}{'frames':>8}{'ratio':>7}", end="")
-        print(f"{'video':>8}{'video wall [s]':>16}{'video CPU [s]':>15}")
+        print(f"{'video':>8}{'video wall [s]':>16}{'video CPU [s]':>15}{'bare CPU [s]':>14}")
         videos = {}
         for name in presets:
             options = VideoOptions(fps=args.fps, width=width, height=height, quality=name)
             n = len(frame_rows(traj, options)[0])
-            bare = frames = wall = cpu = float("inf")
+            bare = bare_cpu = frames = wall = cpu = float("inf")
             for _ in range(args.repeats):
-                bare = min(bare, bare_scene(model, traj, options))
+                b, bc = bare_scene(model, traj, options)
+                bare, bare_cpu = min(bare, b), min(bare_cpu, bc)
                 frames = min(frames, decorated(model, traj, metrics, options))
                 w, c = whole_video(run_dir, options)
                 wall, cpu = min(wall, w), min(cpu, c)
-            videos[name] = (n, wall, bare)
+            videos[name] = (n, wall, bare, cpu, bare_cpu)
             print(f"  {name:9}{n / bare:11.1f}{n / frames:8.1f}{frames / bare:7.2f}", end="")
-            print(f"{n / wall:8.1f}{wall:16.3f}{cpu:15.3f}")
+            print(f"{n / wall:8.1f}{wall:16.3f}{cpu:15.3f}{bare_cpu:14.3f}")
     print("ratio = decorated frames / bare scene; video = read run + render + encode mp4")
     if DEFAULT_QUALITY in videos:
-        n, wall, bare = videos[DEFAULT_QUALITY]
+        n, wall, bare, cpu, bare_cpu = videos[DEFAULT_QUALITY]
         print(
             f"default preset ({DEFAULT_QUALITY}): {n} frames rendered and encoded in {wall:.3f} s"
             f" = {wall / bare:.2f}x the bare scene's {bare:.3f} s for them "
-            f"(goal <= {GOAL_RATIO:g}x)"
+            f"(goal <= {GOAL_RATIO:g}x); CPU {cpu:.3f} s = {cpu / bare_cpu:.2f}x the bare "
+            f"scene's {bare_cpu:.3f} s"
         )
 
 

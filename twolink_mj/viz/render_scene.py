@@ -598,6 +598,9 @@ class OffscreenRenderer:
             self.model, self.width, self.height, font_scale(self.height)
         )
         self.stamp_text = stamp_text
+        # The font's advances as Python ints [px]: indexing the context's array per character
+        # costs more than the text's own arithmetic.
+        self._char_width = [int(w) for w in self._mjr.charWidth]
         self._glyphs: dict[str, _Glyph] = {}
         self._colours: dict[bool, NDArray[np.uint8]] = {}
         self._lines: dict[str, _LinePixels] = {}
@@ -690,7 +693,9 @@ class OffscreenRenderer:
         columns = [
             column
             for t in text
-            for column in overlay_columns(t, self.width, self.height, mjr.charWidth, mjr.charHeight)
+            for column in overlay_columns(
+                t, self.width, self.height, self._char_width, mjr.charHeight
+            )
         ]
         if not self._calibrate(chars):
             return None
@@ -711,7 +716,7 @@ class OffscreenRenderer:
                 glyph = self._glyphs[c]
                 xs.append(glyph.dx + x)
                 ys.append(glyph.dy)
-                x += int(self._mjr.charWidth[ord(c)])
+                x += self._char_width[ord(c)]
             dx, dy = np.concatenate(xs), np.concatenate(ys)
             box = None
             if dx.size:
@@ -731,7 +736,7 @@ class OffscreenRenderer:
         """Where a line's letters may fall, (left, bottom, width, height) [px], with margin."""
         text, x, y = line
         h = int(self._mjr.charHeight)
-        width = sum(int(self._mjr.charWidth[ord(c)]) for c in text)
+        width = sum(self._char_width[ord(c)] for c in text)
         return x - 2, y - 2, width + 4, h + 4
 
     def _calibrate(self, chars: set[str]) -> bool:
@@ -761,7 +766,7 @@ class OffscreenRenderer:
             )  # fmt: skip
             mujoco.mjr_readPixels(pixels, None, self.rect, mjr)
             for column in overlay_columns(
-                probe, self.width, self.height, mjr.charWidth, mjr.charHeight
+                probe, self.width, self.height, self._char_width, mjr.charHeight
             ):
                 for line in column.lines:
                     self._read_glyph(pixels, line, column.grey)

@@ -551,8 +551,8 @@ class OffscreenRenderer:
             software renderer. False calls ``mjr_overlay`` for every frame.
         trim: skip drawing work that cannot change a frame without shadows or reflections
             (see :func:`trims`): extra boxes wholly outside the view are left out (the same
-            pixels), and box faces are drawn as one quad each instead of the MJCF's
-            ``numquads`` squared (the same pixels on matte boxes; a specular box's highlight,
+            pixels), and box faces are drawn as one quad each instead of subdivided by the
+            MJCF's ``numquads`` (the same pixels on matte boxes; a specular box's highlight,
             interpolated from fewer vertices, may move by one level). False draws everything.
 
     Raises:

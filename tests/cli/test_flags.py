@@ -68,3 +68,16 @@ def test_simulate_reports_the_flag(tmp_path, capsys):
     assert main(args) == 2
     assert "twolink simulate: error: --timestep = -0.001 must be > 0" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_video_span_names_start_and_end_and_the_cli_its_video_flags():
+    from twolink_mj.plant.mjcf import load_model
+    from twolink_mj.viz.video import VideoOptions, check_before_run
+
+    with pytest.raises(ConfigError) as exc:
+        check_before_run(VideoOptions(end=5.0), load_model(), duration=1.0)
+    assert "--" not in str(exc.value) and exc.value.param == "end", str(exc.value)
+    assert str(exc.value).endswith("give start= and end= within it")
+    assert as_flags(_simulate_parser(), exc.value).endswith(
+        "give --video-start and --video-end within it"
+    )

@@ -15,9 +15,9 @@ import argparse
 import re
 
 # Parameters whose option has another name than the parameter.
-_DEST = {"axis": "vary", "axes": "vary"}
+_DEST = {"axis": "vary", "axes": "vary", "start": "video_start", "end": "video_end"}
 _QUOTED = r"(?P<quoted>(?<!\w)'[^']*'|\"[^\"]*\")"
-_KEYWORD = r"(?P<keyword>(?<![\w.\-])(?P<name>\w+)=(?P<value>True|'[^']*'))"
+_KEYWORD = r"(?P<keyword>(?<![\w.\-])(?P<name>\w+)=(?P<value>True|'[^']*'|(?![\w'])))"
 
 
 def flag_of(parser: argparse.ArgumentParser, param: str) -> str | None:
@@ -52,7 +52,9 @@ def as_flags(parser: argparse.ArgumentParser | None, exc: BaseException) -> str:
             value = match.group("value")
             if option is None:
                 return match.group(0)
-            return option if value == "True" else f"{option} {value.strip(chr(39))}"
+            if value in ("True", ""):  # a switch, or the option named without a value
+                return option
+            return f"{option} {value.strip(chr(39))}"
         if match.groupdict().get("param") and not done:
             done = True
             return str(flag)

@@ -225,7 +225,8 @@ def check_before_run(options: VideoOptions, model: mujoco.MjModel, *, duration: 
     if start >= t_end or end > t_end + 0.5 * dt:
         raise ConfigError(
             f"video span {start:g}..{end:g} s is outside the run, which will cover "
-            f"0..{t_end:g} s; give --video-start and --video-end within it"
+            f"0..{t_end:g} s; give start= and end= within it",
+            param="start" if start >= t_end else "end",
         )
 
 
@@ -558,7 +559,7 @@ def render_run(
     times, _ = frame_rows(traj, options)
     path = options.path if options.path is not None else run_dir / VIDEO
     gif_path = path.with_suffix(".gif") if options.gif else None
-    with made_dirs(path.parent, flag="--output") as folder, output_lock(folder):
+    with made_dirs(path.parent, flag="video_output") as folder, output_lock(folder):
         count = encode(
             iter_frames(model, traj, options, metrics=metrics),
             path,

@@ -29,6 +29,9 @@ from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import TauMax
 from twolink_mj.validate import non_negative, positive, whole
 
+# Gains of the first call's guess (``_initial_guess``) [N m/rad], [N m s/rad].
+_GUESS_KP, _GUESS_KD = 100.0, 20.0
+
 _STATUS = {
     "Solve_Succeeded": "solved",
     "Solved_To_Acceptable_Level": "solved_inaccurate",
@@ -276,7 +279,9 @@ class NonlinearMPC(BoxedController):
                 # The warm start is near the solution: a small initial barrier, and bounds
                 # that push the guess inside the box only by a hair (the defaults, 1e-2,
                 # move a torque at its bound 0.5 N m inwards and cost an iteration or two).
-                "fatrop.mu_init": 1e-5,
+                # A barrier of 1e-8 (below tol) takes a median of 2 iterations per call on
+                # the paper's maneuver, against 3 at 1e-5 and 4 at 1e-4 (measured).
+                "fatrop.mu_init": 1e-8,
                 "fatrop.bound_push": 1e-6,
                 "fatrop.bound_frac": 1e-6,
             }
@@ -326,12 +331,27 @@ class NonlinearMPC(BoxedController):
         self._lam_g: np.ndarray | None = None
 
     def _initial_guess(self, x0: np.ndarray) -> np.ndarray:
-        """Hold the current state, gravity-compensating torques (clipped to the box)."""
+        """A feasible plan from x0: a clipped PD law about θd with gravity, rolled out by F.
+
+        The PD law holds G(θ) and adds gains ``_GUESS_KP``, ``_GUESS_KD``; the torque is clipped
+        to the box. The solver's barrier starts small (a warm start's), so a first guess near the
+        solution matters: this rollout cuts the first call on the paper's maneuver from 43
+        FATROP iterations (holding x0 with gravity torques) to 16 (measured; stiffer or softer
+        gains took more).
+        """
         n = self.spec.horizon
-        _, _, _, b1, b2 = self._terms(float(x0[0]), float(x0[1]), 0.0, 0.0)
-        tau = np.clip((b1, b2), self._lbz[4:6], self._ubz[4:6])
-        stage = np.concatenate((x0, tau))
-        return np.concatenate((np.tile(stage, n), x0))
+        lo, hi = self._lbz[4:6], self._ubz[4:6]
+        qd = np.asarray(self.q_target, dtype=float)
+        z = np.empty(self._n_z)
+        x = np.asarray(x0, dtype=float)
+        for k in range(n):
+            _, _, _, g1, g2 = self._terms(float(x[0]), float(x[1]), 0.0, 0.0)
+            tau = np.clip(np.array((g1, g2)) + _GUESS_KP * (qd - x[:2]) - _GUESS_KD * x[2:], lo, hi)
+            z[6 * k : 6 * k + 4] = x
+            z[6 * k + 4 : 6 * k + 6] = tau
+            x = np.asarray(self._f(x, tau)).reshape(-1)
+        z[-4:] = x
+        return z
 
     def _warm_start(self, z: np.ndarray) -> np.ndarray:
         """The next call's guess from this call's solution z, (n_z,).

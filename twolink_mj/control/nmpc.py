@@ -30,7 +30,7 @@ from twolink_mj.plant.torque_box import TauMax
 from twolink_mj.validate import non_negative, positive, whole
 
 # Gains of the first call's guess (``_initial_guess``) [N m/rad], [N m s/rad].
-_GUESS_KP, _GUESS_KD = 100.0, 20.0
+_GUESS_KP, _GUESS_KD = 30.0, 10.0
 
 _STATUS = {
     "Solve_Succeeded": "solved",
@@ -331,19 +331,24 @@ class NonlinearMPC(BoxedController):
         self._lam_g: np.ndarray | None = None
 
     def _initial_guess(self, x0: np.ndarray) -> np.ndarray:
-        """A feasible plan from x0: a clipped PD law about θd with gravity, rolled out by F.
+        """The first call's guess: a plan from x0, (n_z,).
 
-        The PD law holds G(θ) and adds gains ``_GUESS_KP``, ``_GUESS_KD``; the torque is clipped
-        to the box. The solver's barrier starts small (a warm start's), so a first guess near the
-        solution matters: this rollout cuts the first call on the paper's maneuver from 43
-        FATROP iterations (holding x0 with gravity torques) to 16 (measured; stiffer or softer
-        gains took more).
+        FATROP starts from a clipped PD law about θd with gravity (gains ``_GUESS_KP``,
+        ``_GUESS_KD``, torques clipped to the box) rolled out by F. Its barrier starts small
+        (a warm start's), so a first guess near the solution matters: on the paper's maneuver
+        at 50 N m this takes the first call from 43 iterations to 17 (measured; gains 100, 20
+        took 16 but their rollout can diverge unconstrained, where RK4's step is too long for
+        that damping). IPOPT and the SQP hold x0 with gravity-compensating torques (clipped),
+        the guess their golden runs were taken from.
         """
         n = self.spec.horizon
         lo, hi = self._lbz[4:6], self._ubz[4:6]
+        x = np.asarray(x0, dtype=float)
+        if self.spec.solver != "fatrop":
+            _, _, _, b1, b2 = self._terms(float(x[0]), float(x[1]), 0.0, 0.0)
+            return np.concatenate((np.tile(np.concatenate((x, np.clip((b1, b2), lo, hi))), n), x))
         qd = np.asarray(self.q_target, dtype=float)
         z = np.empty(self._n_z)
-        x = np.asarray(x0, dtype=float)
         for k in range(n):
             _, _, _, g1, g2 = self._terms(float(x[0]), float(x[1]), 0.0, 0.0)
             tau = np.clip(np.array((g1, g2)) + _GUESS_KP * (qd - x[:2]) - _GUESS_KD * x[2:], lo, hi)

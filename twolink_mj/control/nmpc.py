@@ -318,7 +318,7 @@ class NonlinearMPC(BoxedController):
             "ubg": ca.DM.zeros(self._n_g),
         }
         self._lbz, self._ubz = lbz, ubz
-        self._shift_x, self._shift_u = self._shift_matrices()
+        self._shift = self._shift_matrix()
 
     def _parameters(self, t: float, x0: np.ndarray) -> np.ndarray:
         """The NLP's parameters at time t [s] from state x0: x0 and θd, (6,)."""
@@ -363,26 +363,33 @@ class NonlinearMPC(BoxedController):
 
         FATROP (which takes no multipliers) starts from the plan moved on by one period:
         states and torques linearly interpolated at t_k + period, held after the horizon
-        (``_shift``). This saves about a fifth of its iterations on the paper's maneuver
+        (``_shift_matrix``). This saves about a fifth of its iterations on the paper's maneuver
         (measured); IPOPT and the SQP start from z itself, with its multipliers.
         """
         if self.spec.solver != "fatrop":
             return z.copy()
-        n = self.spec.horizon
-        stages = z[:-4].reshape(n, 6)
-        x = self._shift_x @ np.vstack((stages[:, :4], z[-4:]))
-        u = self._shift_u @ stages[:, 4:]
-        return np.concatenate((np.hstack((x[:-1], u)).reshape(-1), x[-1]))
+        out: np.ndarray = self._shift @ z
+        return out
 
-    def _shift_matrices(self) -> tuple[np.ndarray, np.ndarray]:
-        """Linear interpolation at t_k + period of the nodes (n+1, n+1) and torques (n, n)."""
+    def _shift_matrix(self) -> np.ndarray:
+        """The shift of ``_warm_start`` as one matrix on z, (n_z, n_z).
+
+        Linear interpolation at t_k + period of the nodes x_0..x_N and of the torques
+        τ_0..τ_{N-1}, each held after the horizon; node j's state is z[6j : 6j+4] and interval
+        j's torque z[6j+4 : 6j+6], so each block of the matrix acts on one of those index sets.
+        """
         s = self.spec
 
         def along(m: int) -> np.ndarray:
             t = s.step * np.arange(m)
             return np.column_stack([np.interp(t + s.period, t, e) for e in np.eye(m)])
 
-        return along(s.horizon + 1), along(s.horizon)
+        shift = np.zeros((self._n_z, self._n_z))
+        for first, count, m in ((0, 4, s.horizon + 1), (4, 2, s.horizon)):
+            for i in range(first, first + count):
+                rows = 6 * np.arange(m) + i
+                shift[np.ix_(rows, rows)] = along(m)
+        return shift
 
     def _read(self, sol: dict[str, Any]) -> tuple[np.ndarray, str, int, tuple[Any, Any]]:
         """(z, status, iterations, (λ_x, λ_g)) of a solve, as numpy arrays and names."""

@@ -75,6 +75,40 @@ def test_a_solve_cut_short_reports_max_iter_and_falls_back_inside_the_box(params
     assert abs(tau1) <= 20.0 and abs(tau2) <= 20.0
 
 
+def test_fatrops_first_guess_is_a_rollout_of_f_inside_the_box(params, rng):
+    limit = 20.0
+    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver="fatrop"), tau_max=limit)
+    n = nmpc.spec.horizon
+    f = rk4_map(params, nmpc.spec.step, nmpc.spec.substeps)  # CasADi's VM, not the compiled F
+    for x0 in rng.uniform(-3.0, 3.0, (5, 4)):
+        z = nmpc._initial_guess(x0)
+        stages = z[:-4].reshape(n, 6)
+        nodes = np.vstack((stages[:, :4], z[-4:]))
+        np.testing.assert_array_equal(nodes[0], x0)
+        assert np.abs(stages[:, 4:]).max() <= limit
+        assert np.abs(stages[:, 4:]).max() == limit  # from these states the PD law saturates
+        ends = np.array([np.asarray(f(nodes[k], stages[k, 4:])).ravel() for k in range(n)])
+        np.testing.assert_allclose(nodes[1:], ends, rtol=0, atol=1e-12)  # no gaps
+
+
+def test_fatrops_warm_start_is_the_plan_interpolated_one_period_on(params, rng):
+    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver="fatrop"), tau_max=20.0)
+    s = nmpc.spec
+    n = s.horizon
+    z = rng.normal(size=6 * n + 4)
+    nodes = np.vstack((z[:-4].reshape(n, 6)[:, :4], z[-4:]))
+    taus = z[:-4].reshape(n, 6)[:, 4:]
+    got = nmpc._warm_start(z)
+    got_nodes = np.vstack((got[:-4].reshape(n, 6)[:, :4], got[-4:]))
+    t = s.step * np.arange(n + 1)
+    for i in range(4):  # np.interp holds the last value after the horizon
+        expected = np.interp(t + s.period, t, nodes[:, i])
+        np.testing.assert_allclose(got_nodes[:, i], expected, rtol=0, atol=1e-14)
+    for i in range(2):
+        expected = np.interp(t[:-1] + s.period, t[:-1], taus[:, i])
+        np.testing.assert_allclose(got[:-4].reshape(n, 6)[:, 4 + i], expected, rtol=0, atol=1e-14)
+
+
 def test_bad_specs_are_refused():
     with pytest.raises(ConfigError, match="whole multiple of the timestep"):
         NMPCSpec(period=0.0215).control_every(0.001)

@@ -12,7 +12,8 @@ one bare ``mj_step`` of the same model: the median of
 3000 steps timed one by one, right before and after the case (their mean: the machine's load
 drifts). The NMPCs' calls are also timed in the thread's CPU time, against a bare
 ``mj_step``'s CPU time (the mean of 20000): on a loaded machine a call of milliseconds waits for
-a core, which its wall clock counts and a step of microseconds rarely sees. Then the goals
+a core, which its wall clock counts and a step of microseconds rarely sees; and each call's
+fastest wall time across the repeats (``best_per_call``), for a loaded machine. Then the goals
 of issue 21: constrained MPC median <= 2x mj_step with its solver call <= 1x; NMPC on FATROP
 median <= 150x mj_step with its p99 within the control period (and <= 435x, the issue's 3 ms
 where mj_step takes 6.9 µs).
@@ -87,6 +88,29 @@ def nmpc_cpu(model: mujoco.MjModel, label: str) -> tuple[float, float, float]:
         f"({med / step:.0f}x), p99 {p99:.1f} µs ({p99 / step:.0f}x)"
     )
     return med, p99, step
+
+
+def best_per_call(times: list[np.ndarray], step: float, label: str) -> None:
+    """Print the median and p99 over calls of each call's fastest time across the repeats.
+
+    The repeats replay the same maneuver, so call k of every repeat solves nearly the same
+    problem; its fastest time is the call's cost with the least of the machine's load in it
+    (on a loaded machine the pooled p99 is the calls a core was taken from). A statistic for
+    a loaded machine, next to the pooled one, not the goal's.
+
+    Args:
+        times: each repeat's per-call wall times [s], (n_calls,) each.
+        step: a bare mj_step [µs], the ratios' baseline.
+        label: the case, for the line.
+    """
+    if len(times) < 2 or len({t.size for t in times}) != 1:
+        return
+    us = np.min(np.vstack(times), axis=0) * 1e6
+    med, p99 = float(np.median(us)), float(np.percentile(us, 99))
+    print(
+        f"{'':10} {label:>13} best of {len(times)} per call: median {med:.1f} µs "
+        f"({med / step:.0f}x), p99 {p99:.1f} µs ({p99 / step:.0f}x)"
+    )
 
 
 def bare_step_us(model: mujoco.MjModel, n_steps: int = 3000) -> float:
@@ -183,6 +207,7 @@ def main() -> None:
                 )
                 if NMPC_CPU_S:
                     cpu[(name, solver, lim)] = nmpc_cpu(base, f"{solver} {lim}")
+                    best_per_call(times, step, f"{solver} {lim}")
     lim = limit_label(TorqueLimits((args.limit, args.limit)))
     print()
     for name, pair in [(n, ("osqp", "daqp")) for n in QP_CONTROLLERS] + [

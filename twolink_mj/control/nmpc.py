@@ -29,6 +29,9 @@ from twolink_mj.plant.params import ArmParams
 from twolink_mj.plant.torque_box import TauMax
 from twolink_mj.validate import non_negative, positive, whole
 
+# Gains of the first call's guess (``_initial_guess``) [N m/rad], [N m s/rad].
+_GUESS_KP, _GUESS_KD = 30.0, 10.0
+
 _STATUS = {
     "Solve_Succeeded": "solved",
     "Solved_To_Acceptable_Level": "solved_inaccurate",
@@ -276,7 +279,9 @@ class NonlinearMPC(BoxedController):
                 # The warm start is near the solution: a small initial barrier, and bounds
                 # that push the guess inside the box only by a hair (the defaults, 1e-2,
                 # move a torque at its bound 0.5 N m inwards and cost an iteration or two).
-                "fatrop.mu_init": 1e-5,
+                # A barrier of 1e-8 (below tol) takes a median of 2 iterations per call on
+                # the paper's maneuver, against 3 at 1e-5 and 4 at 1e-4 (measured).
+                "fatrop.mu_init": 1e-8,
                 "fatrop.bound_push": 1e-6,
                 "fatrop.bound_frac": 1e-6,
             }
@@ -313,7 +318,7 @@ class NonlinearMPC(BoxedController):
             "ubg": ca.DM.zeros(self._n_g),
         }
         self._lbz, self._ubz = lbz, ubz
-        self._shift_x, self._shift_u = self._shift_matrices()
+        self._shift = self._shift_matrix()
 
     def _parameters(self, t: float, x0: np.ndarray) -> np.ndarray:
         """The NLP's parameters at time t [s] from state x0: x0 and θd, (6,)."""
@@ -326,38 +331,65 @@ class NonlinearMPC(BoxedController):
         self._lam_g: np.ndarray | None = None
 
     def _initial_guess(self, x0: np.ndarray) -> np.ndarray:
-        """Hold the current state, gravity-compensating torques (clipped to the box)."""
+        """The first call's guess: a plan from x0, (n_z,).
+
+        FATROP starts from a clipped PD law about θd with gravity (gains ``_GUESS_KP``,
+        ``_GUESS_KD``, torques clipped to the box) rolled out by F. Its barrier starts small
+        (a warm start's), so a first guess near the solution matters: on the paper's maneuver
+        at 50 N m this takes the first call from 43 iterations to 17 (measured; gains 100, 20
+        took 16 but their rollout can diverge unconstrained, where RK4's step is too long for
+        that damping). IPOPT and the SQP hold x0 with gravity-compensating torques (clipped),
+        the guess their golden runs were taken from.
+        """
         n = self.spec.horizon
-        _, _, _, b1, b2 = self._terms(float(x0[0]), float(x0[1]), 0.0, 0.0)
-        tau = np.clip((b1, b2), self._lbz[4:6], self._ubz[4:6])
-        stage = np.concatenate((x0, tau))
-        return np.concatenate((np.tile(stage, n), x0))
+        lo, hi = self._lbz[4:6], self._ubz[4:6]
+        x = np.asarray(x0, dtype=float)
+        if self.spec.solver != "fatrop":
+            _, _, _, b1, b2 = self._terms(float(x[0]), float(x[1]), 0.0, 0.0)
+            return np.concatenate((np.tile(np.concatenate((x, np.clip((b1, b2), lo, hi))), n), x))
+        qd = np.asarray(self.q_target, dtype=float)
+        z = np.empty(self._n_z)
+        for k in range(n):
+            _, _, _, g1, g2 = self._terms(float(x[0]), float(x[1]), 0.0, 0.0)
+            tau = np.clip(np.array((g1, g2)) + _GUESS_KP * (qd - x[:2]) - _GUESS_KD * x[2:], lo, hi)
+            z[6 * k : 6 * k + 4] = x
+            z[6 * k + 4 : 6 * k + 6] = tau
+            x = np.asarray(self._f(x, tau)).reshape(-1)
+        z[-4:] = x
+        return z
 
     def _warm_start(self, z: np.ndarray) -> np.ndarray:
         """The next call's guess from this call's solution z, (n_z,).
 
         FATROP (which takes no multipliers) starts from the plan moved on by one period:
         states and torques linearly interpolated at t_k + period, held after the horizon
-        (``_shift``). This saves about a fifth of its iterations on the paper's maneuver
+        (``_shift_matrix``). This saves about a fifth of its iterations on the paper's maneuver
         (measured); IPOPT and the SQP start from z itself, with its multipliers.
         """
         if self.spec.solver != "fatrop":
             return z.copy()
-        n = self.spec.horizon
-        stages = z[:-4].reshape(n, 6)
-        x = self._shift_x @ np.vstack((stages[:, :4], z[-4:]))
-        u = self._shift_u @ stages[:, 4:]
-        return np.concatenate((np.hstack((x[:-1], u)).reshape(-1), x[-1]))
+        out: np.ndarray = self._shift @ z
+        return out
 
-    def _shift_matrices(self) -> tuple[np.ndarray, np.ndarray]:
-        """Linear interpolation at t_k + period of the nodes (n+1, n+1) and torques (n, n)."""
+    def _shift_matrix(self) -> np.ndarray:
+        """The shift of ``_warm_start`` as one matrix on z, (n_z, n_z).
+
+        Linear interpolation at t_k + period of the nodes x_0..x_N and of the torques
+        τ_0..τ_{N-1}, each held after the horizon; node j's state is z[6j : 6j+4] and interval
+        j's torque z[6j+4 : 6j+6], so each block of the matrix acts on one of those index sets.
+        """
         s = self.spec
 
         def along(m: int) -> np.ndarray:
             t = s.step * np.arange(m)
             return np.column_stack([np.interp(t + s.period, t, e) for e in np.eye(m)])
 
-        return along(s.horizon + 1), along(s.horizon)
+        shift = np.zeros((self._n_z, self._n_z))
+        for first, count, m in ((0, 4, s.horizon + 1), (4, 2, s.horizon)):
+            for i in range(first, first + count):
+                rows = 6 * np.arange(m) + i
+                shift[np.ix_(rows, rows)] = along(m)
+        return shift
 
     def _read(self, sol: dict[str, Any]) -> tuple[np.ndarray, str, int, tuple[Any, Any]]:
         """(z, status, iterations, (λ_x, λ_g)) of a solve, as numpy arrays and names."""

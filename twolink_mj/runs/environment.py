@@ -7,7 +7,6 @@ versions, so ``--replay`` compares what a manifest recorded with what runs now.
 
 from __future__ import annotations
 
-import email
 import platform
 from collections.abc import Mapping
 from functools import cache
@@ -47,16 +46,20 @@ def package_versions() -> dict[str, str]:
 
 
 def _version(name: str) -> str:
-    """``metadata.version(name)``, from the metadata's header block alone.
+    """``metadata.version(name)``, from the ``Version`` line of the metadata's headers alone.
 
     numpy's and scipy's METADATA carry their licence texts after the headers, and ``metadata``
-    parses all of it: reading the headers alone takes a third of the time (issue 21: every
-    ``twolink simulate`` writes a manifest).
+    parses all of it with :mod:`email`: scanning the header block for its ``Version`` line
+    takes a tenth of the time (issue 21: every ``twolink simulate`` writes a manifest). A
+    version never spans lines, so the header's folding rules do not apply to it.
     """
     dist = metadata.distribution(name)
-    text = dist.read_text("METADATA") or dist.read_text("PKG-INFO") or dist.read_text("") or ""
-    version = email.message_from_string(text.partition("\n\n")[0])["Version"]
-    return str(version) if version is not None else dist.version
+    text = dist.read_text("METADATA") or dist.read_text("PKG-INFO") or ""
+    for line in text.partition("\n\n")[0].splitlines():
+        key, sep, value = line.partition(":")
+        if sep and key.strip().lower() == "version":
+            return value.strip()
+    return dist.version
 
 
 def differences(recorded: Mapping[str, object]) -> list[str]:

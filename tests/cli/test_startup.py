@@ -3,8 +3,8 @@
 numpy and MuJoCo take 0.15-0.6 s to import, rerun, matplotlib, CasADi, OSQP, pyarrow, scipy and
 Dask 0.1-0.9 s each; a help text needs none of them, so every ``twolink SUBCOMMAND --help``
 must leave all of them out. A default ``twolink simulate`` needs numpy, MuJoCo and rerun (for
-run.rrd, which brings pyarrow), and none of the others. Each check runs in a fresh
-interpreter, whose ``sys.modules`` says what came in.
+run.rrd, which brings pyarrow), and none of the others, nor an OpenGL backend. Each check runs
+in a fresh interpreter, whose ``sys.modules`` says what came in.
 """
 
 from __future__ import annotations
@@ -31,8 +31,9 @@ NOT_FOR_HELP = (
     "scipy",
     "dask",
 )
-# What a default simulate must not import: the solvers, the plots, scipy, Dask.
-NOT_FOR_SIMULATE = ("matplotlib", "casadi", "osqp", "daqp", "scipy", "dask")
+# What a default simulate must not import: the solvers, the plots, scipy, Dask, and an OpenGL
+# backend (PyOpenGL for EGL, glfw): it renders nothing, and --video opens its own context.
+NOT_FOR_SIMULATE = ("matplotlib", "casadi", "osqp", "daqp", "scipy", "dask", "OpenGL", "glfw")
 
 
 def _loaded_after(code: str, names: tuple[str, ...] = NOT_FOR_HELP) -> list[str]:
@@ -71,7 +72,7 @@ def test_help_of_every_subcommand_imports_neither_numpy_nor_mujoco(command):
     assert _loaded_after(_main([command, "--help"])) == []
 
 
-def test_a_default_simulate_imports_none_of_the_solvers_nor_scipy(tmp_path: Path):
+def test_a_default_simulate_imports_none_of_the_solvers_nor_scipy_nor_opengl(tmp_path: Path):
     out = tmp_path / "run"
     # rerun (for run.rrd) in the same list: it proves that the probe sees the run's imports.
     loaded = _loaded_after(_main(["simulate", "--out", str(out)]), (*NOT_FOR_SIMULATE, "rerun"))

@@ -257,6 +257,10 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     # Imported here, not at the top: `twolink simulate --help` needs none of them. rerun
     # (viz.recording, viz.scene_log) comes in only where the recording is made, so that a
     # refused run never pays for it.
+    from twolink_mj.viz.gl_backend import import_mujoco_without_gl
+
+    if not args.viewer:  # --viewer: mujoco imported as MuJoCo's viewer is used everywhere else
+        import_mujoco_without_gl()  # --video renders through gl_backend.open_context
     from twolink_mj.control.spec import probe
     from twolink_mj.plant.params import unmodeled
     from twolink_mj.runs.config import ideal_loop, result_of

@@ -76,16 +76,32 @@ def prepare_environment() -> None:
     not render still works and :func:`open_context` can report the bad value.
     """
     prefer_headless()
-    if "mujoco" in sys.modules:
-        return
     requested = os.environ.get("MUJOCO_GL")
     if requested is None or _backend_name(requested) is not None:
         return
+    import_mujoco_without_gl()
+
+
+def import_mujoco_without_gl() -> None:
+    """Import mujoco with its own OpenGL binding disabled, then put ``MUJOCO_GL`` back.
+
+    Only mujoco's ``GLContext`` (and the ``mujoco.Renderer`` built on it) take the backend
+    ``MUJOCO_GL`` names at import; twolink renders through :func:`open_context`, which imports
+    the backend's module itself when it renders. A process that uses neither skips importing
+    the backend (PyOpenGL's EGL: about 45 ms of a ``twolink simulate``, issue 21). Does
+    nothing once mujoco is imported.
+    """
+    if "mujoco" in sys.modules:
+        return
+    requested = os.environ.get("MUJOCO_GL")
     os.environ["MUJOCO_GL"] = "disable"
     try:
         importlib.import_module("mujoco")
     finally:
-        os.environ["MUJOCO_GL"] = requested
+        if requested is None:
+            os.environ.pop("MUJOCO_GL", None)
+        else:
+            os.environ["MUJOCO_GL"] = requested
 
 
 def _backend_name(value: str) -> str | None:

@@ -259,7 +259,7 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     # refused run never pays for it.
     from twolink_mj.viz.gl_backend import import_mujoco_without_gl
 
-    if not args.viewer:  # --viewer: mujoco imported as MuJoCo's viewer is used everywhere else
+    if not args.viewer:  # --viewer keeps mujoco's own GL binding, as MuJoCo's viewer is used
         import_mujoco_without_gl()  # --video renders through gl_backend.open_context
     from twolink_mj.control.spec import probe
     from twolink_mj.plant.params import unmodeled

@@ -3,8 +3,8 @@
 numpy and MuJoCo take 0.15-0.6 s to import, rerun, matplotlib, CasADi, OSQP, pyarrow, scipy and
 Dask 0.1-0.9 s each; a help text needs none of them, so every ``twolink SUBCOMMAND --help``
 must leave all of them out. A default ``twolink simulate`` needs numpy, MuJoCo and rerun (for
-run.rrd, which brings pyarrow), and none of the others. Each check runs in a fresh
-interpreter, whose ``sys.modules`` says what came in.
+run.rrd, which brings pyarrow), and none of the others, nor an OpenGL backend. Each check runs
+in a fresh interpreter, whose ``sys.modules`` says what came in.
 """
 
 from __future__ import annotations
@@ -31,8 +31,9 @@ NOT_FOR_HELP = (
     "scipy",
     "dask",
 )
-# What a default simulate must not import: the solvers, the plots, scipy, Dask.
-NOT_FOR_SIMULATE = ("matplotlib", "casadi", "osqp", "daqp", "scipy", "dask")
+# What a default simulate must not import: the solvers, the plots, scipy, Dask, and an OpenGL
+# backend (PyOpenGL for EGL, glfw): it renders nothing, and --video opens its own context.
+NOT_FOR_SIMULATE = ("matplotlib", "casadi", "osqp", "daqp", "scipy", "dask", "OpenGL", "glfw")
 
 
 def _loaded_after(code: str, names: tuple[str, ...] = NOT_FOR_HELP) -> list[str]:
@@ -71,7 +72,7 @@ def test_help_of_every_subcommand_imports_neither_numpy_nor_mujoco(command):
     assert _loaded_after(_main([command, "--help"])) == []
 
 
-def test_a_default_simulate_imports_none_of_the_solvers_nor_scipy(tmp_path: Path):
+def test_a_default_simulate_imports_none_of_the_solvers_nor_scipy_nor_opengl(tmp_path: Path):
     out = tmp_path / "run"
     # rerun (for run.rrd) in the same list: it proves that the probe sees the run's imports.
     loaded = _loaded_after(_main(["simulate", "--out", str(out)]), (*NOT_FOR_SIMULATE, "rerun"))
@@ -92,3 +93,31 @@ def test_a_default_simulate_imports_none_of_the_solvers_nor_scipy(tmp_path: Path
 def test_the_probe_sees_a_heavy_import(module, brings):
     # The checks above pass vacuously if the probe cannot see an import: it must see these.
     assert brings in _loaded_after(f"import {module}")
+
+
+def test_a_refused_simulate_imports_no_rerun(tmp_path: Path):
+    # The recording's modules are imported in a thread once the run is accepted, while the closed
+    # loop runs (cli/simulate.py, import_meanwhile); a run refused before that never pays for them.
+    taken = tmp_path / "taken"
+    taken.mkdir()
+    (taken / "notes.txt").write_text("not a run folder")
+    code = (
+        "import contextlib, io\n"
+        "from twolink_mj.cli.main import main\n"
+        "with contextlib.redirect_stderr(io.StringIO()) as err:\n"
+        f"    code = main(['simulate', '--out', {str(taken)!r}])\n"
+        "assert code != 0 and '--out' in err.getvalue(), (code, err.getvalue())\n"
+    )
+    assert _loaded_after(code, ("rerun", "numpy.ma", "mujoco")) == ["mujoco"]
+
+
+def test_a_failed_background_import_raises_nothing_and_the_next_module_still_comes_in():
+    # A module that fails to import is left for the main thread's own import to report.
+    code = (
+        "import sys\n"
+        "from twolink_mj.cli.simulate import import_meanwhile\n"
+        "t = import_meanwhile('no_such_module_twolink', 'twolink_mj.viz.recording')\n"
+        "t.join()\n"
+        "assert not t.is_alive()\n"
+    )
+    assert _loaded_after(code, ("rerun",)) == ["rerun"]

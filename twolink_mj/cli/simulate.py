@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import importlib
 import json
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -186,6 +188,27 @@ def _live_view(args: argparse.Namespace, config: RunConfig, model: mujoco.MjMode
     )
 
 
+def import_meanwhile(*names: str) -> threading.Thread:
+    """Start importing the modules ``names`` in a thread; join it before the main thread goes on.
+
+    For the recording's modules (rerun: about half a default run's wall time), started once the
+    run is accepted and joined when the closed loop ends: MuJoCo's ``mj_step`` releases the GIL,
+    so on a second core the import overlaps the simulation. The default loop imports nothing
+    while it runs; a controller that does waits for a module the thread is importing (Python's
+    per-module import locks). A failed import is left for the main thread's own ``import`` to
+    report. The run's wall time (``elapsed``) includes the import's share of the GIL.
+    """
+
+    def target() -> None:
+        for name in names:
+            with contextlib.suppress(Exception):
+                importlib.import_module(name)
+
+    thread = threading.Thread(target=target, name="import " + ", ".join(names), daemon=True)
+    thread.start()
+    return thread
+
+
 def run(args: argparse.Namespace) -> int:
     """Validate everything, then simulate and write the outputs (see ``runs/staging.py``)."""
     with contextlib.ExitStack() as cleanup:  # ends the live stream and --serve's server
@@ -234,6 +257,10 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     # Imported here, not at the top: `twolink simulate --help` needs none of them. rerun
     # (viz.recording, viz.scene_log) comes in only where the recording is made, so that a
     # refused run never pays for it.
+    from twolink_mj.viz.gl_backend import import_mujoco_without_gl
+
+    if not args.viewer:  # --viewer keeps mujoco's own GL binding, as MuJoCo's viewer is used
+        import_mujoco_without_gl()  # --video renders through gl_backend.open_context
     from twolink_mj.control.spec import probe
     from twolink_mj.plant.params import unmodeled
     from twolink_mj.runs.config import ideal_loop, result_of
@@ -295,6 +322,8 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     chunk = None if streaming is None else streaming.chunk
     progress = _progress if n_steps >= _PROGRESS_MIN_STEPS else None
     with run_folder(out, COMMAND, overwrite=args.overwrite) as folder:
+        # numpy.ma: pyarrow's first conversion of a numpy array imports it (a masked-array check).
+        importing = import_meanwhile("twolink_mj.viz.recording", "numpy.ma")
         start = time.perf_counter()
         status = "complete"
         failure: Exception | None = None
@@ -313,9 +342,11 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
         except (SimulationDiverged, Interrupted) as exc:
             traj, failure = exc.trajectory, exc
             status = "diverged" if isinstance(exc, SimulationDiverged) else "interrupted"
+        finally:
+            elapsed = time.perf_counter() - start
+            importing.join()
         if progress is not None:
             print(file=sys.stderr)
-        elapsed = time.perf_counter() - start
         result = result_of(config, model, traj)
         metrics = result.metrics
         with folder.staged(parameters=config.as_dict()) as stage:

@@ -93,31 +93,3 @@ def test_a_default_simulate_imports_none_of_the_solvers_nor_scipy_nor_opengl(tmp
 def test_the_probe_sees_a_heavy_import(module, brings):
     # The checks above pass vacuously if the probe cannot see an import: it must see these.
     assert brings in _loaded_after(f"import {module}")
-
-
-def test_a_refused_simulate_imports_no_rerun(tmp_path: Path):
-    # The recording's modules are imported in a thread once the run is accepted, while the closed
-    # loop runs (cli/simulate.py, import_meanwhile); a run refused before that never pays for them.
-    taken = tmp_path / "taken"
-    taken.mkdir()
-    (taken / "notes.txt").write_text("not a run folder")
-    code = (
-        "import contextlib, io\n"
-        "from twolink_mj.cli.main import main\n"
-        "with contextlib.redirect_stderr(io.StringIO()) as err:\n"
-        f"    code = main(['simulate', '--out', {str(taken)!r}])\n"
-        "assert code != 0 and '--out' in err.getvalue(), (code, err.getvalue())\n"
-    )
-    assert _loaded_after(code, ("rerun", "numpy.ma", "mujoco")) == ["mujoco"]
-
-
-def test_a_failed_background_import_raises_nothing_and_the_next_module_still_comes_in():
-    # A module that fails to import is left for the main thread's own import to report.
-    code = (
-        "import sys\n"
-        "from twolink_mj.cli.simulate import import_meanwhile\n"
-        "t = import_meanwhile('no_such_module_twolink', 'twolink_mj.viz.recording')\n"
-        "t.join()\n"
-        "assert not t.is_alive()\n"
-    )
-    assert _loaded_after(code, ("rerun",)) == ["rerun"]

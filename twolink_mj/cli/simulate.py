@@ -188,23 +188,21 @@ def _live_view(args: argparse.Namespace, config: RunConfig, model: mujoco.MjMode
     )
 
 
-def import_meanwhile(*names: str) -> threading.Thread:
-    """Start importing the modules ``names`` in a thread; join it before the main thread goes on.
+def import_meanwhile(name: str) -> threading.Thread:
+    """Start importing module ``name`` in a thread; join it before the main thread goes on.
 
     For the recording's modules (rerun: about half a default run's wall time), started once the
     run is accepted and joined when the closed loop ends: MuJoCo's ``mj_step`` releases the GIL,
-    so on a second core the import overlaps the simulation. The default loop imports nothing
-    while it runs; a controller that does waits for a module the thread is importing (Python's
-    per-module import locks). A failed import is left for the main thread's own ``import`` to
-    report. The run's wall time (``elapsed``) includes the import's share of the GIL.
+    so on a second core the import overlaps the simulation, which imports nothing itself (two
+    threads importing the same modules could deadlock). A failed import is left for the main
+    thread's own ``import`` to report.
     """
 
     def target() -> None:
-        for name in names:
-            with contextlib.suppress(Exception):
-                importlib.import_module(name)
+        with contextlib.suppress(Exception):
+            importlib.import_module(name)
 
-    thread = threading.Thread(target=target, name="import " + ", ".join(names), daemon=True)
+    thread = threading.Thread(target=target, name=f"import {name}", daemon=True)
     thread.start()
     return thread
 
@@ -322,8 +320,7 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     chunk = None if streaming is None else streaming.chunk
     progress = _progress if n_steps >= _PROGRESS_MIN_STEPS else None
     with run_folder(out, COMMAND, overwrite=args.overwrite) as folder:
-        # numpy.ma: pyarrow's first conversion of a numpy array imports it (a masked-array check).
-        importing = import_meanwhile("twolink_mj.viz.recording", "numpy.ma")
+        importing = import_meanwhile("twolink_mj.viz.recording")
         start = time.perf_counter()
         status = "complete"
         failure: Exception | None = None

@@ -5,10 +5,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import importlib
 import json
 import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -188,25 +186,6 @@ def _live_view(args: argparse.Namespace, config: RunConfig, model: mujoco.MjMode
     )
 
 
-def import_meanwhile(name: str) -> threading.Thread:
-    """Start importing module ``name`` in a thread; join it before the main thread goes on.
-
-    For the recording's modules (rerun: about half a default run's wall time), started once the
-    run is accepted and joined when the closed loop ends: MuJoCo's ``mj_step`` releases the GIL,
-    so on a second core the import overlaps the simulation, which imports nothing itself (two
-    threads importing the same modules could deadlock). A failed import is left for the main
-    thread's own ``import`` to report.
-    """
-
-    def target() -> None:
-        with contextlib.suppress(Exception):
-            importlib.import_module(name)
-
-    thread = threading.Thread(target=target, name=f"import {name}", daemon=True)
-    thread.start()
-    return thread
-
-
 def run(args: argparse.Namespace) -> int:
     """Validate everything, then simulate and write the outputs (see ``runs/staging.py``)."""
     with contextlib.ExitStack() as cleanup:  # ends the live stream and --serve's server
@@ -320,7 +299,6 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
     chunk = None if streaming is None else streaming.chunk
     progress = _progress if n_steps >= _PROGRESS_MIN_STEPS else None
     with run_folder(out, COMMAND, overwrite=args.overwrite) as folder:
-        importing = import_meanwhile("twolink_mj.viz.recording")
         start = time.perf_counter()
         status = "complete"
         failure: Exception | None = None
@@ -339,11 +317,9 @@ def _simulate(args: argparse.Namespace, cleanup: contextlib.ExitStack) -> int:
         except (SimulationDiverged, Interrupted) as exc:
             traj, failure = exc.trajectory, exc
             status = "diverged" if isinstance(exc, SimulationDiverged) else "interrupted"
-        finally:
-            elapsed = time.perf_counter() - start
-            importing.join()
         if progress is not None:
             print(file=sys.stderr)
+        elapsed = time.perf_counter() - start
         result = result_of(config, model, traj)
         metrics = result.metrics
         with folder.staged(parameters=config.as_dict()) as stage:

@@ -242,3 +242,17 @@ class RequireSystem:
 @pytest.fixture(scope="session")
 def require_system() -> RequireSystem:
     return RequireSystem(SYSTEM_NEEDS)
+
+
+@pytest.fixture
+def no_compare_figures(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``twolink compare`` (run in-process) writes its table and recording but not its figures.
+
+    For the tests of what compare prints or tabulates: drawing its PNGs (most of a quick
+    comparison's CPU, in matplotlib's layout) is checked end to end by
+    tests/experiments/test_compare.py, tests/test_faults.py and tests/test_docs_benchmark.py.
+    """
+    from twolink_mj.experiments.compare import overlays, plots
+
+    monkeypatch.setattr(plots, "write_figures", lambda *_: [])
+    monkeypatch.setattr(overlays, "write_overlays", lambda *_: [])

@@ -142,8 +142,10 @@ def test_the_manifest_states_what_the_analytic_model_leaves_out(tmp_path, capsys
     assert plain["plant"]["model_path"] == str(damped.resolve())
 
 
-def test_compare_takes_maneuvers_limits_and_settings_from_a_config_file(tmp_path, capsys):
-    # Slow by nature: one end-to-end compare whose every setting comes from the file.
+def test_compare_takes_maneuvers_limits_and_settings_from_a_config_file(
+    tmp_path, capsys, no_compare_figures
+):
+    # One end-to-end compare (its table, not its figures) whose every setting comes from the file.
     cfg = tmp_path / "compare.toml"
     cfg.write_text(
         'controllers = "one_step,lq"\nlimits = "30,none"\nduration = 1.0\nmaneuvers_ = 0\n'

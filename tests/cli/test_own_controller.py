@@ -215,7 +215,7 @@ def test_a_bad_spec_exits_2_naming_it_without_a_traceback_and_writes_nothing(
     assert not out.exists()
 
 
-def test_compare_and_sweep_take_it_beside_the_built_ins(tmp_path, law, capsys):
+def test_compare_and_sweep_take_it_beside_the_built_ins(tmp_path, law, capsys, no_compare_figures):
     cmp = tmp_path / "cmp"
     args = ["compare", "--quick", "--duration", "0.5", "--no-recording", "--quiet"]
     controllers = f"one_step,mine={law}:make"
@@ -273,7 +273,9 @@ def test_simulate_limits_box_the_plant_and_reach_the_factory(tmp_path, law, caps
     )
 
 
-def test_compare_skips_the_tracking_tasks_of_a_set_point_factory(tmp_path, capsys):
+def test_compare_skips_the_tracking_tasks_of_a_set_point_factory(
+    tmp_path, capsys, no_compare_figures
+):
     example = Path(__file__).resolve().parents[2] / "examples" / "sliding_mode.py"
     out = tmp_path / "cmp"
     args = ["compare", "--controllers", f"lq,smc={example}:sliding_mode", "--maneuvers"]

@@ -57,9 +57,9 @@ def test_a_note_gets_its_line_and_quiet_prints_nothing():
         assert stream.getvalue() == ""
 
 
-def test_compare_prints_progress_lines_and_none_with_quiet(tmp_path, capsys):
-    """Slow by nature: two whole comparisons, with and without --quiet, each drawing its figures
-    (compare has no switch to skip them)."""
+def test_compare_prints_progress_lines_and_none_with_quiet(tmp_path, capsys, no_compare_figures):
+    """Two whole comparisons, with and without --quiet (without their figures: the lines are
+    what is checked)."""
     args = ["compare", "--quick", "--controllers", "lq", "--no-recording"]
     assert main([*args, "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err

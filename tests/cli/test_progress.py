@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import re
+from pathlib import Path
 
 from twolink_mj.cli.main import main
 from twolink_mj.cli.progress import Progress
@@ -89,11 +90,20 @@ def test_sweep_prints_plain_lines_with_count_rate_and_time_left_and_none_with_qu
     assert "sweep [" not in captured.err and "2 runs of 2 samples" in captured.out
 
 
-def test_reproduce_paper_counts_its_stages(tmp_path, capsys):
-    # Slow by nature: the stage lines are those of a real reproduction (28 closed loops and
-    # the figures); tests/experiments/test_paper_reproduce.py's run is --quiet.
+def test_reproduce_paper_counts_its_stages(tmp_path, capsys, monkeypatch):
+    # Slow by nature: the stage lines are those of a real reproduction (28 closed loops);
+    # tests/experiments/test_paper_reproduce.py's run is --quiet, and checks the figures (here
+    # each is an empty file, as matplotlib's drawing is no stage of its own).
     # Its --quiet is checked on the end-to-end run of tests/experiments/test_paper_reproduce.py.
+    from twolink_mj.experiments.paper import figures
     from twolink_mj.experiments.paper.reproduce import STAGES
+
+    def empty_png(data: figures.FigureData, folder: str | Path) -> Path:
+        path = Path(folder) / f"{data.name}.png"
+        path.touch()
+        return path
+
+    monkeypatch.setattr(figures, "save", empty_png)
 
     assert main(["reproduce-paper", "--out", str(tmp_path / "a")]) == 0
     captured = capsys.readouterr()

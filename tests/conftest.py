@@ -111,6 +111,25 @@ def pytest_configure(config: pytest.Config) -> None:
         compileall.compile_dir(str(Path(twolink_mj.__file__).parent), quiet=1)
 
 
+@pytest.hookimpl(wrapper=True)
+def pytest_collection(session: pytest.Session) -> object:
+    """Cache the assert-rewritten test modules even where ``PYTHONDONTWRITEBYTECODE`` is set.
+
+    pytest rewrites every test module's asserts as it collects it, in each worker, and keeps
+    the result in ``__pycache__`` only where bytecode may be written: without it, the rewriting
+    took about 1.7 s of CPU per process. Bytecode is written during collection alone (the
+    package's own modules are compiled by :func:`pytest_configure` already); the tests run
+    with the setting as it was.
+    """
+    del session
+    was = sys.dont_write_bytecode
+    sys.dont_write_bytecode = False
+    try:
+        return (yield)
+    finally:
+        sys.dont_write_bytecode = was
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """One xdist group per file, except the SPREAD files; the slowest work first (SLOW).
 

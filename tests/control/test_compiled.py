@@ -25,10 +25,21 @@ def _values(f: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
     return [np.asarray(o.full()) for o in out]
 
 
+@pytest.fixture(scope="module")
+def built(params, tmp_path_factory):
+    """rk4_map's library, compiled once for the module into a cache of its own (gcc takes some
+    3 s of CPU): its cache folder and the loaded function."""
+    with pytest.MonkeyPatch.context() as mp:
+        root = tmp_path_factory.mktemp("compiled")
+        mp.setenv("TWOLINK_MJ_CACHE", str(root))
+        fast = compiled(rk4_map(params, 0.05, 2))
+    return root / "casadi", fast
+
+
 @needs_cc
-def test_compiled_map_and_derivatives_equal_the_virtual_machine_to_the_bit(params, rng, cache):
+def test_compiled_map_and_derivatives_equal_the_virtual_machine_to_the_bit(params, rng, built):
+    cache, fast = built
     f = rk4_map(params, 0.05, 2)
-    fast = compiled(f)
     assert fast is not None
     assert len(list(cache.glob("F_*.so"))) == 1
     adjoint = f.reverse(1)
@@ -43,18 +54,19 @@ def test_compiled_map_and_derivatives_equal_the_virtual_machine_to_the_bit(param
 
 
 @needs_cc
-def test_a_library_is_built_once_and_found_again(params, cache, monkeypatch):
-    f = rk4_map(params, 0.05, 2)
-    assert compiled(f) is not None
+def test_a_library_is_built_once_and_found_again(params, built, monkeypatch):
+    cache, fast = built
+    assert fast is not None
     (library,) = cache.glob("F_*.so")
-    built = library.stat().st_mtime_ns
+    built_at = library.stat().st_mtime_ns
 
     def no_build(*args, **kwargs):
         raise AssertionError("the cached library was built again")
 
+    monkeypatch.setenv("TWOLINK_MJ_CACHE", str(cache.parent))
     monkeypatch.setattr(compiled_module.subprocess, "run", no_build)
-    again = compiled(f)
-    assert again is not None and library.stat().st_mtime_ns == built
+    again = compiled(rk4_map(params, 0.05, 2))
+    assert again is not None and library.stat().st_mtime_ns == built_at
     assert not list(cache.glob("tmp*"))  # the build's temporary folder is gone
 
 

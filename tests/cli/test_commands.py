@@ -121,6 +121,7 @@ def test_a_signal_lost_in_an_import_callback_still_stops_the_command(tmp_path, c
     import weakref
 
     import twolink_mj.cli.main as entry
+    import twolink_mj.signals
 
     real = entry.build_parser
 
@@ -137,6 +138,9 @@ def test_a_signal_lost_in_an_import_callback_still_stops_the_command(tmp_path, c
         return parser
 
     monkeypatch.setattr(entry, "build_parser", loading)
+    # The signal stays recorded after the command; cleared again at teardown, or every later
+    # solve in this process (tests/control/test_compiled.py's NMPC) raises KeyboardInterrupt.
+    monkeypatch.setattr(twolink_mj.signals, "_received", None)
     try:
         code = main(["simulate", "--duration", "0.1", "--out", str(tmp_path / "run")])
     finally:

@@ -83,7 +83,7 @@ SLOW = {
     "tests/viz/test_playback.py": 10,
     "tests/test_docs_benchmark.py::test_the_comparison": 9,
     "tests/cli/test_progress.py::test_reproduce_paper": 8,
-    "tests/cli/test_progress.py::test_compare": 8,
+    "tests/cli/test_progress.py::test_compare": 2,  # without its figures
     "tests/test_install.py": 8,
     "tests/sim/test_simulation.py::test_torque_hold": 8,
     "tests/viz/test_recording.py::test_two_writers": 8,

@@ -83,7 +83,7 @@ SLOW = {
     "tests/viz/test_playback.py": 10,
     "tests/test_docs_benchmark.py::test_the_comparison": 9,
     "tests/cli/test_progress.py::test_reproduce_paper": 8,
-    "tests/cli/test_progress.py::test_compare": 8,
+    "tests/cli/test_progress.py::test_compare": 2,  # without its figures
     "tests/test_install.py": 8,
     "tests/sim/test_simulation.py::test_torque_hold": 8,
     "tests/viz/test_recording.py::test_two_writers": 8,
@@ -109,6 +109,25 @@ def pytest_configure(config: pytest.Config) -> None:
         import compileall
 
         compileall.compile_dir(str(Path(twolink_mj.__file__).parent), quiet=1)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_collection(session: pytest.Session) -> object:
+    """Cache the assert-rewritten test modules even where ``PYTHONDONTWRITEBYTECODE`` is set.
+
+    pytest rewrites every test module's asserts as it collects it, in each worker, and keeps
+    the result in ``__pycache__`` only where bytecode may be written: without it, the rewriting
+    took about 1.7 s of CPU per process. Bytecode is written during collection alone (the
+    package's own modules are compiled by :func:`pytest_configure` already); the tests run
+    with the setting as it was.
+    """
+    del session
+    was = sys.dont_write_bytecode
+    sys.dont_write_bytecode = False
+    try:
+        return (yield)
+    finally:
+        sys.dont_write_bytecode = was
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
@@ -242,3 +261,17 @@ class RequireSystem:
 @pytest.fixture(scope="session")
 def require_system() -> RequireSystem:
     return RequireSystem(SYSTEM_NEEDS)
+
+
+@pytest.fixture
+def no_compare_figures(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``twolink compare`` (run in-process) writes its table and recording but not its figures.
+
+    For the tests of what compare prints or tabulates: drawing its PNGs (most of a quick
+    comparison's CPU, in matplotlib's layout) is checked end to end by
+    tests/experiments/test_compare.py, tests/test_faults.py and tests/test_docs_benchmark.py.
+    """
+    from twolink_mj.experiments.compare import overlays, plots
+
+    monkeypatch.setattr(plots, "write_figures", lambda *_: [])
+    monkeypatch.setattr(overlays, "write_overlays", lambda *_: [])

@@ -38,6 +38,7 @@ def built(params, tmp_path_factory):
 
 @needs_cc
 def test_compiled_map_and_derivatives_equal_the_virtual_machine_to_the_bit(params, rng, built):
+    # Slow by nature (in its fixture): gcc builds the RK4 map's library once for the module.
     cache, fast = built
     f = rk4_map(params, 0.05, 2)
     assert fast is not None

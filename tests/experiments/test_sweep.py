@@ -194,6 +194,7 @@ def test_processes_give_the_same_results(reference, tmp_path):
 
 
 def test_dask_on_a_local_cluster_gives_the_same_results(reference, tmp_path):
+    # Slow by nature: a Dask LocalCluster of 2 worker processes is started and stopped.
     pytest.importorskip("dask.distributed", reason="needs the [dask] extra (dask[distributed])")
     out = tmp_path / "dask"
     assert main(_sweep_args(out, "--executor", "dask", "--workers", "2")) == 0
@@ -201,6 +202,8 @@ def test_dask_on_a_local_cluster_gives_the_same_results(reference, tmp_path):
 
 
 def test_a_killed_sweep_resumes_to_the_same_results(reference, tmp_path):
+    # Slow by nature: a real `twolink sweep` process, SIGKILLed mid-run, then resumed in a
+    # second one; both pay the process start and the first process must be mid-sweep.
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "twolink_mj.cli.main", *_sweep_args(out, "--executor", "local")]
     env = {**os.environ, "RERUN_ANALYTICS": "0"}

@@ -161,6 +161,8 @@ def paper_run():
 
 
 def test_screenshots_show_the_arm_where_the_trajectory_puts_it(tmp_path, paper_run):
+    # Slow by nature: rerun's viewer is started headless and screenshots the recording through
+    # Vulkan in software (lavapipe); the tip's pixels are then matched to the projected tip.
     traj, model = paper_run.trajectory, paper_run.model
     rrd = write_recording(
         tmp_path / "run.rrd",

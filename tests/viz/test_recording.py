@@ -481,6 +481,7 @@ _WRITER = textwrap.dedent(
 
 
 def test_two_writers_of_one_path_never_leave_a_corrupt_file(tmp_path):
+    # Slow by nature: two 10 s runs, so that the two writers' recordings differ and overlap.
     trajs = {}
     for w0 in (4.0, 8.0):
         result = execute(RunConfig(joints=paper_joints(w0), duration=10.0))

@@ -34,7 +34,8 @@ Exact or toleranced, case by case (``TOLERANCED`` says why for each):
   by at most 1.7e-9 N m, within the tolerance; ``test_osqp_still_gives_the_reference`` runs
   them with ``qp_solver="osqp"`` as well. The ``nmpc`` cases pin the solver they were taken
   with (IPOPT); ``nmpc_fatrop`` (the same controller on FATROP, which came after the hashes) is
-  a case of the toleranced reference alone.
+  a case of the toleranced reference alone (moving the angles it is given by 2 ulp at every
+  call moves no array of it by more than 1.2e-14 of its scale, measured here).
 
 Bit-for-bit replay on one machine is checked elsewhere (``tests/cli/test_config_file.py``).
 Regenerate the toleranced reference (only after a deliberate change of results) with

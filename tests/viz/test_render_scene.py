@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from twolink_mj.sim.closed_loop import body_positions, plant_points
+from twolink_mj.viz.overlay_text import TextOverlay
 from twolink_mj.viz.render_scene import (
     QUALITY_PRESETS,
     CameraSpec,
     OffscreenRenderer,
-    TextOverlay,
     ghost_geoms,
     scenery_geoms,
     tip_positions,

@@ -35,6 +35,7 @@ from twolink_mj.validate import non_negative, positive
 from twolink_mj.viz.choices import MAX_FPS as MAX_FPS
 from twolink_mj.viz.choices import VIDEO as VIDEO
 from twolink_mj.viz.gl_backend import RenderError
+from twolink_mj.viz.overlay_text import TextOverlay
 from twolink_mj.viz.render_scene import (
     DEFAULT_QUALITY,
     MAX_SIZE,
@@ -42,7 +43,6 @@ from twolink_mj.viz.render_scene import (
     CameraSpec,
     ExtraGeom,
     OffscreenRenderer,
-    TextOverlay,
     behind_plane,
     ghost_geoms,
     make_camera,

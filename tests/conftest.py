@@ -74,7 +74,7 @@ SLOW = {
     "tests/test_docs.py::test_the_documented_figures_are_what_the_commands_print[docs/rob": 16,
     "tests/control/test_tracking.py": 15,
     "tests/test_docs_benchmark.py::test_the_sweeps": 14,
-    "tests/test_faults.py::test_an_injected_enospc": 11,
+    "tests/test_faults.py::test_an_injected_enospc": 4,
     "tests/viz/test_recording.py::test_sigint": 12,
     "tests/viz/test_viewer.py::test_simulate_viewer_paces": 11,
     "tests/viz/test_video.py": 11,
@@ -85,7 +85,7 @@ SLOW = {
     "tests/cli/test_progress.py::test_reproduce_paper": 8,
     "tests/cli/test_progress.py::test_compare": 2,  # without its figures
     "tests/test_install.py": 8,
-    "tests/sim/test_simulation.py::test_torque_hold": 8,
+    "tests/sim/test_simulation.py::test_torque_hold": 2,
     "tests/viz/test_recording.py::test_two_writers": 8,
     "tests/test_faults.py::test_ctrl_c": 7,
     "tests/test_docs.py::test_the_documented_figures_are_what_the_commands_print[READ": 7,

@@ -28,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import types
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -41,12 +42,11 @@ TIMEOUT = 60
 
 # Runs one command, or a list of commands in one process (the imports are paid once), each with
 # its fault injected; a fault is MODE:FILE:
-#   enospc:NAME  writing NAME fails with ENOSPC after writing its bytes to the temporary file;
 #   slow:NAME    writing NAME touches $MARKER, then waits (a signal arrives meanwhile);
 #   kill-commit: SIGKILL in the middle of the swap, after the first file is renamed in.
 # and NO_OSMESA=1 in the environment hides libOSMesa from PyOpenGL's loader.
 HARNESS = r"""
-import contextlib, errno, io, json, os, signal, sys, time, traceback
+import contextlib, io, json, os, signal, sys, time, traceback
 from pathlib import Path
 if os.environ.get("NO_OSMESA"):  # a machine without libosmesa6: dlopen finds no libOSMesa
     import ctypes, ctypes.util
@@ -64,11 +64,6 @@ atomic_write, apply = staging.atomic_write, staging._apply
 
 def faulty(path, write):
     mode, _, target = FAULT[0].partition(":")
-    if Path(path).name == target and mode == "enospc":
-        def failing(tmp):
-            write(tmp)
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp))
-        return atomic_write(path, failing)
     if Path(path).name == target and mode == "slow":
         Path(os.environ["MARKER"]).touch()
         time.sleep(30)
@@ -393,9 +388,55 @@ WRITES = [
 RESUMABLE = {"sweep.json", "parts"}  # a sweep's plan and parts stay for the resume
 
 
+@contextlib.contextmanager
+def enospc_at(name: str | None, *, figures: bool) -> Iterator[None]:
+    """In this process, writing a file called ``name`` (None: none) fails with ENOSPC after
+    its bytes.
+
+    The wrapper replaces ``atomic_write`` in ``runs/staging.py`` and in every module of the
+    package that imported it by name; a module first imported meanwhile gets the wrapper, and
+    the original back on the way out. Unless ``figures``, compare draws none of its PNGs (a
+    fault at a table needs none of them).
+    """
+    import errno
+
+    from twolink_mj.experiments.compare import overlays, plots
+    from twolink_mj.runs import staging
+
+    original = staging.atomic_write
+
+    def failing_at(path, write):
+        if Path(path).name != name:
+            return original(path, write)
+
+        def failing(tmp):
+            write(tmp)
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp))
+
+        return original(path, failing)
+
+    def ours() -> list[types.ModuleType]:
+        return [m for m in list(sys.modules.values()) if m.__name__.startswith("twolink_mj")]
+
+    with pytest.MonkeyPatch.context() as patch:
+        for module in ours():
+            if getattr(module, "atomic_write", None) is original:
+                patch.setattr(module, "atomic_write", failing_at)
+        if not figures:
+            patch.setattr(plots, "write_figures", lambda *_: [])
+            patch.setattr(overlays, "write_overlays", lambda *_: [])
+        try:
+            yield
+        finally:
+            for module in ours():
+                if getattr(module, "atomic_write", None) is failing_at:
+                    module.atomic_write = original  # type: ignore[attr-defined]
+
+
 def test_an_injected_enospc_keeps_the_previous_run_or_says_failed(tmp_path):
-    """Slow by nature: sixteen faulty writes, each a whole command (simulate, compare, sweep)
-    with its files, in a subprocess whose write call is wrapped under the imports."""
+    """Sixteen faulty writes, each a whole command (simulate, compare, sweep) with its files,
+    run in this process with the write call wrapped; compare draws its figures only where the
+    fault is in one of them (their ENOSPC is also end to end in test_docs and test_compare)."""
     from twolink_mj.cli.main import main
 
     kept, fresh, made = [], [], {}
@@ -403,33 +444,29 @@ def test_an_injected_enospc_keeps_the_previous_run_or_says_failed(tmp_path):
         out = tmp_path / f"kept{i}"
         if id(command) in made:  # a copy of the same command's run (a run folder is relocatable)
             copy_of(made[id(command)], out)
-        else:
-            with contextlib.redirect_stdout(None):
+        else:  # the previous complete runs: a compare's without its figures
+            with contextlib.redirect_stdout(None), enospc_at(None, figures=False):
                 assert main([*command, "--out", str(out)]) == 0
             made[id(command)] = out
         kept.append((out, snapshot(out)))
         fresh.append(tmp_path / f"fresh{i}")
-    results = cases(
-        *(
-            ([*c, "--out", str(o)], f"enospc:{n}")
-            for (c, n), (o, _) in zip(WRITES, kept, strict=False)
-        ),
-        *(([*c, "--out", str(o)], f"enospc:{n}") for (c, n), o in zip(WRITES, fresh, strict=False)),
-    )
-    for r, (_, name), (out, before) in zip(results, WRITES, kept, strict=False):
-        assert r["rc"] == 1, r
-        last = r["stderr"].strip().splitlines()[-1]
+    for (command, name), (out, before), new in zip(WRITES, kept, fresh, strict=True):
+        with enospc_at(name, figures=name.endswith(".png")):
+            old_run, new_run = cases_here(
+                [*command, "--out", str(out)], [*command, "--out", str(new)]
+            )
+        assert old_run["rc"] == 1, old_run
+        last = old_run["stderr"].strip().splitlines()[-1]
         assert f"failed: No space left on device (writing {name})" in last, last
         assert "kept the previous complete run" in last
         assert snapshot(out) == before
-    # With no previous run, the staged files go in with a failed manifest, where it fits.
-    for r, (_, name), out in zip(results[len(WRITES) :], WRITES, fresh, strict=False):
-        assert r["rc"] == 1, r
+        # With no previous run, the staged files go in with a failed manifest, where it fits.
+        assert new_run["rc"] == 1, new_run
         if name == "manifest.json":
-            assert not (out / "manifest.json").exists()
+            assert not (new / "manifest.json").exists()
             continue
-        assert status(out) == f"failed: No space left on device (writing {name})"
-        assert_clean(out, ignore=RESUMABLE)
+        assert status(new) == f"failed: No space left on device (writing {name})"
+        assert_clean(new, ignore=RESUMABLE)
 
 
 # -- signals: before, during, while writing ----------------------------------------------------

@@ -66,18 +66,25 @@ def test_synthetic_hold_matches_exact_sampled_data_solution(model, params):
 
 
 def test_torque_hold_matches_a_tight_ode_solve_of_the_held_loop(model, params):
-    # Slow by nature: 3000 DOP853 solves at rtol 1e-12, one per held-torque interval of the
-    # paper's 3 s run; the independent reference needs every interval.
+    # 3000 DOP853 solves at rtol 1e-12, one per held-torque interval of the paper's 3 s run;
+    # the independent reference needs every interval. Its right-hand side is the analytic
+    # M and C + G on floats (checked against MuJoCo's in tests/plant), with the 2 x 2 solve
+    # by Cramer's rule: a fifth of the cost of the batched arrays' per call.
     ctrl = _paper_controller(params)
     traj = simulate(model, ctrl, InitialState(PAPER_Q0), duration=3.0)
     dt = model.opt.timestep
+    terms = dynamics.float_terms(params)
     x = np.array([*PAPER_Q0, 0.0, 0.0])
     ref = [x[:2].copy()]
     for _ in range(traj.n - 1):
-        tau = np.array(ctrl.control(0.0, *x))[:2]
+        tau1, tau2 = ctrl.control(0.0, *x)[:2]
 
-        def rhs(_t, y, tau=tau):
-            return np.concatenate([y[2:], dynamics.forward_dynamics(params, y[:2], y[2:], tau)])
+        def rhs(_t, y, tau1=tau1, tau2=tau2):
+            q1, q2, w1, w2 = y.tolist()
+            m11, m12, m22, b1, b2 = terms(q1, q2, w1, w2)
+            r1, r2 = tau1 - b1, tau2 - b2
+            det = m11 * m22 - m12 * m12
+            return np.array([w1, w2, (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
 
         x = solve_ivp(rhs, (0.0, dt), x, method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
         ref.append(x[:2].copy())

@@ -215,6 +215,15 @@ CONFIGS = {
 }
 
 
+def _csc(dense: np.ndarray) -> sp.csc_matrix:
+    """``dense``'s nonzeros as a CSC matrix, built directly (scipy's conversions from a dense
+    array cost more than OSQP's solve on these small QPs)."""
+    nonzero = dense.T != 0.0  # column by column
+    rows = np.nonzero(nonzero)[1].astype(np.int32)
+    starts = np.concatenate(([0], np.cumsum(nonzero.sum(axis=1)))).astype(np.int32)
+    return sp.csc_matrix((dense.T[nonzero], rows, starts), shape=dense.shape)
+
+
 def _osqp_polished(sol: QPSolution) -> tuple[np.ndarray, np.ndarray]:
     """OSQP's polished solution of the same QP, from a fresh solver (the reference).
 
@@ -224,7 +233,7 @@ def _osqp_polished(sol: QPSolution) -> tuple[np.ndarray, np.ndarray]:
     """
     solver = osqp.OSQP()
     solver.setup(
-        sp.triu(sp.csc_matrix(sol.P)).tocsc(), sol.q, sp.csc_matrix(sol.A), sol.l, sol.u,
+        _csc(np.triu(sol.P)), sol.q, _csc(sol.A), sol.l, sol.u,
         verbose=False, eps_abs=1e-7, eps_rel=1e-7, max_iter=100_000, polishing=True,
         polish_refine_iter=10,
     )  # fmt: skip
@@ -243,7 +252,7 @@ def _assert_same_as_osqp(sol: QPSolution) -> None:
 def _osqp_status(p, q, a, lo, hi) -> int:
     solver = osqp.OSQP()
     solver.setup(
-        sp.triu(sp.csc_matrix(p)).tocsc(), q, sp.csc_matrix(a), lo, hi,
+        _csc(np.triu(p)), q, _csc(a), lo, hi,
         verbose=False, eps_abs=1e-7, eps_rel=1e-7, max_iter=100_000,
     )  # fmt: skip
     return solver.solve(raise_error=False).info.status_val

@@ -438,12 +438,11 @@ def _twolink(*args: str, **kw) -> subprocess.Popen:
     )
 
 
-def test_sigint_leaves_a_valid_partial_recording_and_a_second_run_is_refused(tmp_path):
-    # Slow by nature: two real `twolink` processes and a real SIGINT; the first must still be
-    # running when the second starts.
+def test_sigint_leaves_a_valid_partial_recording_and_a_second_run_is_refused(tmp_path, capsys):
+    # Slow by nature: a real `twolink` process and a real SIGINT, and a second run (in this
+    # process: the lock is the first process') while the first still runs.
     out = tmp_path / "long"
-    # Long enough (about 5 s of wall time) that the second run below, which pays about 1 s of
-    # imports, always meets the first one still running.
+    # Long enough (about 5 s of wall time) that the first run is always still running.
     first = _twolink("simulate", "--duration", "600", "--out", str(out))
     # Progress lines end in \r; wait for 10 % so that rows have been computed.
     seen = ""
@@ -451,9 +450,10 @@ def test_sigint_leaves_a_valid_partial_recording_and_a_second_run_is_refused(tmp
     while "10.0 %" not in seen:
         assert time.monotonic() < deadline and first.poll() is None, seen
         seen += first.stderr.read(1)
-    second = _twolink("simulate", "--duration", "0.1", "--out", str(out))
-    _, err = second.communicate(timeout=60)
-    assert second.returncode == 2 and "in use by another run" in err
+    capsys.readouterr()
+    assert main(["simulate", "--duration", "0.1", "--out", str(out)]) == 2
+    assert "in use by another run" in capsys.readouterr().err
+    assert first.poll() is None, "the first run ended before the second was refused"
     first.send_signal(signal.SIGINT)
     first.communicate(timeout=60)
     assert first.returncode == 130

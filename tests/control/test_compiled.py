@@ -1,17 +1,25 @@
-"""CasADi functions compiled to C: the virtual machine's values, the cache, and the fallback."""
+"""The NMPC's NLP compiled to C: the virtual machine's values, the same solves, the cache, and
+the fallback without a compiler."""
 
 from __future__ import annotations
+
+import io
+import sys
 
 import casadi as ca
 import numpy as np
 import pytest
 
 from twolink_mj.control import compiled as compiled_module
-from twolink_mj.control.compiled import c_compiler, compiled
-from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC, rk4_map
+from twolink_mj.control.compiled import c_compiler, library, nlp_functions
+from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
 
 needs_cc = pytest.mark.skipif(c_compiler() is None, reason="no C compiler on PATH")
+
+# A short horizon, for quick solves (the build takes some 4 s of CPU at any horizon: most of the
+# code is F's derivatives, generated once and called at every stage).
+SPEC = NMPCSpec(horizon=4, solver="fatrop")
 
 
 @pytest.fixture
@@ -27,47 +35,83 @@ def _values(f: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
 
 @pytest.fixture(scope="module")
 def built(params, tmp_path_factory):
-    """rk4_map's library, compiled once for the module into a cache of its own (gcc takes some
-    3 s of CPU): its cache folder and the loaded function."""
+    """A FATROP NMPC whose library was built once for the module into a cache of its own: the
+    cache folder, the controller and what the build printed on stderr."""
     with pytest.MonkeyPatch.context() as mp:
         root = tmp_path_factory.mktemp("compiled")
         mp.setenv("TWOLINK_MJ_CACHE", str(root))
-        fast = compiled(rk4_map(params, 0.05, 2))
-    return root / "casadi", fast
+        printed = io.StringIO()
+        mp.setattr(sys, "stderr", printed)
+        nmpc = NonlinearMPC(params, PAPER_QD, spec=SPEC, tau_max=50.0)
+    return root / "casadi", nmpc, printed.getvalue()
+
+
+def _graph_functions(nmpc: NonlinearMPC) -> list[ca.Function]:
+    """The NLP's functions on CasADi's virtual machine (the MX graph the library is made of)."""
+    opts = {"structure_detection": "auto", "equality": [True] * (4 * (nmpc.spec.horizon + 1))}
+    graph = ca.nlpsol("graph", "fatrop", nmpc._nlp, opts)
+    return nlp_functions(graph)
 
 
 @needs_cc
-def test_compiled_map_and_derivatives_equal_the_virtual_machine_to_the_bit(params, rng, built):
-    # Slow by nature (in its fixture): gcc builds the RK4 map's library once for the module.
-    cache, fast = built
-    f = rk4_map(params, 0.05, 2)
-    assert fast is not None
-    assert len(list(cache.glob("F_*.so"))) == 1
-    adjoint = f.reverse(1)
-    pairs = [(f, fast), (adjoint, fast.reverse(1)), (f.jacobian(), fast.jacobian())]
-    pairs.append((adjoint.jacobian(), fast.reverse(1).jacobian()))
-    for reference, loaded in pairs:
-        assert loaded.name() == reference.name()
-        for _ in range(20):
+def test_the_compiled_nlp_functions_equal_the_virtual_machine_to_the_bit(params, rng, built):
+    # Slow by nature (in its fixture): gcc builds the NLP's library once for the module.
+    cache, nmpc, _ = built
+    assert nmpc.compiled
+    (path,) = cache.glob("nmpc_nlp_*.so")
+    for reference in _graph_functions(nmpc):
+        loaded = ca.external(reference.name(), str(path))
+        assert loaded.name_in() == reference.name_in()
+        assert loaded.name_out() == reference.name_out()
+        for _ in range(10):
             args = [rng.uniform(-3.0, 3.0, reference.size_in(i)) for i in range(reference.n_in())]
             for a, b in zip(_values(reference, args), _values(loaded, args), strict=True):
                 np.testing.assert_array_equal(a, b)
 
 
 @needs_cc
-def test_a_library_is_built_once_and_found_again(params, built, monkeypatch):
-    cache, fast = built
-    assert fast is not None
-    (library,) = cache.glob("F_*.so")
-    built_at = library.stat().st_mtime_ns
+def test_the_compiled_solver_solves_as_the_virtual_machines(params, rng, built, monkeypatch):
+    _, fast, _ = built
+    monkeypatch.setenv("CC", "false")  # a compiler that fails every build
+    slow = NonlinearMPC(params, PAPER_QD, spec=SPEC, tau_max=50.0)
+    assert fast.compiled and not slow.compiled
+    for nmpc in (fast, slow):
+        nmpc.reset(0.0, PAPER_Q0, (0.0, 0.0))
+    for state in [(*PAPER_Q0, 0.0, 0.0), *rng.uniform(-1.5, 1.5, (5, 4))]:
+        for nmpc in (fast, slow):
+            nmpc._reset_state()  # each from its first guess: the same start for both
+        np.testing.assert_allclose(
+            fast.control(0.0, *state), slow.control(0.0, *state), rtol=0, atol=1e-9
+        )
+    assert fast.log.status == slow.log.status == ["solved"] * 6
+    assert fast.log.iterations == slow.log.iterations
+
+
+@needs_cc
+def test_a_build_says_what_it_compiles_and_where(built):
+    cache, _, printed = built
+    lines = printed.splitlines()
+    assert len(lines) == 2
+    assert lines[0].startswith("twolink_mj: compiling nmpc_nlp to C with ")
+    assert str(cache) in lines[0]
+    assert lines[1].startswith("twolink_mj: nmpc_nlp built in ")
+
+
+@needs_cc
+def test_a_library_is_built_once_and_found_again(params, built, monkeypatch, capsys):
+    cache, nmpc, _ = built
+    (path,) = cache.glob("nmpc_nlp_*.so")
+    built_at = path.stat().st_mtime_ns
 
     def no_build(*args, **kwargs):
         raise AssertionError("the cached library was built again")
 
     monkeypatch.setenv("TWOLINK_MJ_CACHE", str(cache.parent))
     monkeypatch.setattr(compiled_module.subprocess, "run", no_build)
-    again = compiled(rk4_map(params, 0.05, 2))
-    assert again is not None and library.stat().st_mtime_ns == built_at
+    again = NonlinearMPC(params, PAPER_QD, spec=SPEC, tau_max=20.0)  # the box is no part of it
+    assert again.compiled and path.stat().st_mtime_ns == built_at
+    assert library("nmpc_nlp", _graph_functions(nmpc)) == path
+    assert capsys.readouterr().err == ""
     assert not list(cache.glob("tmp*"))  # the build's temporary folder is gone
 
 
@@ -76,9 +120,8 @@ def test_without_a_working_compiler_fatrop_keeps_the_virtual_machine(
     params, cache, monkeypatch, cc
 ):
     monkeypatch.setenv("CC", cc)  # not on PATH, or a compiler that fails every build
-    assert compiled(rk4_map(params, 0.05, 2)) is None
-    assert not cache.exists() or not list(cache.glob("*.so"))
     slow = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver="fatrop"), tau_max=50.0)
     assert not slow.compiled
+    assert not cache.exists() or not list(cache.glob("*.so"))
     tau = slow.control(0.0, *PAPER_Q0, 0.0, 0.0)
     assert slow.log.status == ["solved"] and abs(tau[0]) <= 50.0 and abs(tau[1]) <= 50.0

@@ -172,12 +172,12 @@ class _SolverInterruptedAt:
     def __init__(self, solver, k: int) -> None:
         self.solver, self.k, self.calls = solver, k, 0
 
-    def __call__(self, **args):
-        sol = dict(self.solver(**args))
+    def call(self, args):
+        out = list(self.solver.call(args))
         self.calls += 1
         if self.calls == self.k:
-            sol["x"] = _InterruptedConversion()
-        return sol
+            out[self.solver.index_out("x")] = _InterruptedConversion()
+        return out
 
     def stats(self):
         return self.solver.stats()

@@ -1,11 +1,11 @@
-"""CasADi functions compiled to C, with the derivatives an NLP solver asks of them, cached on disk.
+"""CasADi functions compiled to C by the system's compiler into one shared library, cached on disk.
 
-:func:`compiled` builds a function of ``(x, u)`` and the derivatives CasADi's MX rules call
-into a shared library named by the code's sha256, cached under
-``$XDG_CACHE_HOME/twolink_mj/casadi`` (or ``$TWOLINK_MJ_CACHE/casadi``); it returns None
-without a compiler or when a build fails, and the caller keeps CasADi's virtual machine. What
-is compiled and why the result is the same is in ``docs/controllers.md`` ("The compiled NMPC
-functions").
+:func:`library` writes the C code of a set of functions (an NLP solver's oracle and the
+derivatives it evaluates, :func:`nlp_functions`) into a shared library named by the code's
+sha256, cached under ``$XDG_CACHE_HOME/twolink_mj/casadi`` (or ``$TWOLINK_MJ_CACHE/casadi``);
+it returns None without a compiler or when a build fails, and the caller keeps CasADi's
+virtual machine. What is compiled and why the result is the same is in ``docs/controllers.md``
+("The compiled NMPC functions").
 """
 
 from __future__ import annotations
@@ -14,16 +14,24 @@ import hashlib
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
+import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import casadi as ca
 
-# -O1: the map's Hessian ran as fast as with -O2 or -O3 (93 against 97 and 106 µs for 20 stages,
-# measured), and builds in two thirds of the time. No -march=native and no contraction, so that
-# the library performs the IEEE double operations as written (no fused multiply-adds, which
-# some targets contract to by default).
+# -O1: the NLP's functions ran as fast as with -O2 (the Hessian of the Lagrangian 200 against
+# 199 µs per solve, measured) and build in two thirds of the time. No -march=native and no
+# contraction, so that the library performs the IEEE double operations as written (no fused
+# multiply-adds, which some targets contract to by default).
 FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
+
+# The functions an NLP solver evaluates, by the names CasADi's nlpsol looks up in a library it is
+# given as its NLP (after the oracle ``nlp``, (x, p) -> (f, g)); ``nlp_grad`` gives the
+# multipliers of the result.
+NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
 
 
 def cache_dir() -> Path:
@@ -43,46 +51,65 @@ def c_compiler() -> str | None:
     return shutil.which("cc") or shutil.which("gcc")
 
 
-def _source(f: ca.Function) -> str:
-    """C code of ``f`` and of the derivatives that an MX expression calling it needs."""
-    gen = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
-    adjoint = f.reverse(1)
-    for g in (f, adjoint, f.jacobian(), adjoint.jacobian()):
-        gen.add(g)
+def nlp_functions(solver: ca.Function) -> list[ca.Function]:
+    """An NLP solver's oracle and the functions of ``NLP_FUNCTIONS`` that it built from it."""
+    return [solver.oracle(), *(solver.get_function(name) for name in NLP_FUNCTIONS)]
+
+
+def source(functions: Sequence[ca.Function]) -> str:
+    """C code of the functions, each exported under its name, in one file."""
+    gen = ca.CodeGenerator("functions.c", {"with_header": False})
+    for f in functions:
+        gen.add(f)
     code: str = gen.dump()
     return code
 
 
-def compiled(f: ca.Function) -> ca.Function | None:
-    """``f`` (an SX function) loaded from a compiled, cached library, or None without a compiler.
+def library(name: str, functions: Sequence[ca.Function]) -> Path | None:
+    """The functions compiled into a cached shared library: its path, or None without a compiler.
+
+    A build (a few seconds for the NMPC's NLP) prints one line on stderr first, saying what is
+    built and where it is kept; later calls with the same code find the library and print
+    nothing.
 
     Args:
-        f: the function; its name names the library's entry points.
+        name: the library's name, before its code's hash.
+        functions: what it exports, each by its name.
 
     Returns:
-        An external function with the values of ``f`` and the derivatives described in the
-        module docstring, or None when no C compiler is found or the build fails.
+        The library's path, or None when no C compiler is found or the build fails.
     """
     compiler = c_compiler()
     if compiler is None:
         return None
-    code = _source(f)
+    code = source(functions)
     key = hashlib.sha256(f"{ca.CasadiMeta.version()}\n{FLAGS}\n{code}".encode()).hexdigest()[:24]
     folder = cache_dir()
-    library = folder / f"{f.name()}_{key}.so"
-    if not library.is_file():
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=folder) as tmp:
-                source = Path(tmp) / f"{f.name()}.c"
-                source.write_text(code)
-                built = Path(tmp) / library.name
-                subprocess.run(
-                    [compiler, *FLAGS, str(source), "-o", str(built)],
-                    check=True,
-                    capture_output=True,
-                )
-                os.replace(built, library)
-        except (OSError, subprocess.CalledProcessError):
-            return None
-    return ca.external(f.name(), str(library))
+    path = folder / f"{name}_{key}.so"
+    if path.is_file():
+        return path
+    print(
+        f"twolink_mj: compiling {name} to C with {Path(compiler).name} (once, a few seconds; "
+        f"kept in {folder})",
+        file=sys.stderr,
+        flush=True,
+    )
+    start = time.perf_counter()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            c_file = Path(tmp) / f"{name}.c"
+            c_file.write_text(code)
+            built = Path(tmp) / path.name
+            subprocess.run(
+                [compiler, *FLAGS, str(c_file), "-o", str(built)], check=True, capture_output=True
+            )
+            os.replace(built, path)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        print(
+            f"twolink_mj: the build failed ({exc}); CasADi's virtual machine runs it",
+            file=sys.stderr,
+        )
+        return None
+    print(f"twolink_mj: {name} built in {time.perf_counter() - start:.1f} s", file=sys.stderr)
+    return path

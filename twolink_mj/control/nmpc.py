@@ -22,7 +22,7 @@ from twolink_mj.control.boxed import BoxedController
 from twolink_mj.control.choices import NMPC_DEFAULTS
 from twolink_mj.control.choices import NMPC_SOLVERS as NMPC_SOLVERS
 from twolink_mj.control.choices import NMPCSolver as NMPCSolver
-from twolink_mj.control.compiled import compiled
+from twolink_mj.control.compiled import library, nlp_functions
 from twolink_mj.control.saturation import AT_LIMIT_TOL
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.params import ArmParams
@@ -186,30 +186,18 @@ class NonlinearMPC(BoxedController):
     ) -> None:
         super().__init__(params, q_target, tau_max)
         self.spec = spec if spec is not None else NMPCSpec()
-        self._f, self._sym = self._dynamics()
+        self._f = rk4_map(self.params, self.spec.step, self.spec.substeps)
+        # IPOPT and the SQP get the NLP expanded to one SX graph; FATROP an MX graph that calls
+        # F once per stage, whose functions are compiled (``_fatrop``).
+        self._sym: Any = ca.MX if self.spec.solver == "fatrop" else ca.SX
+        self._compiled = False
         self._build()
         self._reset_state()
 
     @property
     def compiled(self) -> bool:
-        """Whether the shooting map F and its derivatives run as compiled C (FATROP only)."""
-        return self._sym is ca.MX
-
-    def _dynamics(self) -> tuple[ca.Function, Any]:
-        """F of one interval, and the symbol type of the NLP (SX, or MX around compiled F).
-
-        IPOPT and the SQP get the NLP expanded to one SX graph, evaluated by CasADi's virtual
-        machine. FATROP calls F once per stage in an MX graph, F and its derivatives compiled
-        (:mod:`twolink_mj.control.compiled`) when a C compiler is found: the same operations,
-        about ten times faster per Hessian.
-        """
-        s = self.spec
-        f = rk4_map(self.params, s.step, s.substeps)
-        if s.solver == "fatrop":
-            fast = compiled(f)
-            if fast is not None:
-                return fast, ca.MX
-        return f, ca.SX
+        """Whether the NLP's functions run as compiled C (FATROP with a C compiler only)."""
+        return self._compiled
 
     def _build(self) -> None:
         par = self._sym.sym("p", 6)  # x0 (4) and θd (2)
@@ -285,7 +273,7 @@ class NonlinearMPC(BoxedController):
                 "fatrop.bound_push": 1e-6,
                 "fatrop.bound_frac": 1e-6,
             }
-            self._solver = ca.nlpsol("nmpc", "fatrop", nlp, opts)
+            self._solver = self._fatrop(nlp, opts)
         else:
             opts |= {
                 "qpsol": "qrqp",
@@ -310,15 +298,28 @@ class NonlinearMPC(BoxedController):
         self._u_index = np.array([6 * k + 4 + i for k in range(n) for i in range(2)])
         lbz[self._u_index] = np.tile((-tmax[0], -tmax[1]), n)
         ubz[self._u_index] = np.tile(tmax, n)
-        # As DM once: the bounds are the same at every call.
-        self._bounds = {
-            "lbx": ca.DM(lbz),
-            "ubx": ca.DM(ubz),
-            "lbg": ca.DM.zeros(self._n_g),
-            "ubg": ca.DM.zeros(self._n_g),
-        }
+        # As DM once, in the solver's order of inputs after x0 and p: the bounds are the same at
+        # every call.
+        self._bounds = [ca.DM(lbz), ca.DM(ubz), ca.DM.zeros(self._n_g), ca.DM.zeros(self._n_g)]
+        self._outputs = {name: self._solver.index_out(name) for name in ("x", "lam_x", "lam_g")}
         self._lbz, self._ubz = lbz, ubz
         self._shift = self._shift_matrix()
+
+    def _fatrop(self, nlp: dict[str, Any], opts: dict[str, Any]) -> ca.Function:
+        """FATROP on ``nlp`` (an MX graph), its functions compiled to C where a compiler is found.
+
+        The solver's oracle and the derivatives it evaluates (:mod:`.compiled`) are generated
+        as C from the MX graph, F and its derivatives called once per stage, and loaded back
+        as the NLP: the same operations, without the virtual machine's dispatch of each one.
+        Without a compiler the graph is expanded to SX for CasADi's virtual machine.
+        """
+        self._nlp = nlp
+        graph = ca.nlpsol("nmpc", "fatrop", nlp, opts)
+        path = library("nmpc_nlp", nlp_functions(graph))
+        self._compiled = path is not None
+        if path is None:
+            return ca.nlpsol("nmpc", "fatrop", nlp, opts | {"expand": True})
+        return ca.nlpsol("nmpc", "fatrop", str(path), opts)
 
     def _parameters(self, t: float, x0: np.ndarray) -> np.ndarray:
         """The NLP's parameters at time t [s] from state x0: x0 and θd, (6,)."""
@@ -391,8 +392,20 @@ class NonlinearMPC(BoxedController):
                 shift[np.ix_(rows, rows)] = along(m)
         return shift
 
-    def _read(self, sol: dict[str, Any]) -> tuple[np.ndarray, str, int, tuple[Any, Any]]:
-        """(z, status, iterations, (λ_x, λ_g)) of a solve, as numpy arrays and names."""
+    def _solve(self, z0: np.ndarray, par: np.ndarray) -> tuple[np.ndarray, str, int, Any]:
+        """One solve from the guess z0 with parameters ``par``.
+
+        The solver is called with its inputs as a list of DM in its order (x0, p, the bounds,
+        then λ_x0, λ_g0, empty for the default), which skips the keyword call's conversion of
+        every argument: about 0.1 ms a call for FATROP (measured), a sixth of its solve.
+
+        Returns:
+            (z, status, iterations, (λ_x, λ_g)) as numpy arrays and names; the multipliers are
+            None for FATROP, which takes none to warm-start from.
+        """
+        lam0 = [ca.DM() if lam is None else ca.DM(lam) for lam in (self._lam_x, self._lam_g)]
+        out = self._solver.call([ca.DM(z0), ca.DM(par), *self._bounds, *lam0])
+        signals.check()  # CasADi turns a Ctrl-C inside the solver into a failed solve
         stats = self._solver.stats()
         iterations = int(stats.get("iter_count", 0))
         if self.spec.solver == "fatrop":
@@ -405,11 +418,11 @@ class NonlinearMPC(BoxedController):
             status = _STATUS.get(str(stats.get("return_status")), "failed")
             if status == "failed" and stats.get("success"):
                 status = "solved"
-        z = np.asarray(sol["x"]).reshape(-1)
-        if self.spec.solver == "fatrop":  # it takes no multipliers to warm-start from
+        z = np.asarray(out[self._outputs["x"]]).reshape(-1)
+        if self.spec.solver == "fatrop":
             return z, status, iterations, (None, None)
-        lam = (np.asarray(sol["lam_x"]).reshape(-1), np.asarray(sol["lam_g"]).reshape(-1))
-        return z, status, iterations, lam
+        lam = [np.asarray(out[self._outputs[k]]).reshape(-1) for k in ("lam_x", "lam_g")]
+        return z, status, iterations, tuple(lam)
 
     def control(self, t: float, q1: float, q2: float, w1: float, w2: float) -> tuple[float, float]:
         """Torques [N m] for the measured state."""
@@ -417,14 +430,8 @@ class NonlinearMPC(BoxedController):
         x0 = np.array((q1, q2, w1, w2))
         z0 = self._initial_guess(x0) if self._z0 is None else self._z0
         z0[0:4] = x0
-        args: dict[str, Any] = {"x0": z0, "p": self._parameters(t, x0), **self._bounds}
-        if self._lam_x is not None:
-            args["lam_x0"] = self._lam_x
-            args["lam_g0"] = self._lam_g
         try:
-            sol = self._solver(**args)
-            signals.check()  # CasADi turns a Ctrl-C inside the solver into a failed solve
-            z, status, iterations, lam = self._read(sol)
+            z, status, iterations, lam = self._solve(z0, self._parameters(t, x0))
         except (RuntimeError, SystemError) as exc:
             if _is_interrupt(exc):
                 raise KeyboardInterrupt from None

@@ -157,38 +157,29 @@ def test_fatrop_solves_the_same_nlp_as_ipopt_at_every_call_of_a_run(model, param
     assert max(twin.gaps) <= 1e-6  # [N m], the first move of every call
 
 
-class _InterruptedConversion:
-    """What CasADi hands numpy when a Ctrl-C lands inside DM.__array__ (issue 18)."""
+class _SolveInterruptedAt:
+    """The real solve, whose k-th call returns as CPython reports a Ctrl-C that lands while C
+    code runs (issue 18): a SystemError with the interrupt as its cause."""
 
-    def __array__(self, dtype=None, copy=None):
-        raise SystemError(
-            "<function DM.__array__> returned a result with an exception set"
-        ) from KeyboardInterrupt()
+    def __init__(self, solve, k: int) -> None:
+        self.solve, self.k, self.calls = solve, k, 0
 
-
-class _SolverInterruptedAt:
-    """The real solver, whose k-th solution is interrupted while it is converted."""
-
-    def __init__(self, solver, k: int) -> None:
-        self.solver, self.k, self.calls = solver, k, 0
-
-    def call(self, args):
-        out = list(self.solver.call(args))
+    def __call__(self):
+        stats = self.solve()
         self.calls += 1
         if self.calls == self.k:
-            out[self.solver.index_out("x")] = _InterruptedConversion()
-        return out
-
-    def stats(self):
-        return self.solver.stats()
+            raise SystemError(
+                "<built-in function _function_buffer_eval> returned a result with an exception set"
+            ) from KeyboardInterrupt()
+        return stats
 
 
 @pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
-def test_a_ctrl_c_while_the_solution_is_converted_is_an_interrupt_with_the_partial_run(
+def test_a_ctrl_c_inside_the_solvers_c_call_is_an_interrupt_with_the_partial_run(
     model, params, solver
 ):
     nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver=solver), tau_max=50.0)
-    nmpc._solver = _SolverInterruptedAt(nmpc._solver, k=4)
+    nmpc._nlp_io.solve = _SolveInterruptedAt(nmpc._nlp_io.solve, k=4)  # type: ignore[method-assign]
     with pytest.raises(Interrupted) as info:
         simulate(
             model, nmpc, InitialState(PAPER_Q0), duration=1.0, target=PAPER_QD, control_every=20

@@ -19,6 +19,7 @@ import numpy as np
 
 from twolink_mj import signals
 from twolink_mj.control.boxed import BoxedController
+from twolink_mj.control.buffered import BufferedNLP
 from twolink_mj.control.choices import NMPC_DEFAULTS
 from twolink_mj.control.choices import NMPC_SOLVERS as NMPC_SOLVERS
 from twolink_mj.control.choices import NMPCSolver as NMPCSolver
@@ -298,10 +299,8 @@ class NonlinearMPC(BoxedController):
         self._u_index = np.array([6 * k + 4 + i for k in range(n) for i in range(2)])
         lbz[self._u_index] = np.tile((-tmax[0], -tmax[1]), n)
         ubz[self._u_index] = np.tile(tmax, n)
-        # As DM once, in the solver's order of inputs after x0 and p: the bounds are the same at
-        # every call.
-        self._bounds = [ca.DM(lbz), ca.DM(ubz), ca.DM.zeros(self._n_g), ca.DM.zeros(self._n_g)]
-        self._outputs = {name: self._solver.index_out(name) for name in ("x", "lam_x", "lam_g")}
+        self._nlp_io = BufferedNLP(self._solver)
+        self._nlp_io.lbx[:], self._nlp_io.ubx[:] = lbz, ubz  # the same at every call; g = 0
         self._lbz, self._ubz = lbz, ubz
         self._shift = self._shift_matrix()
 
@@ -393,20 +392,18 @@ class NonlinearMPC(BoxedController):
         return shift
 
     def _solve(self, z0: np.ndarray, par: np.ndarray) -> tuple[np.ndarray, str, int, Any]:
-        """One solve from the guess z0 with parameters ``par``.
-
-        The solver is called with its inputs as a list of DM in its order (x0, p, the bounds,
-        then λ_x0, λ_g0, empty for the default), which skips the keyword call's conversion of
-        every argument: about 0.1 ms a call for FATROP (measured), a sixth of its solve.
+        """One solve from the guess z0 with parameters ``par`` (:class:`.BufferedNLP`).
 
         Returns:
             (z, status, iterations, (λ_x, λ_g)) as numpy arrays and names; the multipliers are
             None for FATROP, which takes none to warm-start from.
         """
-        lam0 = [ca.DM() if lam is None else ca.DM(lam) for lam in (self._lam_x, self._lam_g)]
-        out = self._solver.call([ca.DM(z0), ca.DM(par), *self._bounds, *lam0])
+        io = self._nlp_io
+        io.x0[:], io.p[:] = z0, par
+        for guess, lam in ((io.lam_x0, self._lam_x), (io.lam_g0, self._lam_g)):
+            guess[:] = 0.0 if lam is None else lam
+        stats = io.solve()
         signals.check()  # CasADi turns a Ctrl-C inside the solver into a failed solve
-        stats = self._solver.stats()
         iterations = int(stats.get("iter_count", 0))
         if self.spec.solver == "fatrop":
             # FATROP's return_status is a number (0: converged); its limit is the iterations.
@@ -418,11 +415,9 @@ class NonlinearMPC(BoxedController):
             status = _STATUS.get(str(stats.get("return_status")), "failed")
             if status == "failed" and stats.get("success"):
                 status = "solved"
-        z = np.asarray(out[self._outputs["x"]]).reshape(-1)
         if self.spec.solver == "fatrop":
-            return z, status, iterations, (None, None)
-        lam = [np.asarray(out[self._outputs[k]]).reshape(-1) for k in ("lam_x", "lam_g")]
-        return z, status, iterations, tuple(lam)
+            return io.x.copy(), status, iterations, (None, None)
+        return io.x.copy(), status, iterations, (io.lam_x.copy(), io.lam_g.copy())
 
     def control(self, t: float, q1: float, q2: float, w1: float, w2: float) -> tuple[float, float]:
         """Torques [N m] for the measured state."""

@@ -492,7 +492,7 @@ def test_ctrl_c_inside_the_nmpc_solver_stops_compare(tmp_path):
     out = tmp_path / "compare"
     proc = start(
         "compare", "--controllers", "one_step,nmpc", "--limits", "none", "--maneuvers", "paper",
-        "--duration", "20", "--no-recording", "--out", str(out),
+        "--duration", "20", "--no-recording", "--out", str(out), "--nmpc-solver", "ipopt",
     )  # fmt: skip
     read_stderr_until(proc, "one_step")
     time.sleep(0.5)  # into IPOPT's first solves (the NMPC run takes about 10 s)

@@ -144,7 +144,7 @@ def test_fatrop_solves_the_same_nlp_as_ipopt_at_every_call_of_a_run(model, param
     # a difference of the solvers' stopping points, not of the NLP.
     limit = 50.0
     plant = build_plant(limits=TorqueLimits((limit, limit)))
-    spec = NMPCSpec(tol=1e-12, max_iter=200)
+    spec = NMPCSpec(tol=1e-12, max_iter=200, solver="ipopt")
     fatrop = NonlinearMPC(
         params, PAPER_QD, spec=NMPCSpec(**{**spec.as_dict(), "solver": "fatrop"}), tau_max=limit
     )
@@ -206,5 +206,5 @@ def test_fatrop_starts_from_the_plan_moved_on_by_one_period(params, rng, period)
     np.testing.assert_allclose(shifted[:-4].reshape(n, 6)[:, 4:], u_next, rtol=0, atol=1e-14)
     np.testing.assert_allclose(shifted[-4:], x[-1], rtol=0, atol=1e-14)
     # IPOPT keeps its previous solution (and multipliers) as they are.
-    ipopt = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=n), tau_max=50.0)
+    ipopt = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=n, solver="ipopt"), tau_max=50.0)
     np.testing.assert_array_equal(ipopt._warm_start(z), z)

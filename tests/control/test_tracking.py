@@ -141,7 +141,7 @@ def test_preview_mpc_beats_the_clipped_one_step_law_on_the_fast_move_at_50_nm(mo
 
 @pytest.mark.parametrize("name", ["lq", "ct_pd", "nmpc"])
 def test_every_tracking_controller_tracks_and_keeps_the_box(model, params, name):
-    # Slow for nmpc by nature: an IPOPT solve every 20 ms over 3 s of runs.
+    # Slow for nmpc by nature: an NLP solve every 20 ms over 3 s of runs.
     lim = TorqueLimits((50.0, 50.0))
     ref = QuinticReference((0.3, 0.2), (1.2, -0.8), 1.5)
     build = {

@@ -59,4 +59,4 @@ class NMPCDefaults(NamedTuple):
     solver: NMPCSolver
 
 
-NMPC_DEFAULTS = NMPCDefaults(horizon=20, step=0.05, period=0.02, solver="ipopt")
+NMPC_DEFAULTS = NMPCDefaults(horizon=20, step=0.05, period=0.02, solver="fatrop")

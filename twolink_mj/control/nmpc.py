@@ -1,4 +1,4 @@
-"""Nonlinear MPC on the full arm dynamics with the torque box, by CasADi and IPOPT (or FATROP, SQP).
+"""Nonlinear MPC on the full arm dynamics with the torque box, by CasADi and FATROP (or IPOPT, SQP).
 
 Multiple shooting over N intervals with RK4 substeps, the torque box as variable bounds, and the
 linear MPC's cost with the torque weighted about G(θd). It runs at its own period
@@ -59,8 +59,9 @@ class NMPCSpec:
         max_iter: iteration limit per solve.
         tol: convergence tolerance (IPOPT's and FATROP's tol; SQP's primal and dual
             tolerances).
-        solver: ``"ipopt"`` (interior point, the default), ``"fatrop"`` (interior point with a
-            stage-wise Riccati factorization) or ``"sqp"`` (CasADi sqpmethod with qrqp).
+        solver: ``"fatrop"`` (interior point with a stage-wise Riccati factorization, the
+            default), ``"ipopt"`` (interior point, general sparse) or ``"sqp"`` (CasADi
+            sqpmethod with qrqp).
     """
 
     horizon: int = NMPC_DEFAULTS.horizon
@@ -152,8 +153,8 @@ def _is_interrupt(exc: BaseException) -> bool:
     """Whether ``exc`` is a Ctrl-C that CasADi's Python layer wrapped in another exception.
 
     CasADi reports a ``KeyboardInterrupt`` raised inside its callbacks as a ``RuntimeError``
-    naming it; one raised by the signal handler while a CasADi conversion (``DM.__array__``)
-    runs in C comes back as ``SystemError`` with the interrupt as its cause.
+    naming it; one raised by the signal handler while CasADi's C code runs (the solver's call,
+    a ``DM.__array__`` conversion) comes back as ``SystemError`` with the interrupt as its cause.
     """
     seen: BaseException | None = exc
     while seen is not None:
@@ -164,7 +165,7 @@ def _is_interrupt(exc: BaseException) -> bool:
 
 
 class NonlinearMPC(BoxedController):
-    """Multiple-shooting NMPC with IPOPT, warm-started from the previous solution.
+    """Multiple-shooting NMPC (FATROP, IPOPT or SQP), warm-started from the previous solution.
 
     Implements :class:`~twolink_mj.control.protocol.Controller` and ``Logged`` (call it every
     ``spec.period``). It has no synthetic control, so ``control`` returns (τ1, τ2) alone.

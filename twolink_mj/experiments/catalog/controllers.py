@@ -50,7 +50,7 @@ class CompareSettings:
     Attributes:
         joints: the paper's one-step design of each joint (``one_step``, ``mpc_n1``).
         mpc: the multi-step MPC (``mpc``, ``mpc_pred``).
-        nmpc: the nonlinear MPC (``nmpc``; its ``solver`` picks IPOPT or FATROP).
+        nmpc: the nonlinear MPC (``nmpc``; its ``solver`` picks FATROP or IPOPT).
         qp_solver: the QP solver of the constrained MPCs (``mpc_n1``, ``mpc``, ``mpc_pred``,
             ``mpc_of`` and their tracking versions): ``"daqp"`` or ``"osqp"``.
         duration: simulated time of each run [s].
@@ -306,7 +306,7 @@ def nmpc(
     *,
     spec: NMPCSpec | None = None,
 ) -> Any:
-    """Nonlinear MPC on the full dynamics (CasADi + IPOPT, or ``spec.solver``)."""
+    """Nonlinear MPC on the full dynamics (CasADi + ``spec.solver``, FATROP by default)."""
     del run
     spec = NMPCSpec() if spec is None else spec
     if isinstance(target, Reference):
@@ -374,7 +374,7 @@ CONTROLLERS: dict[str, ControllerEntry] = {
         E("ct_pd", "computed-torque PD (critically damped), clipped", ct_pd),
         E(
             "nmpc",
-            "nonlinear MPC, CasADi + IPOPT (or FATROP) multiple shooting",
+            "nonlinear MPC, CasADi + FATROP (or IPOPT) multiple shooting",
             nmpc,
             _nmpc,
             _nmpc_period,

@@ -70,9 +70,9 @@ def test_the_compiled_nlp_functions_equal_the_virtual_machine_to_the_bit(params,
 
 
 @needs_cc
-def test_the_compiled_solver_solves_as_the_virtual_machines(params, rng, built, monkeypatch):
+def test_the_compiled_solver_solves_as_the_virtual_machines(params, rng, built, cache, monkeypatch):
     _, fast, _ = built
-    monkeypatch.setenv("CC", "false")  # a compiler that fails every build
+    monkeypatch.setenv("CC", "false")  # a compiler that fails every build, on an empty cache
     slow = NonlinearMPC(params, PAPER_QD, spec=SPEC, tau_max=50.0)
     assert fast.compiled and not slow.compiled
     for nmpc in (fast, slow):
@@ -115,12 +115,20 @@ def test_a_library_is_built_once_and_found_again(params, built, monkeypatch, cap
     assert not list(cache.glob("tmp*"))  # the build's temporary folder is gone
 
 
-@pytest.mark.parametrize("cc", ["no-such-compiler-here", "false"])
+@pytest.mark.parametrize(
+    ("cc", "said"),
+    [
+        ("no-such-compiler-here", "no C compiler (cc, gcc or $CC): nmpc_nlp runs on CasADi's VM"),
+        ("false", "nmpc_nlp not built (false failed); CasADi's VM runs it"),
+    ],
+)
 def test_without_a_working_compiler_fatrop_keeps_the_virtual_machine(
-    params, cache, monkeypatch, cc
+    params, cache, monkeypatch, capsys, cc, said
 ):
     monkeypatch.setenv("CC", cc)  # not on PATH, or a compiler that fails every build
+    compiled_module._note_once.cache_clear()
     slow = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver="fatrop"), tau_max=50.0)
+    assert capsys.readouterr().err.splitlines()[-1] == f"twolink_mj: {said}"
     assert not slow.compiled
     assert not cache.exists() or not list(cache.glob("*.so"))
     tau = slow.control(0.0, *PAPER_Q0, 0.0, 0.0)

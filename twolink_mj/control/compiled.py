@@ -10,6 +10,7 @@ virtual machine. What is compiled and why the result is the same is in ``docs/co
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import shutil
@@ -51,6 +52,12 @@ def c_compiler() -> str | None:
     return shutil.which("cc") or shutil.which("gcc")
 
 
+@functools.cache
+def _note_once(line: str) -> None:
+    """Print ``line`` on stderr, once per process (a sweep builds many controllers)."""
+    print(line, file=sys.stderr)
+
+
 def nlp_functions(solver: ca.Function) -> list[ca.Function]:
     """An NLP solver's oracle and the functions of ``NLP_FUNCTIONS`` that it built from it."""
     return [solver.oracle(), *(solver.get_function(name) for name in NLP_FUNCTIONS)]
@@ -69,8 +76,9 @@ def library(name: str, functions: Sequence[ca.Function]) -> Path | None:
     """The functions compiled into a cached shared library: its path, or None without a compiler.
 
     A build (a few seconds for the NMPC's NLP) prints one line on stderr first, saying what is
-    built and where it is kept; later calls with the same code find the library and print
-    nothing.
+    built and where it is kept, and one when it is done or has failed; later calls with the
+    same code find the library and print nothing. Without a compiler a line says so, once per
+    process.
 
     Args:
         name: the library's name, before its code's hash.
@@ -81,6 +89,7 @@ def library(name: str, functions: Sequence[ca.Function]) -> Path | None:
     """
     compiler = c_compiler()
     if compiler is None:
+        _note_once(f"twolink_mj: no C compiler (cc, gcc or $CC): {name} runs on CasADi's VM")
         return None
     code = source(functions)
     key = hashlib.sha256(f"{ca.CasadiMeta.version()}\n{FLAGS}\n{code}".encode()).hexdigest()[:24]
@@ -106,10 +115,12 @@ def library(name: str, functions: Sequence[ca.Function]) -> Path | None:
             )
             os.replace(built, path)
     except (OSError, subprocess.CalledProcessError) as exc:
-        print(
-            f"twolink_mj: the build failed ({exc}); CasADi's virtual machine runs it",
-            file=sys.stderr,
+        why = (
+            f"{Path(compiler).name} failed"
+            if isinstance(exc, subprocess.CalledProcessError)
+            else exc
         )
+        print(f"twolink_mj: {name} not built ({why}); CasADi's VM runs it", file=sys.stderr)
         return None
     print(f"twolink_mj: {name} built in {time.perf_counter() - start:.1f} s", file=sys.stderr)
     return path

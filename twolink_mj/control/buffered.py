@@ -1,8 +1,8 @@
 """A CasADi nlpsol Function called through a ``FunctionBuffer`` bound to numpy arrays.
 
 A call of a CasADi Function from Python converts every argument to a DM and every result back:
-for the NMPC's FATROP solve some 0.13 ms of about 0.8 (the 126 + 6 values in, the plan out,
-measured). A ``FunctionBuffer`` bound once to preallocated arrays reads its inputs from them
+one of the NMPC's FATROP solves took 0.68 ms called by keywords and 0.53 ms through a buffer
+(measured). A ``FunctionBuffer`` bound once to preallocated arrays reads its inputs from them
 and writes its outputs into them in place, with the same solver and the same values.
 """
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import sys
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -48,7 +49,10 @@ def built(params, tmp_path_factory):
 
 def _graph_functions(nmpc: NonlinearMPC) -> list[ca.Function]:
     """The NLP's functions on CasADi's virtual machine (the MX graph the library is made of)."""
-    opts = {"structure_detection": "auto", "equality": [True] * (4 * (nmpc.spec.horizon + 1))}
+    opts: dict[str, Any] = {
+        "structure_detection": "auto",
+        "equality": [True] * (4 * (nmpc.spec.horizon + 1)),
+    }
     graph = ca.nlpsol("graph", "fatrop", nmpc._nlp, opts)
     return nlp_functions(graph)
 

@@ -179,7 +179,7 @@ def test_a_ctrl_c_inside_the_solvers_c_call_is_an_interrupt_with_the_partial_run
     model, params, solver
 ):
     nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver=solver), tau_max=50.0)
-    nmpc._nlp_io.solve = _SolveInterruptedAt(nmpc._nlp_io.solve, k=4)  # type: ignore[method-assign]
+    nmpc._nlp_io.solve = _SolveInterruptedAt(nmpc._nlp_io.solve, k=4)
     with pytest.raises(Interrupted) as info:
         simulate(
             model, nmpc, InitialState(PAPER_Q0), duration=1.0, target=PAPER_QD, control_every=20

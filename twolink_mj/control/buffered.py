@@ -45,12 +45,13 @@ class BufferedNLP:
         self.solver = solver
         self._buffer, self._eval = solver.buffer()
         arrays: dict[str, Array] = {}
+        # CasADi's stubs name a size argument that its SWIG wrapper takes from the buffer.
         for name in INPUTS:
             arrays[name] = np.zeros(solver.nnz_in(name))
-            self._buffer.set_arg(solver.index_in(name), memoryview(arrays[name]))
+            self._buffer.set_arg(solver.index_in(name), arrays[name].data)  # type: ignore[call-arg]
         for name in OUTPUTS:
             arrays[name] = np.zeros(solver.nnz_out(name))
-            self._buffer.set_res(solver.index_out(name), memoryview(arrays[name]))
+            self._buffer.set_res(solver.index_out(name), arrays[name].data)  # type: ignore[call-arg]
         # The buffer holds raw pointers into these arrays: they live as long as this object and
         # are only ever written in place.
         self.x0, self.p = arrays["x0"], arrays["p"]

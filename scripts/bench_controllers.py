@@ -17,7 +17,7 @@ fastest wall time across the repeats (``best_per_call``), for a loaded machine. 
 of issue 21: constrained MPC median <= 2x mj_step with its solver call <= 1x; NMPC on FATROP
 median <= 150x mj_step with its p99 within the control period (and <= 435x, the issue's 3 ms
 where mj_step takes 6.9 µs). On a clean cache the first FATROP case builds its NLP's C library
-first (about 5 s, before any timed call; a line on stderr says so).
+first (5-8 s, before any timed call; a line on stderr says so).
 
     python scripts/bench_controllers.py [--limit 50] [--duration 3] [--repeats 3]
 """

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from twolink_mj.control import compiled as compiled_module
-from twolink_mj.control.compiled import c_compiler, library, nlp_functions
+from twolink_mj.control.compiled import c_compiler, library
 from twolink_mj.control.nmpc import NMPCSpec, NonlinearMPC
 from twolink_mj.runs.config import PAPER_Q0, PAPER_QD
 
@@ -47,23 +47,13 @@ def built(params, tmp_path_factory):
     return root / "casadi", nmpc, printed.getvalue()
 
 
-def _graph_functions(nmpc: NonlinearMPC) -> list[ca.Function]:
-    """The NLP's functions on CasADi's virtual machine (the MX graph the library is made of)."""
-    opts: dict[str, Any] = {
-        "structure_detection": "auto",
-        "equality": [True] * (4 * (nmpc.spec.horizon + 1)),
-    }
-    graph = ca.nlpsol("graph", "fatrop", nmpc._nlp, opts)
-    return nlp_functions(graph)
-
-
 @needs_cc
 def test_the_compiled_nlp_functions_equal_the_virtual_machine_to_the_bit(params, rng, built):
     # Slow by nature (in its fixture): gcc builds the NLP's library once for the module.
     cache, nmpc, _ = built
     assert nmpc.compiled
     (path,) = cache.glob("nmpc_nlp_*.so")
-    for reference in _graph_functions(nmpc):
+    for reference in nmpc._nlp_functions:
         loaded = ca.external(reference.name(), str(path))
         assert loaded.name_in() == reference.name_in()
         assert loaded.name_out() == reference.name_out()
@@ -71,6 +61,20 @@ def test_the_compiled_nlp_functions_equal_the_virtual_machine_to_the_bit(params,
             args = [rng.uniform(-3.0, 3.0, reference.size_in(i)) for i in range(reference.n_in())]
             for a, b in zip(_values(reference, args), _values(loaded, args), strict=True):
                 np.testing.assert_array_equal(a, b)
+
+
+def test_the_stagewise_hessian_equals_casadis_own(params, rng):
+    # CasADi's nlp_hess_l of the same MX graph (its AD through each call of F) is the reference.
+    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=6, solver="fatrop"))
+    ours = {f.name(): f for f in nmpc._nlp_functions}["nlp_hess_l"]
+    n_g = 4 * (nmpc.spec.horizon + 1)
+    opts: dict[str, Any] = {"structure_detection": "auto", "equality": [True] * n_g}
+    theirs = ca.nlpsol("graph", "fatrop", nmpc._nlp, opts).get_function("nlp_hess_l")
+    assert ours.sparsity_out(1) == theirs.sparsity_out(1)
+    for _ in range(10):
+        args = [rng.uniform(-3.0, 3.0, theirs.size_in(i)) for i in range(theirs.n_in())]
+        for a, b in zip(_values(ours, args), _values(theirs, args), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
 
 
 @needs_cc
@@ -114,7 +118,7 @@ def test_a_library_is_built_once_and_found_again(params, built, monkeypatch, cap
     monkeypatch.setattr(compiled_module.subprocess, "run", no_build)
     again = NonlinearMPC(params, PAPER_QD, spec=SPEC, tau_max=20.0)  # the box is no part of it
     assert again.compiled and path.stat().st_mtime_ns == built_at
-    assert library("nmpc_nlp", _graph_functions(nmpc)) == path
+    assert library("nmpc_nlp", nmpc._nlp_functions) == path
     assert capsys.readouterr().err == ""
     assert not list(cache.glob("tmp*"))  # the build's temporary folder is gone
 

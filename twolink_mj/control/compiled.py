@@ -18,7 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import casadi as ca
@@ -58,9 +58,21 @@ def _note_once(line: str) -> None:
     print(line, file=sys.stderr)
 
 
-def nlp_functions(solver: ca.Function) -> list[ca.Function]:
-    """An NLP solver's oracle and the functions of ``NLP_FUNCTIONS`` that it built from it."""
-    return [solver.oracle(), *(solver.get_function(name) for name in NLP_FUNCTIONS)]
+def nlp_functions(
+    solver: ca.Function, replace: Mapping[str, ca.Function] | None = None
+) -> list[ca.Function]:
+    """An NLP solver's oracle and the functions of ``NLP_FUNCTIONS`` that it built from it.
+
+    Args:
+        solver: the nlpsol Function.
+        replace: functions to take instead of the solver's, by name (same inputs, outputs and
+            sparsity).
+    """
+    own = replace or {}
+    return [
+        solver.oracle(),
+        *(own.get(name) or solver.get_function(name) for name in NLP_FUNCTIONS),
+    ]
 
 
 def source(functions: Sequence[ca.Function]) -> str:

@@ -315,11 +315,58 @@ class NonlinearMPC(BoxedController):
         """
         self._nlp = nlp
         graph = ca.nlpsol("nmpc", "fatrop", nlp, opts)
-        path = library("nmpc_nlp", nlp_functions(graph))
+        hess = graph.get_function("nlp_hess_l")
+        # The functions the library is made of, on CasADi's virtual machine (tests compare).
+        self._nlp_functions = nlp_functions(
+            graph, {"nlp_hess_l": self._stagewise_hessian(nlp, hess.sparsity_out(1))}
+        )
+        path = library("nmpc_nlp", self._nlp_functions)
         self._compiled = path is not None
         if path is None:
             return ca.nlpsol("nmpc", "fatrop", nlp, opts | {"expand": True})
         return ca.nlpsol("nmpc", "fatrop", str(path), opts)
+
+    def _stagewise_hessian(self, nlp: dict[str, Any], pattern: ca.Sparsity) -> ca.Function:
+        """``nlp_hess_l`` of the shooting NLP, stage by stage, its Hessian on ``pattern``.
+
+        (x, p, λ_f, λ_g) -> (∇L, ∇²L) over z, L = λ_f f + λ_gᵀ g, as CasADi's own. The cost is
+        quadratic with constant weights, so its Hessian is a constant matrix; the gap
+        x_{k+1} - F(x_k, τ_k) adds -λ_{k+1}ᵀ F(x_k, τ_k), whose gradient and Hessian over
+        (x_k, τ_k) come from one SX function of F (8.2k operations, the gradient on the way).
+        CasADi's ``nlp_hess_l`` of the MX graph (a reverse pass through each call of F for the
+        gradient, forward over reverse for the Hessian) computes the same values with about a
+        third more operations per stage.
+        """
+        z, par, n = nlp["x"], nlp["p"], self.spec.horizon
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", 4 * (n + 1))
+        x, u, lam = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("lam", 4)
+        hess_f, grad_f = ca.hessian(ca.dot(lam, self._f(x, u)), ca.vertcat(x, u))
+        stage = ca.Function("stage_curvature", [x, u, lam], [hess_f, grad_f])
+        cost_hessian = ca.hessian(nlp["f"], z)[0]
+        if ca.depends_on(cost_hessian, ca.vertcat(z, par)):
+            raise AssertionError("the NMPC's cost is not quadratic with constant weights")
+        cost = ca.Function("cost_hessian", [z, par], [cost_hessian])(0.0, 0.0)
+        hessians, gradients = [], []
+        for k in range(n):
+            h, g = stage(
+                z[6 * k : 6 * k + 4], z[6 * k + 4 : 6 * k + 6], lam_g[4 * k + 4 : 4 * k + 8]
+            )
+            hessians.append(-h)
+            gradients.append(-g)
+        hess = lam_f * ca.MX(cost) + ca.diagcat(*hessians, ca.MX(4, 4))
+        if not hess.sparsity().is_subset(pattern):
+            raise AssertionError("the stage-wise Hessian leaves CasADi's pattern")
+        # g without F: x_0 - p[0:4], then the nodes x_1 .. x_N (node k is z[6k : 6k + 4]).
+        linear = ca.vertcat(z[0:4] - par[0:4], *(z[6 * k : 6 * k + 4] for k in range(1, n + 1)))
+        grad = ca.gradient(lam_f * nlp["f"] + ca.dot(lam_g, linear), z)
+        grad += ca.vertcat(*gradients, ca.MX(4, 1))
+        return ca.Function(
+            "nlp_hess_l",
+            [z, par, lam_f, lam_g],
+            [grad, ca.project(hess, pattern)],
+            ["x", "p", "lam_f", "lam_g"],
+            ["grad_gamma_x", "hess_gamma_x_x"],
+        )
 
     def _parameters(self, t: float, x0: np.ndarray) -> np.ndarray:
         """The NLP's parameters at time t [s] from state x0: x0 and θd, (6,)."""

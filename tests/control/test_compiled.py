@@ -63,14 +63,17 @@ def test_the_compiled_nlp_functions_equal_the_virtual_machine_to_the_bit(params,
                 np.testing.assert_array_equal(a, b)
 
 
-def test_the_stagewise_hessian_equals_casadis_own(params, rng):
-    # CasADi's nlp_hess_l of the same MX graph (its AD through each call of F) is the reference.
+@pytest.mark.parametrize("name", ["nlp_hess_l", "nlp_jac_g"])
+def test_the_stagewise_functions_equal_casadis_own(params, rng, name):
+    # CasADi's function of the same MX graph (its AD through each call of F) is the reference.
     nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=6, solver="fatrop"))
-    ours = {f.name(): f for f in nmpc._nlp_functions}["nlp_hess_l"]
+    ours = {f.name(): f for f in nmpc._nlp_functions}[name]
     n_g = 4 * (nmpc.spec.horizon + 1)
     opts: dict[str, Any] = {"structure_detection": "auto", "equality": [True] * n_g}
-    theirs = ca.nlpsol("graph", "fatrop", nmpc._nlp, opts).get_function("nlp_hess_l")
-    assert ours.sparsity_out(1) == theirs.sparsity_out(1)
+    theirs = ca.nlpsol("graph", "fatrop", nmpc._nlp, opts).get_function(name)
+    assert ours.name_in() == theirs.name_in() and ours.name_out() == theirs.name_out()
+    for i in range(theirs.n_out()):
+        assert ours.sparsity_out(i) == theirs.sparsity_out(i)
     for _ in range(10):
         args = [rng.uniform(-3.0, 3.0, theirs.size_in(i)) for i in range(theirs.n_in())]
         for a, b in zip(_values(ours, args), _values(theirs, args), strict=True):

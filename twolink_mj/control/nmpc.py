@@ -315,16 +315,49 @@ class NonlinearMPC(BoxedController):
         """
         self._nlp = nlp
         graph = ca.nlpsol("nmpc", "fatrop", nlp, opts)
-        hess = graph.get_function("nlp_hess_l")
+        hess, jac = graph.get_function("nlp_hess_l"), graph.get_function("nlp_jac_g")
+        own = {
+            "nlp_hess_l": self._stagewise_hessian(nlp, hess.sparsity_out(1)),
+            "nlp_jac_g": self._stagewise_jacobian(nlp, jac.sparsity_out(1)),
+        }
         # The functions the library is made of, on CasADi's virtual machine (tests compare).
-        self._nlp_functions = nlp_functions(
-            graph, {"nlp_hess_l": self._stagewise_hessian(nlp, hess.sparsity_out(1))}
-        )
+        self._nlp_functions = nlp_functions(graph, own)
         path = library("nmpc_nlp", self._nlp_functions)
         self._compiled = path is not None
         if path is None:
             return ca.nlpsol("nmpc", "fatrop", nlp, opts | {"expand": True})
         return ca.nlpsol("nmpc", "fatrop", str(path), opts)
+
+    def _stagewise_jacobian(self, nlp: dict[str, Any], pattern: ca.Sparsity) -> ca.Function:
+        """``nlp_jac_g`` of the shooting NLP, stage by stage, its Jacobian on ``pattern``.
+
+        (x, p) -> (g, ∂g/∂z), as CasADi's own: the rows of x_0 - p[0:4] are (I, 0, ..), those
+        of the gap x_{k+1} - F(x_k, τ_k) are -∂F/∂(x_k, τ_k) and I on x_{k+1}; F and its
+        Jacobian come from one SX function (2.8k operations), where CasADi's MX graph takes a
+        forward pass of six directions through each call of F (3.4k) and F again.
+        """
+        z, par, n = nlp["x"], nlp["p"], self.spec.horizon
+        x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
+        f = self._f(x, u)
+        stage = ca.Function("stage_jacobian", [x, u], [f, ca.jacobian(f, ca.vertcat(x, u))])
+        n_z = int(z.shape[0])
+        eye = ca.MX(ca.DM.eye(4))
+        gaps, rows = [z[0:4] - par[0:4]], [ca.horzcat(eye, ca.MX(4, n_z - 4))]
+        for k in range(n):
+            value, jac = stage(z[6 * k : 6 * k + 4], z[6 * k + 4 : 6 * k + 6])
+            gaps.append(z[6 * k + 6 : 6 * k + 10] - value)
+            after = n_z - 6 * k - 10
+            rows.append(ca.horzcat(ca.MX(4, 6 * k), -jac, eye, ca.MX(4, after)))
+        jacobian = ca.vertcat(*rows)
+        if not jacobian.sparsity().is_subset(pattern):
+            raise AssertionError("the stage-wise Jacobian leaves CasADi's pattern")
+        return ca.Function(
+            "nlp_jac_g",
+            [z, par],
+            [ca.vertcat(*gaps), ca.project(jacobian, pattern)],
+            ["x", "p"],
+            ["g", "jac_g_x"],
+        )
 
     def _stagewise_hessian(self, nlp: dict[str, Any], pattern: ca.Sparsity) -> ca.Function:
         """``nlp_hess_l`` of the shooting NLP, stage by stage, its Hessian on ``pattern``.

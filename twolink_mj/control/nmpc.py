@@ -308,12 +308,14 @@ class NonlinearMPC(BoxedController):
     def _fatrop(self, nlp: dict[str, Any], opts: dict[str, Any]) -> ca.Function:
         """FATROP on ``nlp`` (an MX graph), its functions compiled to C where a compiler is found.
 
-        The solver's oracle and the derivatives it evaluates (:mod:`.compiled`) are generated
-        as C from the MX graph, F and its derivatives called once per stage, and loaded back
-        as the NLP: the same operations, without the virtual machine's dispatch of each one.
-        Without a compiler the graph is expanded to SX for CasADi's virtual machine.
+        The solver's oracle and the derivatives it evaluates (:mod:`.compiled`), the
+        constraint Jacobian and the Hessian of the Lagrangian built stage by stage
+        (``_stagewise_jacobian``, ``_stagewise_hessian``), are generated as C and loaded back
+        as the NLP, without the virtual machine's dispatch of each operation. Without a
+        compiler the graph (with CasADi's own derivatives) is expanded to SX for CasADi's
+        virtual machine.
         """
-        self._nlp = nlp
+        self._nlp = nlp  # the MX graph, for tests to build CasADi's own functions from
         graph = ca.nlpsol("nmpc", "fatrop", nlp, opts)
         hess, jac = graph.get_function("nlp_hess_l"), graph.get_function("nlp_jac_g")
         own = {

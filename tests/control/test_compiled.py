@@ -68,6 +68,7 @@ def test_the_stagewise_functions_equal_casadis_own(params, rng, name):
     # CasADi's function of the same MX graph (its AD through each call of F) is the reference.
     nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=6, solver="fatrop"))
     ours = {f.name(): f for f in nmpc._nlp_functions}[name]
+    assert any(called.startswith("stage_") for called in ours.get_function())  # not CasADi's
     n_g = 4 * (nmpc.spec.horizon + 1)
     opts: dict[str, Any] = {"structure_detection": "auto", "equality": [True] * n_g}
     theirs = ca.nlpsol("graph", "fatrop", nmpc._nlp, opts).get_function(name)

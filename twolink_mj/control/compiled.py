@@ -69,10 +69,8 @@ def nlp_functions(
             sparsity).
     """
     own = replace or {}
-    return [
-        solver.oracle(),
-        *(own.get(name) or solver.get_function(name) for name in NLP_FUNCTIONS),
-    ]
+    chosen = [own[name] if name in own else solver.get_function(name) for name in NLP_FUNCTIONS]
+    return [solver.oracle(), *chosen]
 
 
 def source(functions: Sequence[ca.Function]) -> str:

@@ -13,7 +13,7 @@ from twolink_mj.runs.config import PAPER_QD
 
 @pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
 def test_the_buffered_solve_is_the_keyword_calls_to_the_bit(params, rng, solver):
-    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=4, solver=solver), tau_max=20.0)
+    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=5, solver=solver), tau_max=20.0)
     io = BufferedNLP(nmpc._solver)
     bounds = {name: getattr(nmpc._nlp_io, name).copy() for name in ("lbx", "ubx", "lbg", "ubg")}
     for name, values in bounds.items():

@@ -66,7 +66,8 @@ def test_the_compiled_nlp_functions_equal_the_virtual_machine_to_the_bit(params,
 @pytest.mark.parametrize("name", ["nlp_hess_l", "nlp_jac_g"])
 def test_the_stagewise_functions_equal_casadis_own(params, rng, name):
     # CasADi's function of the same MX graph (its AD through each call of F) is the reference.
-    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=6, solver="fatrop"))
+    # N = 5: the NLP (and so the cached library) of test_nmpc's shift test.
+    nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=5, solver="fatrop"))
     ours = {f.name(): f for f in nmpc._nlp_functions}[name]
     assert any(called.startswith("stage_") for called in ours.get_function())  # not CasADi's
     n_g = 4 * (nmpc.spec.horizon + 1)

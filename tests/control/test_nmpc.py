@@ -144,7 +144,7 @@ def test_fatrop_solves_the_same_nlp_as_ipopt_at_every_call_of_a_run(model, param
     # a difference of the solvers' stopping points, not of the NLP.
     limit = 50.0
     plant = build_plant(limits=TorqueLimits((limit, limit)))
-    spec = NMPCSpec(tol=1e-12, max_iter=200)
+    spec = NMPCSpec(tol=1e-12, max_iter=200, solver="ipopt")
     fatrop = NonlinearMPC(
         params, PAPER_QD, spec=NMPCSpec(**{**spec.as_dict(), "solver": "fatrop"}), tau_max=limit
     )
@@ -157,38 +157,29 @@ def test_fatrop_solves_the_same_nlp_as_ipopt_at_every_call_of_a_run(model, param
     assert max(twin.gaps) <= 1e-6  # [N m], the first move of every call
 
 
-class _InterruptedConversion:
-    """What CasADi hands numpy when a Ctrl-C lands inside DM.__array__ (issue 18)."""
+class _SolveInterruptedAt:
+    """The real solve, whose k-th call returns as CPython reports a Ctrl-C that lands while C
+    code runs (issue 18): a SystemError with the interrupt as its cause."""
 
-    def __array__(self, dtype=None, copy=None):
-        raise SystemError(
-            "<function DM.__array__> returned a result with an exception set"
-        ) from KeyboardInterrupt()
+    def __init__(self, solve, k: int) -> None:
+        self.solve, self.k, self.calls = solve, k, 0
 
-
-class _SolverInterruptedAt:
-    """The real solver, whose k-th solution is interrupted while it is converted."""
-
-    def __init__(self, solver, k: int) -> None:
-        self.solver, self.k, self.calls = solver, k, 0
-
-    def __call__(self, **args):
-        sol = dict(self.solver(**args))
+    def __call__(self):
+        stats = self.solve()
         self.calls += 1
         if self.calls == self.k:
-            sol["x"] = _InterruptedConversion()
-        return sol
-
-    def stats(self):
-        return self.solver.stats()
+            raise SystemError(
+                "<built-in function _function_buffer_eval> returned a result with an exception set"
+            ) from KeyboardInterrupt()
+        return stats
 
 
 @pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
-def test_a_ctrl_c_while_the_solution_is_converted_is_an_interrupt_with_the_partial_run(
+def test_a_ctrl_c_inside_the_solvers_c_call_is_an_interrupt_with_the_partial_run(
     model, params, solver
 ):
     nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver=solver), tau_max=50.0)
-    nmpc._solver = _SolverInterruptedAt(nmpc._solver, k=4)
+    nmpc._nlp_io.solve = _SolveInterruptedAt(nmpc._nlp_io.solve, k=4)
     with pytest.raises(Interrupted) as info:
         simulate(
             model, nmpc, InitialState(PAPER_Q0), duration=1.0, target=PAPER_QD, control_every=20
@@ -215,5 +206,5 @@ def test_fatrop_starts_from_the_plan_moved_on_by_one_period(params, rng, period)
     np.testing.assert_allclose(shifted[:-4].reshape(n, 6)[:, 4:], u_next, rtol=0, atol=1e-14)
     np.testing.assert_allclose(shifted[-4:], x[-1], rtol=0, atol=1e-14)
     # IPOPT keeps its previous solution (and multipliers) as they are.
-    ipopt = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=n), tau_max=50.0)
+    ipopt = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(horizon=n, solver="ipopt"), tau_max=50.0)
     np.testing.assert_array_equal(ipopt._warm_start(z), z)

@@ -1,4 +1,4 @@
-"""Nonlinear MPC on the full arm dynamics with the torque box, by CasADi and IPOPT (or FATROP, SQP).
+"""Nonlinear MPC on the full arm dynamics with the torque box, by CasADi and FATROP (or IPOPT, SQP).
 
 Multiple shooting over N intervals with RK4 substeps, the torque box as variable bounds, and the
 linear MPC's cost with the torque weighted about G(θd). It runs at its own period
@@ -19,10 +19,11 @@ import numpy as np
 
 from twolink_mj import signals
 from twolink_mj.control.boxed import BoxedController
+from twolink_mj.control.buffered import BufferedNLP
 from twolink_mj.control.choices import NMPC_DEFAULTS
 from twolink_mj.control.choices import NMPC_SOLVERS as NMPC_SOLVERS
 from twolink_mj.control.choices import NMPCSolver as NMPCSolver
-from twolink_mj.control.compiled import compiled
+from twolink_mj.control.compiled import library, nlp_functions
 from twolink_mj.control.saturation import AT_LIMIT_TOL
 from twolink_mj.errors import ConfigError
 from twolink_mj.plant.params import ArmParams
@@ -58,8 +59,9 @@ class NMPCSpec:
         max_iter: iteration limit per solve.
         tol: convergence tolerance (IPOPT's and FATROP's tol; SQP's primal and dual
             tolerances).
-        solver: ``"ipopt"`` (interior point, the default), ``"fatrop"`` (interior point with a
-            stage-wise Riccati factorization) or ``"sqp"`` (CasADi sqpmethod with qrqp).
+        solver: ``"fatrop"`` (interior point with a stage-wise Riccati factorization, the
+            default), ``"ipopt"`` (interior point, general sparse) or ``"sqp"`` (CasADi
+            sqpmethod with qrqp).
     """
 
     horizon: int = NMPC_DEFAULTS.horizon
@@ -151,8 +153,8 @@ def _is_interrupt(exc: BaseException) -> bool:
     """Whether ``exc`` is a Ctrl-C that CasADi's Python layer wrapped in another exception.
 
     CasADi reports a ``KeyboardInterrupt`` raised inside its callbacks as a ``RuntimeError``
-    naming it; one raised by the signal handler while a CasADi conversion (``DM.__array__``)
-    runs in C comes back as ``SystemError`` with the interrupt as its cause.
+    naming it; one raised by the signal handler while CasADi's C code runs (the solver's call,
+    a ``DM.__array__`` conversion) comes back as ``SystemError`` with the interrupt as its cause.
     """
     seen: BaseException | None = exc
     while seen is not None:
@@ -163,7 +165,7 @@ def _is_interrupt(exc: BaseException) -> bool:
 
 
 class NonlinearMPC(BoxedController):
-    """Multiple-shooting NMPC with IPOPT, warm-started from the previous solution.
+    """Multiple-shooting NMPC (FATROP, IPOPT or SQP), warm-started from the previous solution.
 
     Implements :class:`~twolink_mj.control.protocol.Controller` and ``Logged`` (call it every
     ``spec.period``). It has no synthetic control, so ``control`` returns (τ1, τ2) alone.
@@ -186,30 +188,18 @@ class NonlinearMPC(BoxedController):
     ) -> None:
         super().__init__(params, q_target, tau_max)
         self.spec = spec if spec is not None else NMPCSpec()
-        self._f, self._sym = self._dynamics()
+        self._f = rk4_map(self.params, self.spec.step, self.spec.substeps)
+        # IPOPT and the SQP get the NLP expanded to one SX graph; FATROP an MX graph that calls
+        # F once per stage, whose functions are compiled (``_fatrop``).
+        self._sym: Any = ca.MX if self.spec.solver == "fatrop" else ca.SX
+        self._compiled = False
         self._build()
         self._reset_state()
 
     @property
     def compiled(self) -> bool:
-        """Whether the shooting map F and its derivatives run as compiled C (FATROP only)."""
-        return self._sym is ca.MX
-
-    def _dynamics(self) -> tuple[ca.Function, Any]:
-        """F of one interval, and the symbol type of the NLP (SX, or MX around compiled F).
-
-        IPOPT and the SQP get the NLP expanded to one SX graph, evaluated by CasADi's virtual
-        machine. FATROP calls F once per stage in an MX graph, F and its derivatives compiled
-        (:mod:`twolink_mj.control.compiled`) when a C compiler is found: the same operations,
-        about ten times faster per Hessian.
-        """
-        s = self.spec
-        f = rk4_map(self.params, s.step, s.substeps)
-        if s.solver == "fatrop":
-            fast = compiled(f)
-            if fast is not None:
-                return fast, ca.MX
-        return f, ca.SX
+        """Whether the NLP's functions run as compiled C (FATROP with a C compiler only)."""
+        return self._compiled
 
     def _build(self) -> None:
         par = self._sym.sym("p", 6)  # x0 (4) and θd (2)
@@ -285,7 +275,7 @@ class NonlinearMPC(BoxedController):
                 "fatrop.bound_push": 1e-6,
                 "fatrop.bound_frac": 1e-6,
             }
-            self._solver = ca.nlpsol("nmpc", "fatrop", nlp, opts)
+            self._solver = self._fatrop(nlp, opts)
         else:
             opts |= {
                 "qpsol": "qrqp",
@@ -310,15 +300,108 @@ class NonlinearMPC(BoxedController):
         self._u_index = np.array([6 * k + 4 + i for k in range(n) for i in range(2)])
         lbz[self._u_index] = np.tile((-tmax[0], -tmax[1]), n)
         ubz[self._u_index] = np.tile(tmax, n)
-        # As DM once: the bounds are the same at every call.
-        self._bounds = {
-            "lbx": ca.DM(lbz),
-            "ubx": ca.DM(ubz),
-            "lbg": ca.DM.zeros(self._n_g),
-            "ubg": ca.DM.zeros(self._n_g),
-        }
+        self._nlp_io = BufferedNLP(self._solver)
+        self._nlp_io.lbx[:], self._nlp_io.ubx[:] = lbz, ubz  # the same at every call; g = 0
         self._lbz, self._ubz = lbz, ubz
         self._shift = self._shift_matrix()
+
+    def _fatrop(self, nlp: dict[str, Any], opts: dict[str, Any]) -> ca.Function:
+        """FATROP on ``nlp`` (an MX graph), its functions compiled to C where a compiler is found.
+
+        The solver's oracle and the derivatives it evaluates (:mod:`.compiled`), the
+        constraint Jacobian and the Hessian of the Lagrangian built stage by stage
+        (``_stagewise_jacobian``, ``_stagewise_hessian``), are generated as C and loaded back
+        as the NLP, without the virtual machine's dispatch of each operation. Without a
+        compiler the graph (with CasADi's own derivatives) is expanded to SX for CasADi's
+        virtual machine.
+        """
+        self._nlp = nlp  # the MX graph, for tests to build CasADi's own functions from
+        graph = ca.nlpsol("nmpc", "fatrop", nlp, opts)
+        hess, jac = graph.get_function("nlp_hess_l"), graph.get_function("nlp_jac_g")
+        own = {
+            "nlp_hess_l": self._stagewise_hessian(nlp, hess.sparsity_out(1)),
+            "nlp_jac_g": self._stagewise_jacobian(nlp, jac.sparsity_out(1)),
+        }
+        # The functions the library is made of, on CasADi's virtual machine (tests compare).
+        self._nlp_functions = nlp_functions(graph, own)
+        path = library("nmpc_nlp", self._nlp_functions)
+        self._compiled = path is not None
+        if path is None:
+            return ca.nlpsol("nmpc", "fatrop", nlp, opts | {"expand": True})
+        return ca.nlpsol("nmpc", "fatrop", str(path), opts)
+
+    def _stagewise_jacobian(self, nlp: dict[str, Any], pattern: ca.Sparsity) -> ca.Function:
+        """``nlp_jac_g`` of the shooting NLP, stage by stage, its Jacobian on ``pattern``.
+
+        (x, p) -> (g, ∂g/∂z), as CasADi's own: the rows of x_0 - p[0:4] are (I, 0, ..), those
+        of the gap x_{k+1} - F(x_k, τ_k) are -∂F/∂(x_k, τ_k) and I on x_{k+1}; F and its
+        Jacobian come from one SX function (2.8k operations), where CasADi's MX graph takes a
+        forward pass of six directions through each call of F (3.4k) and F again.
+        """
+        z, par, n = nlp["x"], nlp["p"], self.spec.horizon
+        x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
+        f = self._f(x, u)
+        stage = ca.Function("stage_jacobian", [x, u], [f, ca.jacobian(f, ca.vertcat(x, u))])
+        n_z = int(z.shape[0])
+        eye = ca.MX(ca.DM.eye(4))
+        gaps, rows = [z[0:4] - par[0:4]], [ca.horzcat(eye, ca.MX(4, n_z - 4))]
+        for k in range(n):
+            value, jac = stage(z[6 * k : 6 * k + 4], z[6 * k + 4 : 6 * k + 6])
+            gaps.append(z[6 * k + 6 : 6 * k + 10] - value)
+            after = n_z - 6 * k - 10
+            rows.append(ca.horzcat(ca.MX(4, 6 * k), -jac, eye, ca.MX(4, after)))
+        jacobian = ca.vertcat(*rows)
+        if not jacobian.sparsity().is_subset(pattern):
+            raise AssertionError("the stage-wise Jacobian leaves CasADi's pattern")
+        return ca.Function(
+            "nlp_jac_g",
+            [z, par],
+            [ca.vertcat(*gaps), ca.project(jacobian, pattern)],
+            ["x", "p"],
+            ["g", "jac_g_x"],
+        )
+
+    def _stagewise_hessian(self, nlp: dict[str, Any], pattern: ca.Sparsity) -> ca.Function:
+        """``nlp_hess_l`` of the shooting NLP, stage by stage, its Hessian on ``pattern``.
+
+        (x, p, λ_f, λ_g) -> (∇L, ∇²L) over z, L = λ_f f + λ_gᵀ g, as CasADi's own. The cost is
+        quadratic with constant weights, so its Hessian is a constant matrix; the gap
+        x_{k+1} - F(x_k, τ_k) adds -λ_{k+1}ᵀ F(x_k, τ_k), whose gradient and Hessian over
+        (x_k, τ_k) come from one SX function of F (8.2k operations, the gradient on the way).
+        CasADi's ``nlp_hess_l`` of the MX graph (a reverse pass through each call of F for the
+        gradient, forward over reverse for the Hessian) computes the same values with about a
+        third more operations per stage.
+        """
+        z, par, n = nlp["x"], nlp["p"], self.spec.horizon
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", 4 * (n + 1))
+        x, u, lam = ca.SX.sym("x", 4), ca.SX.sym("u", 2), ca.SX.sym("lam", 4)
+        hess_f, grad_f = ca.hessian(ca.dot(lam, self._f(x, u)), ca.vertcat(x, u))
+        stage = ca.Function("stage_curvature", [x, u, lam], [hess_f, grad_f])
+        cost_hessian = ca.hessian(nlp["f"], z)[0]
+        if ca.depends_on(cost_hessian, ca.vertcat(z, par)):
+            raise AssertionError("the NMPC's cost is not quadratic with constant weights")
+        cost = ca.Function("cost_hessian", [z, par], [cost_hessian])(0.0, 0.0)
+        hessians, gradients = [], []
+        for k in range(n):
+            h, g = stage(
+                z[6 * k : 6 * k + 4], z[6 * k + 4 : 6 * k + 6], lam_g[4 * k + 4 : 4 * k + 8]
+            )
+            hessians.append(-h)
+            gradients.append(-g)
+        hess = lam_f * ca.MX(cost) + ca.diagcat(*hessians, ca.MX(4, 4))
+        if not hess.sparsity().is_subset(pattern):
+            raise AssertionError("the stage-wise Hessian leaves CasADi's pattern")
+        # g without F: x_0 - p[0:4], then the nodes x_1 .. x_N (node k is z[6k : 6k + 4]).
+        linear = ca.vertcat(z[0:4] - par[0:4], *(z[6 * k : 6 * k + 4] for k in range(1, n + 1)))
+        grad = ca.gradient(lam_f * nlp["f"] + ca.dot(lam_g, linear), z)
+        grad += ca.vertcat(*gradients, ca.MX(4, 1))
+        return ca.Function(
+            "nlp_hess_l",
+            [z, par, lam_f, lam_g],
+            [grad, ca.project(hess, pattern)],
+            ["x", "p", "lam_f", "lam_g"],
+            ["grad_gamma_x", "hess_gamma_x_x"],
+        )
 
     def _parameters(self, t: float, x0: np.ndarray) -> np.ndarray:
         """The NLP's parameters at time t [s] from state x0: x0 and θd, (6,)."""
@@ -391,9 +474,19 @@ class NonlinearMPC(BoxedController):
                 shift[np.ix_(rows, rows)] = along(m)
         return shift
 
-    def _read(self, sol: dict[str, Any]) -> tuple[np.ndarray, str, int, tuple[Any, Any]]:
-        """(z, status, iterations, (λ_x, λ_g)) of a solve, as numpy arrays and names."""
-        stats = self._solver.stats()
+    def _solve(self, z0: np.ndarray, par: np.ndarray) -> tuple[np.ndarray, str, int, Any]:
+        """One solve from the guess z0 with parameters ``par`` (:class:`.BufferedNLP`).
+
+        Returns:
+            (z, status, iterations, (λ_x, λ_g)) as numpy arrays and names; the multipliers are
+            None for FATROP, which takes none to warm-start from.
+        """
+        io = self._nlp_io
+        io.x0[:], io.p[:] = z0, par
+        for guess, lam in ((io.lam_x0, self._lam_x), (io.lam_g0, self._lam_g)):
+            guess[:] = 0.0 if lam is None else lam
+        stats = io.solve()
+        signals.check()  # CasADi turns a Ctrl-C inside the solver into a failed solve
         iterations = int(stats.get("iter_count", 0))
         if self.spec.solver == "fatrop":
             # FATROP's return_status is a number (0: converged); its limit is the iterations.
@@ -405,11 +498,9 @@ class NonlinearMPC(BoxedController):
             status = _STATUS.get(str(stats.get("return_status")), "failed")
             if status == "failed" and stats.get("success"):
                 status = "solved"
-        z = np.asarray(sol["x"]).reshape(-1)
-        if self.spec.solver == "fatrop":  # it takes no multipliers to warm-start from
-            return z, status, iterations, (None, None)
-        lam = (np.asarray(sol["lam_x"]).reshape(-1), np.asarray(sol["lam_g"]).reshape(-1))
-        return z, status, iterations, lam
+        if self.spec.solver == "fatrop":
+            return io.x.copy(), status, iterations, (None, None)
+        return io.x.copy(), status, iterations, (io.lam_x.copy(), io.lam_g.copy())
 
     def control(self, t: float, q1: float, q2: float, w1: float, w2: float) -> tuple[float, float]:
         """Torques [N m] for the measured state."""
@@ -417,14 +508,8 @@ class NonlinearMPC(BoxedController):
         x0 = np.array((q1, q2, w1, w2))
         z0 = self._initial_guess(x0) if self._z0 is None else self._z0
         z0[0:4] = x0
-        args: dict[str, Any] = {"x0": z0, "p": self._parameters(t, x0), **self._bounds}
-        if self._lam_x is not None:
-            args["lam_x0"] = self._lam_x
-            args["lam_g0"] = self._lam_g
         try:
-            sol = self._solver(**args)
-            signals.check()  # CasADi turns a Ctrl-C inside the solver into a failed solve
-            z, status, iterations, lam = self._read(sol)
+            z, status, iterations, lam = self._solve(z0, self._parameters(t, x0))
         except (RuntimeError, SystemError) as exc:
             if _is_interrupt(exc):
                 raise KeyboardInterrupt from None

@@ -150,7 +150,7 @@ def simulate(
     previous_cb = mujoco.get_mjcb_control()
     if hold == "synthetic":
         assert linearizing_torque is not None
-        control = _holding_v(control, linearizing_torque)
+        control = _holding_v(control, linearizing_torque, data)
     if control_every > 1:
         control = _held(control, control_every)
     if dist.torque is not None:
@@ -373,11 +373,15 @@ def _held(control: ControlFn, every: int) -> ControlFn:
     return held
 
 
-def _holding_v(control: ControlFn, torque_at: TorqueFn) -> ControlFn:
+def _holding_v(control: ControlFn, torque_at: TorqueFn, data: mujoco.MjData) -> ControlFn:
     """Install an ``mjcb_control`` that applies ``torque_at(q, q̇, v)`` at every stage.
 
     Returns ``control`` wrapped to remember the v it computes; the callback reads it. The
     torque the loop writes into ``ctrl`` is then overwritten at each stage.
+
+    The callback runs four times per RK4 step, so it reads and writes ``data``'s arrays
+    through memoryviews taken once: plain floats, the same bits as ``tolist`` and numpy's
+    item assignment, at a fifth of their cost.
     """
     held = [0.0, 0.0]
 
@@ -388,10 +392,12 @@ def _holding_v(control: ControlFn, torque_at: TorqueFn) -> ControlFn:
         held[0], held[1] = out[2], out[3]
         return out
 
-    def stage_control(_m: mujoco.MjModel, d: mujoco.MjData) -> None:
-        q1, q2 = d.qpos.tolist()
-        w1, w2 = d.qvel.tolist()
-        d.ctrl[:] = torque_at(q1, q2, w1, w2, held[0], held[1])
+    qpos, qvel, ctrl = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.ctrl)
+
+    def stage_control(_m: mujoco.MjModel, _d: mujoco.MjData) -> None:
+        q1, q2 = qpos
+        w1, w2 = qvel
+        ctrl[0], ctrl[1] = torque_at(q1, q2, w1, w2, held[0], held[1])
 
     mujoco.set_mjcb_control(stage_control)
     return remember

@@ -42,6 +42,20 @@ def test_a_run_ahead_equals_the_run_here_bit_for_bit():
     _same(here, execute(unplanned))
 
 
+def test_a_run_no_worker_has_started_is_taken_here_with_the_same_result():
+    # One worker besides this process, working from the longest down; the pool starts at most
+    # three (the worker's and two queued), so the shortest, asked for at once, is not started
+    # until the first two are done (70 ms of runs): this process runs it instead of waiting.
+    configs = [paper_config(4.0, 10.0, duration=d) for d in (2.0, 1.5, 1.0, 0.5, 0.1)]
+    with RunsAhead(configs, workers=2) as run:
+        taken = run(configs[-1])
+        assert run.taken == 1 and run.misses == 0
+        ahead = [run(c) for c in configs[:-1]]
+    _same(taken, execute(configs[-1]))
+    for config, result in zip(configs, ahead, strict=False):
+        _same(result, execute(config))
+
+
 def test_one_worker_runs_everything_here():
     config = paper_config(4.0, 10.0, duration=0.2)
     with RunsAhead([config], workers=1) as run:

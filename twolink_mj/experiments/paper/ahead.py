@@ -6,8 +6,13 @@ starts the planned configs in a process pool (the longest first, so that the wor
 together) and is then called like :func:`~twolink_mj.runs.config.execute`: a planned config
 gets the run (trajectory, metrics, ideal loop) its worker computed, with the same arithmetic
 as a run in this process, so the result is the same to the bit; a config that was not
-planned, or whose worker failed, is simply run here, so the plan can never change a result,
-only how long it takes.
+planned, whose worker failed, or that no worker has started yet is simply run here, so the
+plan can never change a result, only how long it takes.
+
+This process counts as one of the workers: it has its own work to do meanwhile (the
+reproduction's imports, figures and recording), and once that is done it takes the runs no
+worker has started, in the order it asks for them, while the pool works from the longest down.
+One process per core then, and no core's time shared between a worker and this process.
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ def _steps(config: RunConfig) -> float:
 
 
 class RunsAhead:
-    """Runs ``configs`` ahead in up to ``workers`` processes; call it as ``execute``.
+    """Runs ``configs`` ahead in up to ``workers - 1`` processes; call it as ``execute``.
 
     With one core (or ``workers=1``, or fewer than two configs) nothing runs ahead and every
     call runs its config in this process. Use as a context manager: leaving it stops the
@@ -50,11 +55,13 @@ class RunsAhead:
     Args:
         configs: the runs to start now, the longest first.
         first: those of ``configs`` to start before all others (needed early).
-        workers: the most processes [default: the cores this process may use].
+        workers: the most processes that run configs, this one included [default: the cores
+            this process may use].
 
     Attributes:
-        misses: calls whose config was not run ahead (for tests: a plan that drifted from the
+        misses: calls whose config was not planned (for tests: a plan that drifted from the
             study runs correctly, only slower).
+        taken: calls whose planned config no worker had started, run here instead.
     """
 
     def __init__(
@@ -65,12 +72,13 @@ class RunsAhead:
         workers: int | None = None,
     ) -> None:
         planned = list(dict.fromkeys(configs))
-        n = min(default_workers() if workers is None else workers, len(planned))
+        n = min(default_workers() if workers is None else workers, len(planned)) - 1
         self._futures: dict[RunConfig, concurrent.futures.Future[_Parts]] = {}
         self._done: dict[RunConfig, RunResult] = {}
         self._pool: concurrent.futures.ProcessPoolExecutor | None = None
         self.misses = 0
-        if n < 2:
+        self.taken = 0
+        if n < 1:
             return
         self._pool = process_pool(n)
         early = [c for c in dict.fromkeys(first) if c in planned]
@@ -87,8 +95,11 @@ class RunsAhead:
         if config in self._done:
             return self._done[config]
         future = self._futures.pop(config, None)
-        if future is None:
-            self.misses += 1
+        if future is None or future.cancel():  # not planned, or not started: run it now
+            if future is None:
+                self.misses += 1
+            else:
+                self.taken += 1
             result = execute(config)
         else:
             try:

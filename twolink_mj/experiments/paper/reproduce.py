@@ -123,7 +123,8 @@ def study(
     Args:
         log: called with a line of progress at each stage.
         run: what runs a config; None runs them side by side in up to ``workers``
-            processes [default: one per core] (:class:`RunsAhead`), with the same results.
+            processes, this one included [default: one per core] (:class:`RunsAhead`), with
+            the same results.
         workers: see ``run``.
     """
     published = load_published()

@@ -6,7 +6,9 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
+from twolink_mj.errors import SimulationDiverged
 from twolink_mj.experiments.paper import reproduce
 from twolink_mj.experiments.paper.ahead import RunsAhead
 from twolink_mj.experiments.paper.runs import paper_config
@@ -54,6 +56,33 @@ def test_a_run_no_worker_has_started_is_taken_here_with_the_same_result():
     _same(taken, execute(configs[-1]))
     for config, result in zip(configs, ahead, strict=False):
         _same(result, execute(config))
+
+
+def test_while_a_worker_finishes_a_run_this_process_runs_the_shortest_not_started():
+    # The pool starts at most three at a time (the worker's and two queued): while this
+    # process waits for the first (10 s of torque hold, about 0.1 s), it runs at least the
+    # last two, shortest first.
+    long = paper_config(4.0, 10.0, duration=10.0, hold="torque")
+    configs = [long, *(paper_config(4.0, 10.0, duration=d) for d in (0.3, 0.2, 0.1, 0.05))]
+    with RunsAhead(configs, workers=2) as run:
+        run(long)
+        taken = run.taken
+        assert taken >= 2 and run.misses == 0
+        here = {c: run(c) for c in configs[-2:]}
+        assert run.taken == taken  # already run, not again
+    for config, result in here.items():
+        _same(result, execute(config))
+
+
+def test_a_run_that_fails_while_taken_early_fails_where_it_is_asked_for():
+    long = paper_config(4.0, 10.0, duration=10.0, hold="torque")
+    diverging = paper_config(1e6, 10.0, duration=0.05)  # k1 = 1e12: a huge torque at once
+    configs = [long, *(paper_config(4.0, 10.0, duration=d) for d in (0.3, 0.2)), diverging]
+    with RunsAhead(configs, workers=2) as run:
+        run(long)  # meanwhile this process ran the diverging config, and kept its error
+        assert run.taken >= 1
+        with pytest.raises(SimulationDiverged, match="huge value in CTRL"):
+            run(diverging)
 
 
 def test_one_worker_runs_everything_here():

@@ -10,9 +10,10 @@ planned, whose worker failed, or that no worker has started yet is simply run he
 plan can never change a result, only how long it takes.
 
 This process counts as one of the workers: it has its own work to do meanwhile (the
-reproduction's imports, figures and recording), and once that is done it takes the runs no
-worker has started, in the order it asks for them, while the pool works from the longest down.
-One process per core then, and no core's time shared between a worker and this process.
+reproduction's imports, figures and recording), and once that is done it runs, rather than
+waits, whatever no worker has started: the config it asks for, or else, while a worker
+finishes that one, the shortest left (the pool works from the longest down). One process per
+core then, and no core's time shared between a worker and this process.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from types import TracebackType
 import numpy as np
 from numpy.typing import NDArray
 
+from twolink_mj.errors import Interrupted
 from twolink_mj.experiments.pool import default_workers, process_pool, shut_down
 from twolink_mj.runs.config import RunConfig, RunResult, execute, result_of
 from twolink_mj.sim.metrics import RunMetrics
@@ -61,7 +63,7 @@ class RunsAhead:
     Attributes:
         misses: calls whose config was not planned (for tests: a plan that drifted from the
             study runs correctly, only slower).
-        taken: calls whose planned config no worker had started, run here instead.
+        taken: planned configs that no worker had started, run here instead.
     """
 
     def __init__(
@@ -102,6 +104,8 @@ class RunsAhead:
                 self.taken += 1
             result = execute(config)
         else:
+            while not future.done() and self._take_last():
+                pass  # a worker has it: meanwhile this process runs what none has started
             try:
                 traj, metrics, q_linear, qdot_linear = future.result()
             except Exception:  # BrokenProcessPool included
@@ -112,6 +116,27 @@ class RunsAhead:
                 result = RunResult(config, config.load(), traj, metrics, q_linear, qdot_linear)
         self._done[config] = result
         return result
+
+    def _take_last(self) -> bool:
+        """Run here the last planned config that no worker has started; False if none is left.
+
+        The last, the shortest: the workers go on from the longest, so the two ends meet. A
+        run that fails here is left to fail again where it is asked for, as its own error.
+        """
+        for config, future in reversed(self._futures.items()):
+            if future.cancelled() or not future.cancel():
+                continue
+            self.taken += 1
+            try:
+                result = execute(config)
+            except Interrupted:
+                raise
+            except Exception:
+                return True
+            del self._futures[config]
+            self._done[config] = result
+            return True
+        return False
 
     def close(self, *, finished: bool = True) -> None:
         """Stop the workers; unless ``finished``, end those still running at once."""

@@ -381,7 +381,8 @@ def _holding_v(control: ControlFn, torque_at: TorqueFn, data: mujoco.MjData) -> 
 
     The callback runs four times per RK4 step, so it reads and writes ``data``'s arrays
     through memoryviews taken once: plain floats, the same bits as ``tolist`` and numpy's
-    item assignment, at a fifth of their cost.
+    item assignment, for a quarter of their cost or less (MuJoCo passes the callback this
+    same MjData).
     """
     held = [0.0, 0.0]
 
@@ -392,7 +393,9 @@ def _holding_v(control: ControlFn, torque_at: TorqueFn, data: mujoco.MjData) -> 
         held[0], held[1] = out[2], out[3]
         return out
 
-    qpos, qvel, ctrl = memoryview(data.qpos), memoryview(data.qvel), memoryview(data.ctrl)
+    qpos, qvel, ctrl = (
+        memoryview(a).cast("B").cast("d") for a in (data.qpos, data.qvel, data.ctrl)
+    )
 
     def stage_control(_m: mujoco.MjModel, _d: mujoco.MjData) -> None:
         q1, q2 = qpos

@@ -381,8 +381,7 @@ def _holding_v(control: ControlFn, torque_at: TorqueFn, data: mujoco.MjData) -> 
 
     The callback runs four times per RK4 step, so it reads and writes ``data``'s arrays
     through memoryviews taken once: plain floats, the same bits as ``tolist`` and numpy's
-    item assignment, for a quarter of their cost or less (MuJoCo passes the callback this
-    same MjData).
+    item assignment, for a quarter of their cost or less. It serves this run's MjData only.
     """
     held = [0.0, 0.0]
 

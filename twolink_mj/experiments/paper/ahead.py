@@ -6,8 +6,14 @@ starts the planned configs in a process pool (the longest first, so that the wor
 together) and is then called like :func:`~twolink_mj.runs.config.execute`: a planned config
 gets the run (trajectory, metrics, ideal loop) its worker computed, with the same arithmetic
 as a run in this process, so the result is the same to the bit; a config that was not
-planned, or whose worker failed, is simply run here, so the plan can never change a result,
-only how long it takes.
+planned, whose worker failed, or that no worker has started yet is simply run here, so the
+plan can never change a result, only how long it takes.
+
+This process counts as one of the workers: it has its own work to do meanwhile (the
+reproduction's imports, figures and recording), and once that is done it runs, rather than
+waits, whatever no worker has started: the config it asks for, or else, while a worker
+finishes that one, the shortest left (the pool works from the longest down). One process per
+core then, and no core's time shared between a worker and this process.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from types import TracebackType
 import numpy as np
 from numpy.typing import NDArray
 
+from twolink_mj.errors import Interrupted
 from twolink_mj.experiments.pool import default_workers, process_pool, shut_down
 from twolink_mj.runs.config import RunConfig, RunResult, execute, result_of
 from twolink_mj.sim.metrics import RunMetrics
@@ -41,7 +48,7 @@ def _steps(config: RunConfig) -> float:
 
 
 class RunsAhead:
-    """Runs ``configs`` ahead in up to ``workers`` processes; call it as ``execute``.
+    """Runs ``configs`` ahead in up to ``workers - 1`` processes; call it as ``execute``.
 
     With one core (or ``workers=1``, or fewer than two configs) nothing runs ahead and every
     call runs its config in this process. Use as a context manager: leaving it stops the
@@ -50,11 +57,13 @@ class RunsAhead:
     Args:
         configs: the runs to start now, the longest first.
         first: those of ``configs`` to start before all others (needed early).
-        workers: the most processes [default: the cores this process may use].
+        workers: the most processes that run configs, this one included [default: the cores
+            this process may use].
 
     Attributes:
-        misses: calls whose config was not run ahead (for tests: a plan that drifted from the
+        misses: calls whose config was not planned (for tests: a plan that drifted from the
             study runs correctly, only slower).
+        taken: planned configs that no worker had started, run here instead.
     """
 
     def __init__(
@@ -65,12 +74,13 @@ class RunsAhead:
         workers: int | None = None,
     ) -> None:
         planned = list(dict.fromkeys(configs))
-        n = min(default_workers() if workers is None else workers, len(planned))
+        n = min(default_workers() if workers is None else workers, len(planned)) - 1
         self._futures: dict[RunConfig, concurrent.futures.Future[_Parts]] = {}
         self._done: dict[RunConfig, RunResult] = {}
         self._pool: concurrent.futures.ProcessPoolExecutor | None = None
         self.misses = 0
-        if n < 2:
+        self.taken = 0
+        if n < 1:
             return
         self._pool = process_pool(n)
         early = [c for c in dict.fromkeys(first) if c in planned]
@@ -87,10 +97,15 @@ class RunsAhead:
         if config in self._done:
             return self._done[config]
         future = self._futures.pop(config, None)
-        if future is None:
-            self.misses += 1
+        if future is None or future.cancel():  # not planned, or not started: run it now
+            if future is None:
+                self.misses += 1
+            else:
+                self.taken += 1
             result = execute(config)
         else:
+            while not future.done() and self._take_last():
+                pass  # a worker has it: meanwhile this process runs what none has started
             try:
                 traj, metrics, q_linear, qdot_linear = future.result()
             except Exception:  # BrokenProcessPool included
@@ -101,6 +116,27 @@ class RunsAhead:
                 result = RunResult(config, config.load(), traj, metrics, q_linear, qdot_linear)
         self._done[config] = result
         return result
+
+    def _take_last(self) -> bool:
+        """Run here the last planned config that no worker has started; False if none is left.
+
+        The last, the shortest: the workers go on from the longest, so the two ends meet. A
+        run that fails here is left to fail again where it is asked for, as its own error.
+        """
+        for config, future in reversed(self._futures.items()):
+            if future.cancelled() or not future.cancel():
+                continue
+            self.taken += 1
+            try:
+                result = execute(config)
+            except Interrupted:
+                raise
+            except Exception:
+                return True
+            del self._futures[config]
+            self._done[config] = result
+            return True
+        return False
 
     def close(self, *, finished: bool = True) -> None:
         """Stop the workers; unless ``finished``, end those still running at once."""

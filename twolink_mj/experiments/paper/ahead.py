@@ -1,19 +1,14 @@
 """The reproduction's runs computed ahead, in worker processes, then handed out one by one.
 
-The reproduction runs 28 closed loops that do not depend on each other, about two thirds of its
-time; on a machine with more than one core they run side by side here. :class:`RunsAhead`
-starts the planned configs in a process pool (the longest first, so that the workers finish
-together) and is then called like :func:`~twolink_mj.runs.config.execute`: a planned config
-gets the run (trajectory, metrics, ideal loop) its worker computed, with the same arithmetic
-as a run in this process, so the result is the same to the bit; a config that was not
-planned, whose worker failed, or that no worker has started yet is simply run here, so the
-plan can never change a result, only how long it takes.
+The reproduction's 27 closed loops do not depend on each other. :class:`RunsAhead` starts
+them in a process pool, the longest first, and is called like
+:func:`~twolink_mj.runs.config.execute`: a planned config gets the run its worker computed
+(same arithmetic, so the same bits); one that was not planned, whose worker failed, or that no
+worker has started is run here, so the plan can only change how long it takes.
 
-This process counts as one of the workers: it has its own work to do meanwhile (the
-reproduction's imports, figures and recording), and once that is done it runs, rather than
-waits, whatever no worker has started: the config it asks for, or else, while a worker
-finishes that one, the shortest left (the pool works from the longest down). One process per
-core then, and no core's time shared between a worker and this process.
+This process is one of the workers (the pool has one process per core but one): after its own
+work (imports, figures, recording) it runs what no worker has started, the config it asks for
+or, while a worker finishes that one, the shortest left. Why: docs/performance.md ("Start-up").
 """
 
 from __future__ import annotations

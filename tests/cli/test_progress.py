@@ -91,7 +91,7 @@ def test_sweep_prints_plain_lines_with_count_rate_and_time_left_and_none_with_qu
 
 
 def test_reproduce_paper_counts_its_stages(tmp_path, capsys, monkeypatch):
-    # Slow by nature: the stage lines are those of a real reproduction (28 closed loops);
+    # Slow by nature: the stage lines are those of a real reproduction (27 closed loops);
     # tests/experiments/test_paper_reproduce.py's run is --quiet, and checks the figures (here
     # each is an empty file, as matplotlib's drawing is no stage of its own).
     # Its --quiet is checked on the end-to-end run of tests/experiments/test_paper_reproduce.py.

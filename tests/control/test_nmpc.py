@@ -47,6 +47,7 @@ def test_rk4_map_converges_to_a_tight_ode_solve(params):
 
 @pytest.mark.parametrize("solver", ["ipopt", "fatrop", "sqp"])
 def test_nmpc_converges_on_the_papers_maneuver_within_the_box(model, params, solver):
+    # Slow by nature for IPOPT: the paper's whole maneuver, one NLP solve per 20 ms period.
     limit = 50.0
     plant = build_plant(limits=TorqueLimits((limit, limit)))
     nmpc = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver=solver), tau_max=limit)

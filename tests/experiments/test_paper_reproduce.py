@@ -31,7 +31,7 @@ FILES = [
 @pytest.fixture(scope="module")
 def out(tmp_path_factory, require_system):
     require_system("egl")  # for --video
-    # Slow by nature: the whole reproduction (28 closed loops, side by side on every core, and
+    # Slow by nature: the whole reproduction (27 closed loops, side by side on every core, and
     # the figures), once for the module.
     folder = tmp_path_factory.mktemp("paper")
     # A tiny video keeps the rendering cheap; the video module's own tests cover its content.

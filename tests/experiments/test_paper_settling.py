@@ -19,6 +19,8 @@ from twolink_mj.experiments.paper.table1 import load_published
 
 @pytest.fixture(scope="module")
 def candidates():
+    # Slow by nature: the four designs and their sampled and digital variants, the closed
+    # loops that Table I's settling column is read from, once for the module.
     published = load_published()
     runs = run_designs(PAPER_W0S, 10.0)
     found = settling_candidates(published, runs, variant_runs(PAPER_W0S, 10.0))

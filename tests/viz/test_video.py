@@ -71,7 +71,10 @@ def test_simulate_video_on_defaults_decodes_to_duration_times_fps_frames(default
 
 
 def test_the_mp4_holds_the_rendered_frames_at_40_db(default_run):
-    """The encoder's settings keep every decoded frame close to the frame rendered for it."""
+    """The encoder's settings keep every decoded frame close to the frame rendered for it.
+
+    Slow by nature: the default video's 90 frames are rendered again and its mp4 decoded.
+    """
     model, traj, metrics = load_run(default_run)
     rendered = np.stack(list(iter_frames(model, traj, VideoOptions(), metrics=metrics)))
     video = decode(default_run / "video.mp4")

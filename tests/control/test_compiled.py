@@ -146,3 +146,8 @@ def test_without_a_working_compiler_fatrop_keeps_the_virtual_machine(
     assert not cache.exists() or not list(cache.glob("*.so"))
     tau = slow.control(0.0, *PAPER_Q0, 0.0, 0.0)
     assert slow.log.status == ["solved"] and abs(tau[0]) <= 50.0 and abs(tau[1]) <= 50.0
+    # The same NLP again in this process (simulate builds its controller twice): a build that
+    # failed is not tried again, and says nothing more.
+    again = NonlinearMPC(params, PAPER_QD, spec=NMPCSpec(solver="fatrop"), tau_max=50.0)
+    assert not again.compiled
+    assert capsys.readouterr().err == ""

@@ -35,6 +35,10 @@ FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
 NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
 
 
+_FAILED: set[Path] = set()
+"""Libraries whose build failed in this process (a command may build the same NLP twice)."""
+
+
 def cache_dir() -> Path:
     """Where compiled libraries are kept."""
     root = os.environ.get("TWOLINK_MJ_CACHE")
@@ -87,8 +91,8 @@ def library(name: str, functions: Sequence[ca.Function]) -> Path | None:
 
     A build (a few seconds for the NMPC's NLP) prints one line on stderr first, saying what is
     built and where it is kept, and one when it is done or has failed; later calls with the
-    same code find the library and print nothing. Without a compiler a line says so, once per
-    process.
+    same code find the library and print nothing; a failed build is not tried again in the
+    same process. Without a compiler a line says so, once per process.
 
     Args:
         name: the library's name, before its code's hash.
@@ -107,6 +111,8 @@ def library(name: str, functions: Sequence[ca.Function]) -> Path | None:
     path = folder / f"{name}_{key}.so"
     if path.is_file():
         return path
+    if path in _FAILED:  # tried in this process already: not again (the same code fails alike)
+        return None
     print(
         f"twolink_mj: compiling {name} to C with {Path(compiler).name} (once, a few seconds; "
         f"kept in {folder})",
@@ -131,6 +137,7 @@ def library(name: str, functions: Sequence[ca.Function]) -> Path | None:
             else exc
         )
         print(f"twolink_mj: {name} not built ({why}); CasADi's VM runs it", file=sys.stderr)
+        _FAILED.add(path)
         return None
     print(f"twolink_mj: {name} built in {time.perf_counter() - start:.1f} s", file=sys.stderr)
     return path
